@@ -1,0 +1,3 @@
+from stiffcli.cli import main
+
+main()

@@ -1,0 +1,199 @@
+"""Command line: parses, sets up logging, calls one library function, maps errors to one line."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from stiffcli import __version__
+from stiffcli.errors import StiffcliError
+
+log = logging.getLogger("stiffcli")
+
+
+def _fail(err: StiffcliError) -> None:
+    click.echo(f"Error: {err}", err=True)
+    sys.exit(1)
+
+
+def _pairs(value: str | None, what: str, param: str) -> tuple[tuple[float, float], ...] | None:
+    if value is None:
+        return None
+    try:
+        pairs = []
+        for item in value.split(","):
+            a, b = item.split(":")
+            pairs.append((float(a), float(b)))
+        return tuple(pairs)
+    except ValueError:
+        raise click.BadParameter(
+            f"expected {what} pairs like '0.2:-5,1.8:-10', got {value!r}", param_hint=param
+        ) from None
+
+
+def _triple(value: str | None, what: str, param: str) -> tuple[float, float, float] | None:
+    if value is None:
+        return None
+    try:
+        a, b, c = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected {what}, got {value!r}", param_hint=param) from None
+    return a, b, c
+
+
+def _signal_overrides(items: tuple[str, ...]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise click.BadParameter(f"expected NAME=COLUMN, got {item!r}", param_hint="--signal")
+        out[name.strip()] = path.strip()
+    return out
+
+
+def _setup_logging(quiet: bool, verbose: int) -> None:
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
+    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="stiffcli")
+def main() -> None:
+    """Estimate contact stiffness from force-control logs, without object-position data.
+
+    \b
+    stiffcli simulate run.csv --scenario step --ks 2000 --ksn 1000
+    stiffcli estimate run.csv -e coba
+    """
+
+
+@main.command()
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("-e", "--estimator", "estimators", multiple=True, default=("coba",), show_default=True,
+              help="Estimator to run (repeatable).")
+@click.option("-c", "--config", "config_path", type=click.Path(path_type=Path),
+              help="TOML config with [model], [coba] and [signals] tables.")
+@click.option("-o", "--output", "outdir", type=click.Path(path_type=Path),
+              help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).")
+@click.option("--signal", "signals", multiple=True, metavar="NAME=COLUMN",
+              help="Map a canonical signal to a column, e.g. --signal force=Fz (repeatable, wins over the config).")
+@click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
+@click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
+@click.option("-v", "--verbose", count=True, help="Say more (repeat for debug output).")
+def estimate(logs: tuple[Path, ...], estimators: tuple[str, ...], config_path: Path | None, outdir: Path | None,
+             signals: tuple[str, ...], no_plots: bool, force: bool, quiet: bool, verbose: int) -> None:
+    """Estimate the stiffness over each LOG and write estimates.csv, summary.json and stiffness.png."""
+    _setup_logging(quiet, verbose)
+    overrides = _signal_overrides(signals)
+    from stiffcli.io.atomic import check_output_dir
+    from stiffcli.pipeline import estimate_log, write_estimate_outputs
+
+    names = [p.stem if p.suffix else p.name for p in logs]
+    if len(set(names)) != len(names):
+        _fail(StiffcliError("two logs share a name; estimate them in separate runs with -o"))
+    if outdir is None:
+        targets = [Path("stiffcli-out") / n for n in names]
+    elif len(logs) == 1:
+        targets = [outdir]
+    else:
+        targets = [outdir / n for n in names]
+    try:
+        for target in targets:
+            check_output_dir(target, force=force)
+        results = []
+        show_bar = sys.stderr.isatty() and not quiet and len(logs) > 1
+        with click.progressbar(logs, label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
+            for path in bar:
+                results.append(estimate_log(path, estimators=estimators, config_path=config_path,
+                                            signal_overrides=overrides))
+        for result, target in zip(results, targets, strict=False):
+            write_estimate_outputs(result, target, plots=not no_plots, force=force)
+    except StiffcliError as err:
+        _fail(err)
+    if quiet:
+        return
+    for result, target in zip(results, targets, strict=False):
+        s = result.summary
+        click.echo(f"{result.log.path.name}: {s['samples']} samples at {s['time']['rate_hz']:.4g} Hz, "
+                   f"{s['duration_s']:.3g} s, {len(result.episodes)} contact episode(s)")
+        for note in result.log.notes:
+            log.info("  note: %s", note)
+        if result.time.jittered:
+            click.echo(f"  note: {result.time.jittered} period(s) off the nominal ts by more than 1 % "
+                       f"(largest {result.time.max_jitter:.3g} s); tolerated")
+        for name, est in s["estimators"].items():
+            parts = [f"final {_nm(est['final'])}", f"median in contact {_nm(est['median_in_contact'])}"]
+            if "within_5_percent_from_s" in est:
+                w = est["within_5_percent_from_s"]
+                parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
+            click.echo(f"  {name:<5} " + " · ".join(parts))
+        click.echo(f"  wrote {target}/")
+
+
+def _nm(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1f} N/m"
+
+
+@main.command()
+@click.argument("out", type=click.Path(path_type=Path))
+@click.option("--scenario", type=click.Choice(["step", "sine", "teleop", "contact", "hetero"]), default="step",
+              show_default=True, help="What to simulate (thesis ch. 6).")
+@click.option("--ks", type=float, help="True stiffness K_s [N/m].")
+@click.option("--ksn", type=float, help="Nominal stiffness K_sn of the controller [N/m].")
+@click.option("--duration", type=float, help="Length of the run [s].")
+@click.option("--noise-std", type=float, default=0.0, show_default=True,
+              help="Force-sensor noise std [N] (the thesis's JR3: 0.04).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--steps", metavar="T:F,...", help="Input force steps, e.g. '0.2:-5,1.8:-10' [s:N].")
+@click.option("--schedule", metavar="T:K,...", help="Stiffness schedule for hetero, e.g. '0:3000,1.8:300' [s:N/m].")
+@click.option("--sine", metavar="AMP,FREQ,OFFSET", help="Sine input force [N, Hz, N] (default 2.5,0.5,-2.5).")
+@click.option("--teleop", metavar="MEAN,STD,BW", help="Teleoperation-like input [N, N, Hz] (default -4,1.5,2).")
+@click.option("--surface-gap", type=float, help="contact: start this far above the surface [m].")
+@click.option("--bias", type=float, default=0.0, show_default=True, help="Force-sensor bias [N].")
+@click.option("--bias-after-contact", type=float, help="Bias after the first contact [N] (sec. 7.3.3).")
+@click.option("--disturbance", metavar="KIND:LEVEL", help="Additional input disturbance: constant:L or two_level:L.")
+@click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML with a [model] table.")
+@click.option("--force", is_flag=True, help="Overwrite OUT and its sidecar.")
+def simulate(out: Path, scenario: str, ks: float | None, ksn: float | None, duration: float | None,
+             noise_std: float, seed: int, steps: str | None, schedule: str | None, sine: str | None,
+             teleop: str | None, surface_gap: float | None, bias: float, bias_after_contact: float | None,
+             disturbance: str | None, config_path: Path | None, force: bool) -> None:
+    """Simulate the thesis force-control loop and write the log OUT.csv with its sidecar OUT.toml."""
+    from stiffcli.config import config_from_tables, load_toml
+    from stiffcli.pipeline import simulate_to_file
+    from stiffcli.sim import Disturbance, ScenarioOptions, build_scenario
+
+    dist = Disturbance()
+    if disturbance is not None:
+        kind, sep, level = disturbance.partition(":")
+        try:
+            dist = Disturbance(kind=kind, level=float(level)) if sep else Disturbance(kind="x")
+        except (ValueError, StiffcliError):
+            raise click.BadParameter(f"expected constant:LEVEL or two_level:LEVEL, got {disturbance!r}",
+                                     param_hint="--disturbance") from None
+    try:
+        model = None
+        if config_path is not None:
+            tables = load_toml(config_path)
+            model = config_from_tables({"model": tables.get("model", {})}).model
+        options = ScenarioOptions(
+            ks=ks, ksn=ksn, duration=duration, noise_std=noise_std, seed=seed,
+            steps=_pairs(steps, "TIME:FORCE", "--steps"), schedule=_pairs(schedule, "TIME:STIFFNESS", "--schedule"),
+            sine=_triple(sine, "AMP,FREQ,OFFSET", "--sine"), teleop=_triple(teleop, "MEAN,STD,BANDWIDTH", "--teleop"),
+            surface_gap=surface_gap, bias=bias, bias_after_contact=bias_after_contact, disturbance=dist,
+        )
+        sim_config = build_scenario(scenario, options, model)
+        result = simulate_to_file(sim_config, out, scenario=scenario, force=force)
+    except StiffcliError as err:
+        _fail(err)
+    n = result.t.shape[0]
+    click.echo(f"wrote {out} ({n} samples, {result.t[-1]:.3g} s, K_sn = {sim_config.model.nominal_stiffness:g} N/m) "
+               f"and its model parameters in {out.with_suffix('.toml').name}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,56 @@
+"""The one error family of stiffcli.
+
+Every error the library raises on purpose derives from :class:`StiffcliError`; the command line
+turns these into a one-line ``Error: ...`` and exit status 1. Anything else is a bug and keeps its
+traceback.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "StiffcliError",
+    "ConfigError",
+    "ModelError",
+    "LogNotFoundError",
+    "LogFormatError",
+    "MissingSignalError",
+    "BadSamplesError",
+    "TimeStampError",
+    "OutputError",
+]
+
+
+class StiffcliError(Exception):
+    """Root of all errors raised by stiffcli on purpose."""
+
+
+class ConfigError(StiffcliError, ValueError):
+    """A configuration file or a parameter is invalid."""
+
+
+class ModelError(StiffcliError, ValueError):
+    """A model parameter leads to an unusable design (for example an unstable observer)."""
+
+
+class LogNotFoundError(StiffcliError, FileNotFoundError):
+    """A log file does not exist."""
+
+
+class LogFormatError(StiffcliError, ValueError):
+    """A log cannot be read: unknown format, corrupt or empty content."""
+
+
+class MissingSignalError(LogFormatError):
+    """A signal needed by an estimator is not in the log."""
+
+
+class BadSamplesError(LogFormatError):
+    """A signal holds NaN or infinite samples."""
+
+
+class TimeStampError(LogFormatError):
+    """Time stamps go backwards, repeat, have gaps or disagree with the model's sampling time."""
+
+
+class OutputError(StiffcliError, OSError):
+    """Outputs cannot be written where asked (for example a non-empty folder without --force)."""

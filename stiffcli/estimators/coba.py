@@ -1,0 +1,225 @@
+"""COBA, the candidate-observer based algorithm (thesis sec. 4.3, Algorithm 3).
+
+Two force observers (FOBs, eq. 4.2) run the plant model with candidate stiffnesses K_sc1 and
+K_sc2 on the logged command u_k. Their a-posteriori force errors against the measured force y_k
+lie on a line in K_sc (eq. 4.11); where the line crosses zero is the estimate (eq. 4.14). The slope
+G_k (eq. 4.12, in metres: force error per unit stiffness) is the quality: estimates with
+|G_k| < G_min keep the previous value (eq. 4.15).
+
+The vectorised path uses that a FOB state is affine in its candidate stiffness,
+x_c(K_sc) = h + K_sc g, with h and g two second-order linear filters that do not depend on K_sc
+(the third column of Phi is the only one that does, eq. 4.9, and it multiplies the known delayed
+command). Both FOB outputs then follow from a few first-order ``lfilter`` passes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import schur
+from scipy.signal import lfilter
+
+from stiffcli.errors import ConfigError, ModelError
+from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.model.params import ModelParams
+from stiffcli.model.plant import discretize, force_block
+
+__all__ = ["CobaParams", "Coba", "fob_eigenvalues"]
+
+
+@dataclass(frozen=True)
+class CobaParams:
+    """COBA parameters (thesis Tables 6.3 and 7.2, eq. 7.3).
+
+    Attributes:
+        candidates: FOB candidate stiffnesses (K_sc1, K_sc2) [N/m], distinct.
+        gains: FOB gains (1K_c, 2K_c) on the force and force-derivative states.
+        g_min: quality gate G_min [m]; 0 accepts every estimate with G_k != 0.
+        compensate: add a low-pass filtered active state to the FOB command (eq. 4.26).
+        compensation_tau: time constant of that first-order low-pass filter [s].
+        initial_state: "first_sample" starts both FOBs at rest at the first measured force;
+            "zero" starts them at zero force (thesis Table 6.3).
+        initial_estimate: value held until the first accepted estimate [N/m]; None means the
+            model's nominal stiffness (as in thesis sec. 6.5.2).
+    """
+
+    candidates: tuple[float, float] = (100.0, 6000.0)
+    gains: tuple[float, float] = (0.001, 0.0)
+    g_min: float = 0.002
+    compensate: bool = False
+    compensation_tau: float = 0.05
+    initial_state: str = "first_sample"
+    initial_estimate: float | None = None
+
+    def __post_init__(self) -> None:
+        cand = tuple(float(v) for v in self.candidates)
+        if len(cand) != 2 or not all(math.isfinite(v) and v >= 0 for v in cand):
+            raise ConfigError(f"[coba] candidates must be two non-negative stiffnesses, got {list(self.candidates)}")
+        if abs(cand[1] - cand[0]) < 1e-6 * max(abs(cand[0]), abs(cand[1]), 1.0):
+            raise ConfigError(f"[coba] candidates must differ, got {list(cand)}")
+        gains = tuple(float(v) for v in self.gains)
+        if len(gains) != 2 or not all(math.isfinite(v) for v in gains):
+            raise ConfigError(f"[coba] gains must be two numbers (1K_c, 2K_c), got {list(self.gains)}")
+        if not math.isfinite(self.g_min) or self.g_min < 0:
+            raise ConfigError(f"[coba] g_min must be a non-negative number, got {self.g_min!r}")
+        if not math.isfinite(self.compensation_tau) or self.compensation_tau <= 0:
+            raise ConfigError(f"[coba] compensation_tau must be positive, got {self.compensation_tau!r}")
+        if self.initial_state not in ("first_sample", "zero"):
+            raise ConfigError(
+                f"[coba] initial_state must be 'first_sample' or 'zero', got {self.initial_state!r}"
+            )
+        object.__setattr__(self, "candidates", cand)
+        object.__setattr__(self, "gains", gains)
+
+
+def fob_eigenvalues(gains: tuple[float, float], *, K_D: float, T_s: float) -> np.ndarray:
+    """Eigenvalues of the force block of the FOB error dynamics (I - K_c C) Phi.
+
+    trace = 1 - k1 - k2 a + c and determinant = (1 - k1) c, with a = (1 - e^(-K_D T_s))/K_D and
+    c = e^(-K_D T_s). (The closed form printed as Theorem 4 does not match these.)
+    """
+    k1, k2 = gains
+    a, c = force_block(K_D, T_s)
+    trace = 1.0 - k1 - k2 * a + c
+    det = (1.0 - k1) * c
+    return np.roots([1.0, -trace, det])
+
+
+class Coba:
+    """COBA estimator over one task axis; needs ``force`` and ``command`` (and ``active_state``
+    when compensating)."""
+
+    name = "coba"
+
+    def __init__(self, params: CobaParams, model: ModelParams) -> None:
+        eig = fob_eigenvalues(params.gains, K_D=model.kd, T_s=model.ts)
+        if np.max(np.abs(eig)) >= 1.0:
+            shown = ", ".join(f"{v:.4g}" for v in eig)
+            raise ModelError(
+                f"[coba] gains {list(params.gains)} make the force-observer error unstable "
+                f"(eigenvalues {shown}; both need |lambda| < 1); try gains = [0.001, 0.0]"
+            )
+        self.params = params
+        self.model = model
+        self.required_signals: tuple[str, ...] = ("force", "command") + (
+            ("active_state",) if params.compensate else ()
+        )
+        self._Phi = [discretize(K, K_D=model.kd, T_s=model.ts, d=model.delay).Phi for K in params.candidates]
+        n = 2 + model.delay
+        self._n = n
+        self._Gamma = np.zeros(n)
+        self._Gamma[-1] = 1.0
+        self._K_c = np.zeros(n)
+        self._K_c[:2] = params.gains
+        self._alpha = -math.expm1(-model.ts / params.compensation_tau)
+        self._initial_estimate = (
+            model.nominal_stiffness if params.initial_estimate is None else float(params.initial_estimate)
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        self._x: list[np.ndarray] | None = None  # FOB states, set at the first sample
+        self._u_prev = 0.0
+        self._p_lp: float | None = None
+        self._estimate = self._initial_estimate
+        self.quality = 0.0
+
+    def _compensated_command(self, sample: Mapping[str, float]) -> float:
+        u = float(sample["command"])
+        if not self.params.compensate:
+            return u
+        p = float(sample["active_state"])
+        self._p_lp = p if self._p_lp is None else self._p_lp + self._alpha * (p - self._p_lp)
+        return u + self._p_lp  # eq. 4.26
+
+    def step(self, sample: Mapping[str, float]) -> float:
+        """Take one sample (``force`` y_k [N], ``command`` u_k, optionally ``active_state``) and
+        return the estimate K_s,k [N/m]; the quality |G_k| [m] is left in ``self.quality``."""
+        y = float(sample["force"])
+        if self._x is None:
+            x0 = np.zeros(self._n)
+            if self.params.initial_state == "first_sample":
+                x0[0] = y
+            self._x = [x0.copy(), x0.copy()]
+        states = self._x
+        y_c = []
+        for i, Phi_c in enumerate(self._Phi):
+            x_pred = Phi_c @ states[i] + self._Gamma * self._u_prev
+            y_prior = x_pred[0]  # eq. 4.4
+            states[i] = x_pred + self._K_c * (y - y_prior)  # eq. 4.2
+            y_c.append(states[i][0])
+        K1, K2 = self.params.candidates
+        G = (y_c[0] - y_c[1]) / (K2 - K1)  # eq. 4.12
+        phi = (y - y_c[1]) - G * K2  # eq. 4.13
+        if G != 0.0 and abs(G) >= self.params.g_min:  # eq. 4.15
+            self._estimate = -phi / G  # eq. 4.14
+        self.quality = abs(G)
+        self._u_prev = self._compensated_command(sample)
+        return self._estimate
+
+    def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
+        """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``."""
+        require_signals(signals, self.required_signals, "coba")
+        y = np.asarray(signals["force"], dtype=float)
+        N = y.shape[0]
+        u_c = np.asarray(signals["command"], dtype=float)
+        if self.params.compensate:
+            p = np.asarray(signals["active_state"], dtype=float)
+            a = self._alpha
+            p_lp, _ = lfilter([a], [1.0, -(1.0 - a)], p[1:], zi=[(1.0 - a) * p[0]]) if N > 1 else (p[1:], None)
+            u_c = u_c + np.concatenate([p[:1], p_lp])
+        d = self.model.delay
+        # v_k: the delayed command that drives the force state between k-1 and k, u_c[k-1-d].
+        v = np.zeros(N)
+        if N > d + 1:
+            v[d + 1 :] = u_c[: N - d - 1]
+        k1, k2 = self.params.gains
+        a_, c_ = force_block(self.model.kd, self.model.ts)
+        g_unit = discretize(1.0, K_D=self.model.kd, T_s=self.model.ts, d=d).Phi[:2, 2]
+        # z_k = M z_{k-1} + k_c y_k + K_sc b v_k, M = (I - k_c e1^T) Phi_1, b = (I - k_c e1^T) g:
+        # the force states of both FOBs are h + K_sc g with h driven by y and g by v.
+        M = np.array([[1 - k1, (1 - k1) * a_], [-k2, c_ - k2 * a_]])
+        b = np.array([(1 - k1) * g_unit[0], g_unit[1] - k2 * g_unit[0]])
+        z0 = np.array([y[0] if (self.params.initial_state == "first_sample" and N) else 0.0, 0.0])
+        h1 = _linear_recursion(M, np.outer(y, [k1, k2]), z0)
+        g1 = _linear_recursion(M, np.outer(v, b), np.zeros(2))
+        K1, K2 = self.params.candidates
+        y_c1 = h1 + K1 * g1
+        y_c2 = h1 + K2 * g1
+        G = (y_c1 - y_c2) / (K2 - K1)  # eq. 4.12
+        phi = (y - y_c2) - G * K2  # eq. 4.13
+        accept = (G != 0.0) & (np.abs(G) >= self.params.g_min)  # eq. 4.15
+        with np.errstate(divide="ignore", invalid="ignore"):
+            raw = np.where(accept, -phi / np.where(accept, G, 1.0), np.nan)  # eq. 4.14
+        estimate = _hold_last(raw, accept, self._initial_estimate)
+        return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": np.abs(G)})
+
+
+def _linear_recursion(M: np.ndarray, e: np.ndarray, z0: np.ndarray) -> np.ndarray:
+    """First state of z_k = M z_{k-1} + e_k (k = 0..N-1, z_{-1} = z0), M of shape (2, 2).
+
+    M is brought to upper-triangular (complex Schur) form, so the recursion becomes two cascaded
+    first-order ``lfilter`` passes: far better conditioned than one second-order section when
+    both poles are close to 1, and valid for repeated poles.
+    """
+    T, U = schur(M, output="real")
+    if T[1, 0] != 0.0:  # complex pair: triangular only in complex arithmetic
+        T, U = schur(M.astype(complex), output="complex")
+    w_in = e @ U.conj()  # rows: U^H e_k
+    w0 = U.conj().T @ z0
+    t11, t12, t22 = T[0, 0], T[0, 1], T[1, 1]
+    w2, _ = lfilter([1.0], [1.0, -t22], w_in[:, 1], zi=[t22 * w0[1]])
+    w2_prev = np.concatenate([[w0[1]], w2[:-1]])
+    w1, _ = lfilter([1.0], [1.0, -t11], w_in[:, 0] + t12 * w2_prev, zi=[t11 * w0[0]])
+    return np.real(U[0, 0] * w1 + U[0, 1] * w2)
+
+
+def _hold_last(values: np.ndarray, accept: np.ndarray, initial: float) -> np.ndarray:
+    """Forward-fill ``values`` where ``accept`` is False, starting from ``initial``."""
+    idx = np.where(accept, np.arange(values.shape[0]), -1)
+    np.maximum.accumulate(idx, out=idx)
+    out = np.where(idx >= 0, values[np.maximum(idx, 0)], initial)
+    return out

@@ -1,0 +1,79 @@
+"""Outputs appear whole or not at all."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from stiffcli.errors import OutputError
+
+__all__ = ["check_output_dir", "staged_dir", "write_files_atomically"]
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_output_dir(outdir: Path, *, force: bool) -> None:
+    """Raise OutputError if ``outdir`` is a file, or a non-empty folder and ``force`` is False."""
+    if outdir.exists() and not outdir.is_dir():
+        raise OutputError(f"output path {outdir} is a file, not a folder; choose another with -o")
+    if outdir.is_dir() and any(outdir.iterdir()) and not force:
+        raise OutputError(f"output folder {outdir} is not empty; pass --force to overwrite or choose another with -o")
+
+
+@contextlib.contextmanager
+def staged_dir(outdir: Path, *, force: bool) -> Iterator[Path]:
+    """Yield a temporary folder beside ``outdir``; on success its files move into ``outdir``.
+
+    On any exception the temporary folder is removed and ``outdir`` is left as it was.
+    """
+    check_output_dir(outdir, force=force)
+    parent = outdir.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; outputs are ordinary files
+    except OSError as err:
+        raise OutputError(f"cannot create output folder {outdir}: {err.strerror or err}") from err
+    try:
+        yield tmp
+        if not outdir.exists():
+            os.rename(tmp, outdir)
+        else:
+            for item in tmp.iterdir():
+                os.replace(item, outdir / item.name)
+    except OSError as err:
+        raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:
+    """Write text files so that each appears whole; refuse to overwrite without ``force``."""
+    for path in files:
+        if path.exists() and not force:
+            raise OutputError(f"{path} exists; pass --force to overwrite it")
+    written: list[tuple[Path, Path]] = []
+    try:
+        for path, text in files.items():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+            written.append((Path(name), path))
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            os.chmod(name, 0o666 & ~_umask())
+        for tmp, path in written:
+            os.replace(tmp, path)
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+    finally:
+        for tmp, _ in written:
+            if tmp.exists():
+                tmp.unlink()

@@ -1,0 +1,39 @@
+"""The in-memory log: a time base and canonical signals, as every reader returns it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Log"]
+
+
+@dataclass(frozen=True)
+class Log:
+    """One recorded run of one task axis.
+
+    Attributes:
+        path: where it was read from.
+        t: sample times [s], shape (N,).
+        signals: canonical signal name -> samples, each of shape (N,).
+        meta: config tables that came with the log (its sidecar), lowest precedence.
+        sources: for each canonical signal, the column or topic path it was read from.
+        notes: what the reader noticed and repaired, for the report.
+    """
+
+    path: Path
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    meta: dict[str, dict[str, Any]] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    @property
+    def name(self) -> str:
+        return self.path.stem if self.path.suffix else self.path.name
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])

@@ -1,0 +1,88 @@
+"""Checks of a log's time stamps against the model's sampling time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stiffcli.errors import TimeStampError
+
+__all__ = ["TimeInfo", "check_timebase", "JITTER_TOLERANCE", "RATE_TOLERANCE"]
+
+JITTER_TOLERANCE = 0.25  # a period may differ from T_s by this fraction and still count as regular
+RATE_TOLERANCE = 0.01  # the median period may differ from T_s by this fraction
+
+
+@dataclass(frozen=True)
+class TimeInfo:
+    """What the time stamps look like.
+
+    Attributes:
+        rate_hz: 1 / median period [Hz].
+        median_period: [s].
+        max_jitter: largest |period - T_s| [s].
+        jittered: number of periods that differ from T_s by more than 1 %.
+    """
+
+    rate_hz: float
+    median_period: float
+    max_jitter: float
+    jittered: int
+
+
+def _at(t: np.ndarray, i: int) -> str:
+    return f"row {i + 2} (t = {t[i]:.6g} s)"  # +2: one header line, rows counted from 1
+
+
+def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
+    """Check that ``t`` [s] increases uniformly at ``ts`` [s]; tolerate and count small jitter.
+
+    Raises:
+        TimeStampError: non-finite stamps, stamps that repeat or go backwards, gaps, a rate that
+            disagrees with ``ts``, or irregular stamps; the message says where and what to do.
+    """
+    if t.shape[0] < 2:
+        raise TimeStampError(f"the log has {t.shape[0]} sample(s); at least 2 are needed")
+    bad = ~np.isfinite(t)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise TimeStampError(f"time stamp at row {i + 2} is {t[i]}; every time stamp must be a finite number")
+    dt = np.diff(t)
+    back = dt < 0
+    if back.any():
+        i = int(np.argmax(back)) + 1
+        raise TimeStampError(f"time goes backwards at {_at(t, i)}: {t[i - 1]:.6g} s before it; sort the log by time")
+    same = dt == 0
+    if same.any():
+        i = int(np.argmax(same)) + 1
+        raise TimeStampError(
+            f"duplicate time stamp at {_at(t, i)} ({int(same.sum())} in all); remove repeated samples"
+        )
+    median = float(np.median(dt))
+    if abs(median - ts) > RATE_TOLERANCE * ts:
+        raise TimeStampError(
+            f"the log is sampled every {median:.6g} s ({1 / median:.4g} Hz) but the model's ts is {ts:.6g} s "
+            f"({1 / ts:.4g} Hz); set [model] ts = {median:.6g} in the config if that is the controller's period"
+        )
+    dev = np.abs(dt - ts)
+    gaps = dt > (1 + JITTER_TOLERANCE) * ts
+    if gaps.any():
+        i = int(np.argmax(gaps)) + 1
+        missing = dt[i - 1] / ts - 1
+        raise TimeStampError(
+            f"gap of {dt[i - 1]:.6g} s (about {missing:.0f} missing sample(s)) before {_at(t, i)}; "
+            f"the estimators need a sample every {ts:.6g} s"
+        )
+    short = dt < (1 - JITTER_TOLERANCE) * ts
+    if short.any():
+        i = int(np.argmax(short)) + 1
+        raise TimeStampError(
+            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i)} where {ts:.6g} s is expected"
+        )
+    return TimeInfo(
+        rate_hz=1.0 / median,
+        median_period=median,
+        max_jitter=float(dev.max()),
+        jittered=int((dev > 0.01 * ts).sum()),
+    )

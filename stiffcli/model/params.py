@@ -1,0 +1,57 @@
+"""Parameters of the thesis force-control loop (one task axis)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from stiffcli.errors import ModelError
+
+__all__ = ["ModelParams"]
+
+
+def _q_default() -> tuple[float, ...]:
+    return (1e-4, 1e-12, 1e-12, 1e-4)
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Control design and AOB parameters (thesis Table 7.1 defaults).
+
+    Attributes:
+        ts: sampling time T_s [s].
+        kd: damping loop gain K_D [1/s].
+        tau_f: time constant of the critically damped force loop [s].
+        nominal_stiffness: K_sn used by the control design [N/m].
+        r_noise: AOB measurement noise R_noise [N^2].
+        q_noise: diagonal of the AOB system noise Q_noise, one entry per AOB state
+            (force, force derivative, delayed inputs, active state): 3 + delay values.
+        delay: input delay in samples, T_d = delay * ts.
+    """
+
+    ts: float = 0.0012
+    kd: float = 10.0
+    tau_f: float = 0.045
+    nominal_stiffness: float = 800.0
+    r_noise: float = 1.0
+    q_noise: tuple[float, ...] = field(default_factory=_q_default)
+    delay: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("ts", "tau_f", "nominal_stiffness", "r_noise"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ModelError(f"[model] {name} must be a positive number, got {value!r}")
+        if not isinstance(self.kd, (int, float)) or not math.isfinite(self.kd) or self.kd < 0:
+            raise ModelError(f"[model] kd must be a non-negative number, got {self.kd!r}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
+            raise ModelError(f"[model] delay must be a whole number of samples >= 1, got {self.delay!r}")
+        q = tuple(float(v) for v in self.q_noise)
+        if len(q) != 3 + self.delay:
+            raise ModelError(
+                f"[model] q_noise needs {3 + self.delay} values (force, force derivative, "
+                f"{self.delay} delayed input(s), active state), got {len(q)}"
+            )
+        if any(not math.isfinite(v) or v < 0 for v in q):
+            raise ModelError(f"[model] q_noise entries must be non-negative numbers, got {list(q)}")
+        object.__setattr__(self, "q_noise", q)

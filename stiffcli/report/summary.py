@@ -1,0 +1,100 @@
+"""Numbers behind a report: contact episodes and per-estimator summaries."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Episode", "contact_episodes", "settling_time", "summarize_estimate"]
+
+CONTACT_ENTER = 0.5  # |force| [N] above which a contact episode starts (reporting only)
+CONTACT_EXIT = 0.25  # |force| [N] below which it ends
+MIN_EPISODE = 0.05  # [s]; shorter episodes are ignored
+SETTLING_BAND = 0.05  # +-5 %
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Samples start..stop-1 of a contact episode."""
+
+    start: int
+    stop: int
+
+
+def contact_episodes(t: np.ndarray, force: np.ndarray, *, enter: float = CONTACT_ENTER,
+                     exit: float = CONTACT_EXIT, min_duration: float = MIN_EPISODE) -> list[Episode]:
+    """Contact episodes from the measured force with hysteresis (for reporting only).
+
+    The force baseline is the median of the first 50 ms, so a constant sensor bias does not
+    count as contact.
+    """
+    if force.shape[0] == 0:
+        return []
+    head = force[t <= t[0] + 0.05]
+    f = np.abs(force - np.median(head))
+    n = f.shape[0]
+    mark = np.zeros(n, dtype=np.int8)
+    mark[f < exit] = -1
+    mark[f > enter] = 1
+    # hysteresis: the state is the last threshold crossed (forward fill of the marks)
+    last = np.where(mark != 0, np.arange(n), -1)
+    np.maximum.accumulate(last, out=last)
+    inside = (last >= 0) & (mark[np.maximum(last, 0)] == 1)
+    edges = np.diff(np.concatenate([[0], inside.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    episodes = [Episode(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+    return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
+
+
+def settling_time(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
+                  band: float = SETTLING_BAND) -> float | None:
+    """First time [s] from which the estimate stays within +-band of the truth; None if never.
+
+    Samples where the truth is not positive (free space) are not judged.
+    """
+    judged = truth > 0
+    if not judged.any():
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        outside = judged & ~(np.abs(estimate - truth) <= band * truth)
+    if not outside.any():
+        return float(t[np.argmax(judged)])
+    last_bad = int(np.flatnonzero(outside)[-1])
+    after = np.flatnonzero(judged[last_bad + 1 :])
+    return float(t[last_bad + 1 + after[0]]) if after.size else None
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def summarize_estimate(t: np.ndarray, estimate: np.ndarray, episodes: list[Episode],
+                       truth: np.ndarray | None) -> dict[str, object]:
+    """Final value, median in contact, per-episode medians and, with the truth, settling time."""
+    out: dict[str, object] = {"final": _finite_or_none(float(estimate[-1]))}
+    if episodes:
+        in_contact = np.concatenate([estimate[e.start : e.stop] for e in episodes])
+        out["median_in_contact"] = _finite_or_none(float(np.median(in_contact)))
+    else:
+        out["median_in_contact"] = None
+    out["episodes"] = [
+        {
+            "start_s": float(t[e.start]),
+            "end_s": float(t[e.stop - 1]),
+            "median": _finite_or_none(float(np.median(estimate[e.start : e.stop]))),
+        }
+        for e in episodes
+    ]
+    if truth is not None:
+        out["within_5_percent_from_s"] = settling_time(t, estimate, truth)
+        # judged where the robot pushes; elsewhere an estimator can only hold a value
+        judged = np.zeros(truth.shape[0], dtype=bool)
+        for e in episodes:
+            judged[e.start : e.stop] = True
+        judged &= truth > 0
+        if judged.any():
+            rel = np.abs(estimate[judged] - truth[judged]) / truth[judged]
+            out["median_relative_error_in_contact"] = _finite_or_none(float(np.median(rel)))
+    return out

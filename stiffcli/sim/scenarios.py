@@ -1,0 +1,96 @@
+"""Named scenarios of thesis ch. 6, the building blocks of ``stiffcli simulate``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+from stiffcli.errors import ConfigError
+from stiffcli.model.params import ModelParams
+from stiffcli.sim.inputs import InputForce, SineInput, StepInput, TeleopInput
+from stiffcli.sim.simulate import Disturbance, SimConfig
+
+__all__ = ["SCENARIOS", "ScenarioOptions", "build_scenario"]
+
+SCENARIOS = ("step", "sine", "teleop", "contact", "hetero")
+
+
+@dataclass(frozen=True)
+class ScenarioOptions:
+    """What a user may set; None means the scenario's default."""
+
+    ks: float | None = None
+    ksn: float | None = None
+    duration: float | None = None
+    noise_std: float = 0.0
+    seed: int = 0
+    steps: tuple[tuple[float, float], ...] | None = None
+    schedule: tuple[tuple[float, float], ...] | None = None
+    sine: tuple[float, float, float] | None = None  # amplitude [N], frequency [Hz], offset [N]
+    teleop: tuple[float, float, float] | None = None  # mean [N], std [N], bandwidth [Hz]
+    surface_gap: float | None = None
+    bias: float = 0.0
+    bias_after_contact: float | None = None
+    disturbance: Disturbance = Disturbance()
+
+
+# Defaults: thesis sec. 6.5.1 (step), 7.3.1 (sine), 6.6 (teleop), 6.5.3 (contact), 6.5.2 (hetero).
+_DEFAULTS: dict[str, dict[str, Any]] = {
+    "step": dict(ks=1000.0, ksn=1000.0, duration=2.0, steps=((1.0, -5.0),)),
+    "sine": dict(ks=300.0, ksn=800.0, duration=6.0),
+    "teleop": dict(ks=1000.0, ksn=800.0, duration=5.0),
+    "contact": dict(ks=6000.0, ksn=3000.0, duration=1.5, steps=((0.1, -10.0),), surface_gap=0.004),
+    "hetero": dict(ks=None, ksn=1500.0, duration=3.5, steps=((0.2, -10.0), (1.8, -15.0)),
+                   schedule=((0.0, 3000.0), (1.8, 300.0))),
+}
+
+
+def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | None = None) -> SimConfig:
+    """Return the SimConfig for scenario ``name`` with ``options`` applied over its defaults.
+
+    Raises:
+        ConfigError: for an unknown scenario or options that do not fit it.
+    """
+    if name not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
+    d = _DEFAULTS[name]
+    ksn = options.ksn if options.ksn is not None else d["ksn"]
+    model = replace(model or ModelParams(), nominal_stiffness=float(ksn))
+    duration = options.duration if options.duration is not None else d["duration"]
+    if name == "hetero":
+        if options.ks is not None and options.schedule is None:
+            raise ConfigError("the hetero scenario takes --schedule T:K,... instead of --ks")
+        schedule = options.schedule or d["schedule"]
+    else:
+        if options.schedule is not None and name == "contact":
+            raise ConfigError("the contact scenario takes one --ks for the object; use hetero for a schedule")
+        ks = options.ks if options.ks is not None else d["ks"]
+        schedule = options.schedule or ((0.0, float(ks)),)
+    steps = options.steps or d.get("steps")
+    input_force: InputForce
+    if name == "sine":
+        amp, freq, offset = options.sine or (2.5, 0.5, -2.5)
+        input_force = SineInput(amplitude=amp, frequency=freq, offset=offset)
+    elif name == "teleop":
+        mean, std, bandwidth = options.teleop or (-4.0, 1.5, 2.0)
+        input_force = TeleopInput(mean=mean, std=std, bandwidth=bandwidth)
+    else:
+        input_force = StepInput(steps=steps)
+    surface = name == "contact"
+    gap = options.surface_gap if options.surface_gap is not None else d.get("surface_gap", 0.0)
+    if gap < 0:
+        raise ConfigError(f"the surface gap must be non-negative, got {gap!r}")
+    return SimConfig(
+        model=model,
+        duration=float(duration),
+        stiffness=tuple((float(t), float(k)) for t, k in schedule),
+        environment="surface" if surface else "spring",
+        surface_position=0.0,
+        start_position=float(gap) if surface else 0.0,
+        input_force=input_force,
+        noise_std=options.noise_std,
+        bias=options.bias,
+        bias_after_contact=options.bias_after_contact,
+        disturbance=options.disturbance,
+        seed=options.seed,
+    )
