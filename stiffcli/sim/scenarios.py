@@ -54,6 +54,16 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     if name not in SCENARIOS:
         raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
     d = _DEFAULTS[name]
+    misplaced = [
+        flag for flag, given, fits in (
+            ("--steps", options.steps, name in ("step", "contact", "hetero")),
+            ("--sine", options.sine, name == "sine"),
+            ("--teleop", options.teleop, name == "teleop"),
+            ("--surface-gap", options.surface_gap, name == "contact"),
+        ) if given is not None and not fits
+    ]
+    if misplaced:
+        raise ConfigError(f"{', '.join(misplaced)} does not apply to the {name} scenario")
     ksn = options.ksn if options.ksn is not None else d["ksn"]
     model = replace(model or ModelParams(), nominal_stiffness=float(ksn))
     duration = options.duration if options.duration is not None else d["duration"]
@@ -66,7 +76,6 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
             raise ConfigError("the contact scenario takes one --ks for the object; use hetero for a schedule")
         ks = options.ks if options.ks is not None else d["ks"]
         schedule = options.schedule or ((0.0, float(ks)),)
-    steps = options.steps or d.get("steps")
     input_force: InputForce
     if name == "sine":
         amp, freq, offset = options.sine or (2.5, 0.5, -2.5)
@@ -75,7 +84,7 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
         mean, std, bandwidth = options.teleop or (-4.0, 1.5, 2.0)
         input_force = TeleopInput(mean=mean, std=std, bandwidth=bandwidth)
     else:
-        input_force = StepInput(steps=steps)
+        input_force = StepInput(steps=options.steps or d["steps"])
     surface = name == "contact"
     gap = options.surface_gap if options.surface_gap is not None else d.get("surface_gap", 0.0)
     if gap < 0:
