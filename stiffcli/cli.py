@@ -13,6 +13,8 @@ from stiffcli.errors import StiffcliError
 
 log = logging.getLogger("stiffcli")
 
+_BIG_LOG_BYTES = 20_000_000  # a progress bar for logs larger than this (on a terminal)
+
 
 def _fail(err: StiffcliError) -> None:
     click.echo(f"Error: {err}", err=True)
@@ -105,13 +107,19 @@ def estimate(logs: tuple[Path, ...], estimators: tuple[str, ...], config_path: P
         for target in targets:
             check_output_dir(target, force=force)
         results = []
-        show_bar = sys.stderr.isatty() and not quiet and len(logs) > 1
-        with click.progressbar(logs, label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
-            for path in bar:
+        big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
+        show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)
+        with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr,
+                               hidden=not show_bar) as bar:
+            for path in logs:
+                bar.label = f"estimating {path.name}"
                 results.append(estimate_log(path, estimators=estimators, config_path=config_path,
                                             signal_overrides=overrides))
-        for result, target in zip(results, targets, strict=False):
-            write_estimate_outputs(result, target, plots=not no_plots, force=force)
+                bar.update(1)
+            for result, target in zip(results, targets, strict=True):
+                bar.label = f"writing {target}"
+                write_estimate_outputs(result, target, plots=not no_plots, force=force)
+                bar.update(1)
     except StiffcliError as err:
         _fail(err)
     if quiet:
