@@ -166,6 +166,9 @@ class Coba:
         y = np.asarray(signals["force"], dtype=float)
         N = y.shape[0]
         u_c = np.asarray(signals["command"], dtype=float)
+        for name in self.required_signals:
+            if np.shape(signals[name]) != (N,):
+                raise ValueError(f"signal {name!r} has shape {np.shape(signals[name])}, force has ({N},)")
         if self.params.compensate:
             p = np.asarray(signals["active_state"], dtype=float)
             a = self._alpha

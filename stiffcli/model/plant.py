@@ -68,12 +68,16 @@ def _input_column(K_D: float, T_s: float) -> tuple[float, float]:
     """Return Gamma_1 / K_s = integral_0^T_s phi(lambda) d(lambda) [0, 1]^T.
 
     First entry (K_D T_s + e^(-K_D T_s) - 1) / K_D^2, second (1 - e^(-K_D T_s)) / K_D.
-    expm1 keeps the first entry accurate when K_D T_s is small.
+    A series keeps the first entry accurate when K_D T_s is small.
     """
     if K_D == 0:
         return T_s**2 / 2.0, T_s
     x = K_D * T_s
-    return (x + math.expm1(-x)) / K_D**2, -math.expm1(-x) / K_D
+    if x < 1e-3:  # x + e^(-x) - 1 = x^2/2 - x^3/6 + ...: the series avoids the cancellation
+        first = T_s**2 * (0.5 - x / 6.0 + x**2 / 24.0 - x**3 / 120.0)
+    else:
+        first = (x + math.expm1(-x)) / K_D**2
+    return first, -math.expm1(-x) / K_D
 
 
 def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool = False) -> float:
@@ -95,7 +99,7 @@ def discretize(K_s: float, *, K_D: float, T_s: float, d: int = 1) -> Plant:
     T_s = _check("ts", T_s)
     K_D = _check("kd", K_D, allow_zero=True)
     K_s = _check("stiffness", K_s, allow_zero=True)
-    if int(d) != d or d < 1:
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or int(d) != d or d < 1:
         raise ModelError(f"the input delay must be a whole number of samples >= 1, got {d!r}")
     d = int(d)
     n = 2 + d
