@@ -154,6 +154,9 @@ def estimates_table(result: EstimateResult) -> str:
     return csv_text(result.log.t, columns)
 
 
+OUTPUT_FILES = ("estimates.csv", "summary.json", "stiffness.png")
+
+
 def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool = True, force: bool = False) -> None:
     """Write estimates.csv, summary.json and (with ``plots``) stiffness.png into ``outdir``, whole
     or not at all.
@@ -161,7 +164,7 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
     """
-    with staged_dir(outdir, force=force) as tmp:
+    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp:
         (tmp / "estimates.csv").write_text(estimates_table(result))
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False) + "\n")
         if plots:

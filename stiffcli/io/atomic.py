@@ -29,12 +29,15 @@ def check_output_dir(outdir: Path, *, force: bool) -> None:
 
 
 @contextlib.contextmanager
-def staged_dir(outdir: Path, *, force: bool) -> Iterator[Path]:
+def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Iterator[Path]:
     """Yield a temporary folder beside ``outdir``; on success its files move into ``outdir``.
 
-    On any exception the temporary folder is removed and ``outdir`` is left as it was.
+    Files named in ``owned`` that the new run did not write are removed from ``outdir``, so a
+    forced rerun never leaves a stale output beside fresh ones. On any exception the temporary
+    folder, and any parent folder made for it, are removed and ``outdir`` is left as it was.
     """
     check_output_dir(outdir, force=force)
+    missing_parents = [p for p in (outdir.parent, *outdir.parent.parents) if not p.exists()]
     parent = outdir.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -42,17 +45,26 @@ def staged_dir(outdir: Path, *, force: bool) -> Iterator[Path]:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; outputs are ordinary files
     except OSError as err:
         raise OutputError(f"cannot create output folder {outdir}: {err.strerror or err}") from err
+    done = False
     try:
         yield tmp
+        written = {item.name for item in tmp.iterdir()}
         if not outdir.exists():
             os.rename(tmp, outdir)
         else:
             for item in tmp.iterdir():
                 os.replace(item, outdir / item.name)
+            for name in set(owned) - written:
+                (outdir / name).unlink(missing_ok=True)
+        done = True
     except OSError as err:
         raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        if not done:
+            for p in missing_parents:  # deepest first
+                with contextlib.suppress(OSError):
+                    p.rmdir()
 
 
 def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:

@@ -52,7 +52,8 @@ def sniff(path: Path) -> str:
     try:
         head.decode("utf-8")
     except UnicodeDecodeError as err:
-        if err.start < len(head) - 4:  # not just a multi-byte character cut by the 64 KiB window
+        cut_by_window = len(head) == 65536 and err.start >= len(head) - 4  # a character split at the end
+        if not cut_by_window:
             raise LogFormatError(
                 f"{path} is neither UTF-8 text nor a known binary log format "
                 f"(undecodable byte at offset {err.start}); expected CSV, MCAP or a ROS bag"

@@ -66,19 +66,19 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
             f"({1 / ts:.4g} Hz); set [model] ts = {median:.6g} in the config if that is the controller's period"
         )
     dev = np.abs(dt - ts)
-    gaps = dt > (1 + JITTER_TOLERANCE) * ts
-    if gaps.any():
-        i = int(np.argmax(gaps)) + 1
-        missing = dt[i - 1] / ts - 1
-        raise TimeStampError(
-            f"gap of {dt[i - 1]:.6g} s (about {missing:.0f} missing sample(s)) before {_at(t, i)}; "
-            f"the estimators need a sample every {ts:.6g} s"
-        )
-    short = dt < (1 - JITTER_TOLERANCE) * ts
-    if short.any():
-        i = int(np.argmax(short)) + 1
+    irregular = (dt < (1 - JITTER_TOLERANCE) * ts) | ((dt > (1 + JITTER_TOLERANCE) * ts) & (dt < 1.5 * ts))
+    if irregular.any():
+        i = int(np.argmax(irregular)) + 1
         raise TimeStampError(
             f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i)} where {ts:.6g} s is expected"
+        )
+    gaps = dt >= 1.5 * ts
+    if gaps.any():
+        i = int(np.argmax(gaps)) + 1
+        missing = round(dt[i - 1] / ts) - 1
+        raise TimeStampError(
+            f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i)}; "
+            f"the estimators need a sample every {ts:.6g} s"
         )
     return TimeInfo(
         rate_hz=1.0 / median,
