@@ -1,0 +1,157 @@
+"""CSV logs: writer -> reader round trips, column mapping and the errors a user meets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stiffcli.config import CANONICAL_SIGNALS
+from stiffcli.errors import LogFormatError, MissingSignalError
+from stiffcli.io import csv_text, read_log, write_csv_log
+from stiffcli.io.csv import read_csv_log
+from stiffcli.sim import SimConfig, StepInput, simulate
+
+TS = 0.0012
+
+
+@pytest.fixture(scope="module")
+def sim():
+    """A short noisy run: every canonical signal, floats with full mantissas."""
+    config = SimConfig(duration=0.3, stiffness=((0.0, 1500.0),), input_force=StepInput(steps=((0.05, -5.0),)),
+                       noise_std=0.04, bias=0.1, seed=11)
+    return simulate(config)
+
+
+def _small_csv(path, header, rows):
+    path.write_text(header + "\n" + "".join(r + "\n" for r in rows))
+    return path
+
+
+def test_round_trip_is_exact(tmp_path, sim):
+    path = tmp_path / "run.csv"
+    write_csv_log(path, sim.t, sim.signals)
+    log = read_csv_log(path)
+    assert np.array_equal(log.t, sim.t)
+    assert set(log.signals) == set(CANONICAL_SIGNALS[1:])
+    for name, values in sim.signals.items():
+        assert log.signals[name].dtype == np.float64
+        assert np.array_equal(log.signals[name], values), name
+    assert log.sources == {name: name for name in CANONICAL_SIGNALS}
+    assert len(log) == sim.t.shape[0]
+
+
+def test_round_trip_of_extreme_floats(tmp_path):
+    rng = np.random.default_rng(5)
+    values = rng.standard_normal(2000) * 10.0 ** rng.uniform(-300, 300, 2000)
+    values[:4] = [5e-324, -0.0, 1.7976931348623157e308, 0.1 + 0.2]
+    t = np.arange(2000) * TS
+    path = tmp_path / "extreme.csv"
+    write_csv_log(path, t, {"force": values})
+    log = read_csv_log(path)
+    assert np.array_equal(log.signals["force"], values)
+    assert np.array_equal(log.t, t)
+    # shortest round-trip form: 0.1 + 0.2 is written as repr() writes it, not rounded
+    assert repr(0.1 + 0.2) in path.read_text()
+
+
+def test_writer_puts_columns_in_canonical_order(tmp_path, sim):
+    shuffled = {name: sim.signals[name] for name in reversed(list(sim.signals))}
+    path = tmp_path / "run.csv"
+    write_csv_log(path, sim.t, shuffled)
+    assert path.read_text().splitlines()[0].split(",") == list(CANONICAL_SIGNALS)
+
+
+def test_csv_text_puts_t_first_and_keeps_given_columns():
+    text = csv_text(np.array([0.0, TS]), {"b": np.array([1.0, 2.0]), "a": np.array([3, 4])})
+    assert text == f"t,b,a\n0.0,1.0,3.0\n{TS!r},2.0,4.0\n"
+
+
+def test_signal_map_reads_renamed_column(tmp_path):
+    path = _small_csv(tmp_path / "fz.csv", "t,Fz,force,command", ["0.0,-1.5,9,0.25", "0.0012,-2.5,9,0.5"])
+    log = read_csv_log(path, {"force": "Fz"})
+    assert np.array_equal(log.signals["force"], [-1.5, -2.5])  # Fz wins over a column called force
+    assert np.array_equal(log.signals["command"], [0.25, 0.5])
+    assert log.sources["force"] == "Fz"
+    assert log.sources["command"] == "command"
+
+
+def test_signal_map_renames_time_column(tmp_path):
+    path = _small_csv(tmp_path / "time.csv", "time,force", ["0.5,1", "0.5012,2"])
+    log = read_csv_log(path, {"t": "time"})
+    assert np.array_equal(log.t, [0.5, 0.5012])
+    assert log.sources["t"] == "time"
+
+
+def test_headers_and_values_with_spaces_are_read(tmp_path):
+    path = _small_csv(tmp_path / "spaced.csv", "t, force , command", ["0.0, 1.25, 2", "0.0012,  3.5, 4"])
+    log = read_csv_log(path)
+    assert np.array_equal(log.signals["force"], [1.25, 3.5])
+    assert np.array_equal(log.signals["command"], [2.0, 4.0])
+
+
+def test_unknown_columns_are_ignored_even_if_not_numeric(tmp_path):
+    path = _small_csv(tmp_path / "extra.csv", "t,force,label", ["0.0,1,left", "0.0012,2,right"])
+    log = read_csv_log(path)
+    assert set(log.signals) == {"force"}
+
+
+def test_mapped_column_that_does_not_exist(tmp_path):
+    path = _small_csv(tmp_path / "run.csv", "t,force,command", ["0.0,1,2"])
+    with pytest.raises(MissingSignalError, match=r"no column 'Fz' \(mapped to 'force'\)") as info:
+        read_csv_log(path, {"force": "Fz"})
+    assert "columns: t, force, command" in str(info.value)
+
+
+def test_missing_time_column(tmp_path):
+    path = _small_csv(tmp_path / "not.csv", "time,force", ["0.0,1"])
+    with pytest.raises(MissingSignalError, match=r"no time column 't'.*--signal t=COLUMN"):
+        read_csv_log(path)
+
+
+def test_non_numeric_value_names_column_and_row(tmp_path):
+    path = _small_csv(tmp_path / "bad.csv", "t,force,command", ["0.0,1,2", "0.0012,1,2", "0.0024,oops,2"])
+    with pytest.raises(LogFormatError, match=r"column 'force' is not numeric: 'oops' at row 4"):
+        read_csv_log(path)
+
+
+def test_non_numeric_time_stamp_names_row(tmp_path):
+    path = _small_csv(tmp_path / "bad.csv", "t,force", ["0.0,1", "noon,1"])
+    with pytest.raises(LogFormatError, match=r"column 't' is not numeric: 'noon' at row 3"):
+        read_csv_log(path)
+
+
+def test_empty_cell_becomes_nan_not_an_error(tmp_path):
+    path = _small_csv(tmp_path / "gap.csv", "t,force", ["0.0,1", "0.0012,"])
+    log = read_csv_log(path)
+    assert log.signals["force"][0] == 1.0 and np.isnan(log.signals["force"][1])
+
+
+def test_header_only_file(tmp_path):
+    path = _small_csv(tmp_path / "head.csv", "t,force,command", [])
+    with pytest.raises(LogFormatError, match="header but no samples") as info:
+        read_csv_log(path)
+    assert not isinstance(info.value, MissingSignalError)
+
+
+def test_empty_file(tmp_path):
+    path = tmp_path / "empty.csv"
+    path.write_text("")
+    with pytest.raises(LogFormatError, match="no CSV header"):
+        read_csv_log(path)
+
+
+def test_read_log_attaches_sidecar(tmp_path, sim):
+    path = tmp_path / "run.csv"
+    write_csv_log(path, sim.t, sim.signals)
+    (tmp_path / "run.toml").write_text('[model]\nts = 0.0012\nkd = 12.5\n\n[simulate]\nscenario = "step"\n')
+    log = read_log(path)
+    assert log.meta == {"model": {"ts": 0.0012, "kd": 12.5}, "simulate": {"scenario": "step"}}
+    assert any("run.toml" in note for note in log.notes)
+    assert np.array_equal(log.signals["force"], sim.signals["force"])
+
+
+def test_read_log_without_sidecar_has_no_meta(tmp_path, sim):
+    path = tmp_path / "run.csv"
+    write_csv_log(path, sim.t, sim.signals)
+    log = read_log(path)
+    assert log.meta == {} and log.notes == ()
