@@ -22,6 +22,9 @@ class Log:
         meta: config tables that came with the log (its sidecar), lowest precedence.
         sources: for each canonical signal, the column or topic path it was read from.
         notes: what the reader noticed and repaired, for the report.
+        first_valid: per signal, the first sample that has a value (message logs: samples before
+            the first message of a signal have none).
+        timing: per signal, where its time stamps came from, its rate and lag (message logs).
     """
 
     path: Path
@@ -30,6 +33,8 @@ class Log:
     meta: dict[str, dict[str, Any]] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    first_valid: dict[str, int] = field(default_factory=dict)
+    timing: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:

@@ -1,0 +1,234 @@
+"""From a message log (MCAP or ROS bag) to the canonical per-sample signals.
+
+Which topic and field gives each signal comes from the signal map or, without one, from the topics:
+one WrenchStamped topic gives ``force`` on the chosen axis, one PoseStamped topic gives ``position``,
+and a numeric topic whose last name segment is a canonical signal name gives that signal.
+
+Every signal is put on the clock of ``force``: a message goes to the last force sample stamped at or
+before it (a controller computes u_k after it reads y_k, so a command published a fraction of a
+period after force sample k belongs to sample k), and a sample without a new message holds the
+previous value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError, TimeStampError
+from stiffcli.io.log import Log
+from stiffcli.io.paths import SignalPath, parse_path
+from stiffcli.io.topics import TopicData, TopicInfo, extract
+
+__all__ = ["LogOptions", "MessageLog", "assemble", "resolve_signal_map", "NUMERIC_TYPES"]
+
+SIGNAL_NAMES = ("force", "command", "reference", "position", "active_state", "nominal_stiffness", "stiffness")
+
+NUMERIC_TYPES = frozenset(
+    f"std_msgs/msg/{t}" for t in ("Float64", "Float32", "Int8", "Int16", "Int32", "Int64", "UInt8", "UInt16",
+                                  "UInt32", "UInt64")
+)
+_WRENCH = {"geometry_msgs/msg/WrenchStamped": "wrench.force", "geometry_msgs/msg/Wrench": "force"}
+_POSE = {"geometry_msgs/msg/PoseStamped": "pose.position", "geometry_msgs/msg/Pose": "position",
+         "geometry_msgs/msg/PointStamped": "point", "geometry_msgs/msg/Point": ""}
+
+
+@dataclass(frozen=True)
+class LogOptions:
+    """How to read a message log.
+
+    Attributes:
+        axis: task axis of automatic force/position mapping ("x", "y" or "z").
+        time: "auto" (header stamp when present and non-zero, else log time), "header" or "log".
+        offsets: seconds added to the stamps of each named signal.
+    """
+
+    axis: str = "z"
+    time: str = "auto"
+    offsets: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.axis not in ("x", "y", "z"):
+            raise ConfigError(f"axis must be x, y or z, got {self.axis!r}")
+        if self.time not in ("auto", "header", "log"):
+            raise ConfigError(f"time must be auto, header or log, got {self.time!r}")
+
+
+@dataclass
+class MessageLog:
+    """An opened message log: its topics, metadata tables, and a loader for topic messages."""
+
+    path: Path
+    kind: str
+    topics: dict[str, TopicInfo]
+    meta: dict[str, dict[str, Any]]
+    loader: Callable[[set[str]], dict[str, TopicData]]
+
+    def load(self, names: set[str]) -> dict[str, TopicData]:
+        return self.loader(set(names))
+
+
+def _topic_list(topics: Mapping[str, TopicInfo]) -> str:
+    return ", ".join(f"{t.name} ({t.msgtype or 'unknown type'})" for t in sorted(topics.values(), key=lambda t: t.name))
+
+
+def _ambiguous(name: str, candidates: list[str]) -> MissingSignalError:
+    lines = " or ".join(f"--signal {name}={c}" for c in candidates[:4])
+    return MissingSignalError(f"several topics could give {name!r}: {', '.join(candidates)}; choose one with {lines}")
+
+
+def auto_candidates(topics: Mapping[str, TopicInfo], name: str, axis: str) -> list[str]:
+    """Paths that could give canonical signal ``name`` without a signal map."""
+    out = []
+    for t in sorted(topics.values(), key=lambda t: t.name):
+        last = t.name.rstrip("/").rsplit("/", 1)[-1]
+        if name == "force" and t.msgtype in _WRENCH:
+            out.append(f"{t.name}.{_WRENCH[t.msgtype]}.{axis}")
+        elif name == "position" and t.msgtype in _POSE:
+            prefix = _POSE[t.msgtype]
+            out.append(f"{t.name}.{prefix}.{axis}" if prefix else f"{t.name}.{axis}")
+        elif t.msgtype in NUMERIC_TYPES and last == name:
+            out.append(f"{t.name}.data")
+    return out
+
+
+def resolve_signal_map(mlog: MessageLog, signal_map: Mapping[str, str], axis: str) -> dict[str, SignalPath]:
+    """The signal path of each canonical signal found in the log.
+
+    Raises:
+        MissingSignalError: a mapped topic that is not in the log (the message lists the topics),
+            no force topic, or a signal that several topics could give.
+        ConfigError: a path that does not parse.
+    """
+    paths: dict[str, SignalPath] = {}
+    for name, text in signal_map.items():
+        if name == "t":
+            raise ConfigError("the time of a message log comes from its stamps; --signal t= applies to CSV logs only")
+        path = parse_path(text)
+        if path.topic not in mlog.topics:
+            raise MissingSignalError(
+                f"topic {path.topic} (for {name!r}) is not in {mlog.path}; topics: {_topic_list(mlog.topics)}"
+            )
+        paths[name] = path
+    for name in SIGNAL_NAMES:
+        if name in paths:
+            continue
+        found = auto_candidates(mlog.topics, name, axis)
+        if len(found) > 1:
+            raise _ambiguous(name, found)
+        if found:
+            paths[name] = parse_path(found[0])
+    if "force" not in paths:
+        raise MissingSignalError(
+            f"no force topic in {mlog.path} (no WrenchStamped topic and no numeric topic named 'force'); "
+            f"topics: {_topic_list(mlog.topics)}; map one with --signal force=/TOPIC.FIELD"
+        )
+    return paths
+
+
+def _stamps(topic: TopicData, mode: str) -> tuple[np.ndarray, str]:
+    if mode != "log":
+        header = topic.header_ns()
+        if header is not None and (mode == "header" or (header > 0).all()):
+            return header, "header"
+        if mode == "header":
+            raise TimeStampError(f"{topic.info.name} ({topic.info.msgtype}) has no header stamps; use --time log")
+    return topic.log_ns, "log"
+
+
+def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOptions) -> Log:
+    """Read the mapped topics and align every signal onto the force clock.
+
+    Raises:
+        MissingSignalError, LogFormatError, TimeStampError: see the messages.
+    """
+    paths = resolve_signal_map(mlog, signal_map, options.axis)
+    data = mlog.load({p.topic for p in paths.values()})
+    for name in options.offsets:
+        if name not in SIGNAL_NAMES:
+            raise ConfigError(f"time offset for unknown signal {name!r}; signals are: {', '.join(SIGNAL_NAMES)}")
+    raw: dict[str, tuple[np.ndarray, np.ndarray, str]] = {}
+    for name, path in paths.items():
+        topic = data[path.topic]
+        if not topic.payloads:
+            raise LogFormatError(f"topic {path.topic} (for {name!r}) has no messages in {mlog.path}")
+        values = extract(topic, path)
+        stamps, source = _stamps(topic, options.time)
+        offset = float(options.offsets.get(name, 0.0))
+        if offset:
+            stamps = stamps + int(round(offset * 1e9))
+        raw[name] = (stamps, values, source)
+    t_ns, force, notes = _force_clock(raw["force"][0], raw["force"][1], paths["force"])
+    n = t_ns.shape[0]
+    signals = {"force": force}
+    timing: dict[str, dict[str, Any]] = {"force": _timing(paths["force"], raw["force"][2], t_ns, 0.0, 0)}
+    first_valid = {"force": 0}
+    for name, (stamps, values, source) in raw.items():
+        if name == "force":
+            continue
+        if (np.diff(stamps) < 0).any():
+            order = np.argsort(stamps, kind="stable")
+            stamps, values = stamps[order], values[order]
+            notes.append(f"{name}: messages out of time order on {paths[name].topic}; sorted by stamp")
+        idx = np.searchsorted(t_ns, stamps, side="right") - 1
+        before = idx < 0
+        idx = np.maximum(idx, 0)  # messages before the first force sample set the initial value
+        placed = np.zeros(n, dtype=bool)
+        last_value = np.empty(n)
+        last_value[idx] = values  # later messages on the same sample win
+        placed[idx] = True
+        kept = int(placed.sum())
+        dropped = int(values.shape[0]) - kept
+        held = np.where(placed, np.arange(n), -1)
+        np.maximum.accumulate(held, out=held)
+        signals[name] = np.where(held >= 0, last_value[np.maximum(held, 0)], np.nan)
+        first_valid[name] = int(np.argmax(held >= 0)) if (held >= 0).any() else n
+        after = ~before
+        lag = float(np.median(stamps[after] - t_ns[idx[after]])) / 1e9 if after.any() else None
+        timing[name] = _timing(paths[name], source, stamps, lag, dropped)
+        if dropped:
+            notes.append(f"{name}: {dropped} message(s) fell on a force sample that already had one; kept the last")
+    t = (t_ns - t_ns[0]).astype(np.float64) / 1e9
+    sources = {name: str(path) for name, path in paths.items()}
+    sources["t"] = f"{paths['force'].topic} ({timing['force']['stamps']} stamps)"
+    return Log(path=mlog.path, t=t, signals=signals, meta=mlog.meta, sources=sources, notes=tuple(notes),
+               first_valid=first_valid, timing=timing)
+
+
+def _force_clock(stamps: np.ndarray, values: np.ndarray, path: SignalPath) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    notes: list[str] = []
+    if stamps.shape[0] < 2:
+        raise TimeStampError(f"{path.topic} has {stamps.shape[0]} message(s); at least 2 are needed")
+    dt = np.diff(stamps)
+    back = np.flatnonzero(dt < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise TimeStampError(
+            f"time goes backwards on {path.topic} at message {i}: {stamps[i] / 1e9:.6f} s after "
+            f"{stamps[i - 1] / 1e9:.6f} s; check the clock or use --time log"
+        )
+    dup = np.flatnonzero(dt == 0)
+    if dup.size:
+        keep = np.ones(stamps.shape[0], dtype=bool)
+        keep[dup] = False  # of two messages with one stamp, keep the later
+        stamps, values = stamps[keep], values[keep]
+        notes.append(f"force: dropped {dup.size} message(s) with a duplicate stamp on {path.topic}")
+    return stamps, values, notes
+
+
+def _timing(path: SignalPath, source: str, stamps: np.ndarray, lag: float | None, dropped: int) -> dict[str, Any]:
+    dt = np.diff(stamps) / 1e9
+    med = float(np.median(dt)) if dt.size else float("nan")
+    return {
+        "path": str(path),
+        "stamps": source,
+        "messages": int(stamps.shape[0]),
+        "rate_hz": (1.0 / med) if med > 0 else None,
+        "max_jitter_s": float(np.max(np.abs(dt - med))) if med > 0 else None,
+        "median_lag_after_force_s": lag,
+        "dropped": dropped,
+    }

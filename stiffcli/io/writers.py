@@ -1,0 +1,168 @@
+"""Writing simulated runs as a ROS 2 force controller would record them: MCAP, ROS 1 and ROS 2 bags.
+
+Messages are real ROS types serialised by ``rosbags``; files are written by the formats' own
+writers (``mcap.writer.Writer``, ``rosbags.rosbag1.Writer``, ``rosbags.rosbag2.Writer``).
+
+Topics: the F/T sensor's ``geometry_msgs/WrenchStamped`` (force on one axis, frame
+``ft_sensor_link``), the end effector's ``geometry_msgs/PoseStamped``, and ``std_msgs/Float64`` for
+the controller's command, reference, active state and nominal stiffness and for the simulator's
+true stiffness. Stamped messages carry the sample time; every message is logged a fraction of a
+period after it (the sensor driver's and the controller's latency).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stiffcli.errors import ConfigError, OutputError
+
+__all__ = ["TOPICS", "FORMATS", "EPOCH_NS", "write_message_log"]
+
+FORMATS = ("csv", "mcap", "bag", "rosbag2")
+
+# canonical signal -> (topic, message type)
+TOPICS: dict[str, tuple[str, str]] = {
+    "force": ("/ft_sensor/wrench", "geometry_msgs/msg/WrenchStamped"),
+    "position": ("/end_effector/pose", "geometry_msgs/msg/PoseStamped"),
+    "command": ("/force_controller/command", "std_msgs/msg/Float64"),
+    "reference": ("/force_controller/reference", "std_msgs/msg/Float64"),
+    "active_state": ("/force_controller/active_state", "std_msgs/msg/Float64"),
+    "nominal_stiffness": ("/force_controller/nominal_stiffness", "std_msgs/msg/Float64"),
+    "stiffness": ("/simulation/stiffness", "std_msgs/msg/Float64"),
+}
+FRAME_ID = "ft_sensor_link"
+EPOCH_NS = 1_700_000_000 * 1_000_000_000  # a fixed start time keeps outputs byte-identical
+SENSOR_LATENCY_NS = 100_000  # the wrench and pose are logged 0.1 ms after their stamp
+CONTROL_LATENCY_NS = 400_000  # u_k is published 0.4 ms after y_k was sampled
+
+
+def _messages(ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.ndarray],
+              axis: str) -> Iterator[tuple[str, str, int, Any]]:
+    T = ts.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Vector3, Wrench, WrenchStamped = (T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Wrench"],
+                                      T["geometry_msgs/msg/WrenchStamped"])
+    Point, Quaternion, Pose, PoseStamped = (T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"],
+                                            T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/PoseStamped"])
+    Float64 = T["std_msgs/msg/Float64"]
+    scalars = [name for name in ("command", "reference", "active_state", "nominal_stiffness", "stiffness")
+               if name in signals]
+    zero = {"x": 0.0, "y": 0.0, "z": 0.0}
+    for k, stamp in enumerate(t_ns.tolist()):
+        sec, nsec = divmod(stamp, 1_000_000_000)
+        head = {"stamp": Time(sec=sec, nanosec=nsec), "frame_id": FRAME_ID}
+        if ros1:
+            head["seq"] = k
+        force = Vector3(**{**zero, axis: float(signals["force"][k])})
+        yield (*TOPICS["force"], stamp + SENSOR_LATENCY_NS,
+               WrenchStamped(header=Header(**head), wrench=Wrench(force=force, torque=Vector3(**zero))))
+        if "position" in signals:
+            pose_head = {**head, "frame_id": "base_link"}
+            point = Point(**{**zero, axis: float(signals["position"][k])})
+            yield (*TOPICS["position"], stamp + SENSOR_LATENCY_NS,
+                   PoseStamped(header=Header(**pose_head),
+                               pose=Pose(position=point, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))))
+        for name in scalars:
+            yield (*TOPICS[name], stamp + CONTROL_LATENCY_NS, Float64(data=float(signals[name][k])))
+
+
+def _tmp_beside(out: Path, folder: bool) -> Path:
+    if folder:
+        return Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent)) / out.name
+    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.close(fd)
+    os.unlink(name)  # the writers create the file themselves
+    return Path(name)
+
+
+def write_message_log(out: Path, fmt: str, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], *,
+                      axis: str = "z", metadata_toml: str = "", storage: str = "sqlite3",
+                      force: bool = False) -> None:
+    """Write ``signals`` sampled at ``t_ns`` [ns since the epoch] as an MCAP file, a ROS 1 bag or a
+    ROS 2 bag folder, whole or not at all.
+
+    Raises:
+        OutputError: ``out`` exists and ``force`` is False, or it cannot be written.
+    """
+    if fmt not in ("mcap", "bag", "rosbag2"):
+        raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    if storage not in ("sqlite3", "mcap"):
+        raise ConfigError(f"unknown ROS 2 bag storage {storage!r}; choose sqlite3 or mcap")
+    if out.exists() and not force:
+        raise OutputError(f"{out} exists; pass --force to overwrite it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_beside(out, folder=fmt == "rosbag2")
+    try:
+        if fmt == "mcap":
+            _write_mcap(tmp, t_ns, signals, axis, metadata_toml)
+        elif fmt == "bag":
+            _write_rosbag1(tmp, t_ns, signals, axis)
+        else:
+            _write_rosbag2(tmp, t_ns, signals, axis, storage)
+        if out.is_dir():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except OSError as err:
+        raise OutputError(f"cannot write {out}: {err.strerror or err}") from err
+    finally:
+        if fmt == "rosbag2":
+            shutil.rmtree(tmp.parent, ignore_errors=True)
+        elif tmp.exists():
+            tmp.unlink()
+
+
+def _write_mcap(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str, metadata_toml: str) -> None:
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with open(path, "wb") as fh:
+        writer = Writer(fh)
+        writer.start(profile="ros2", library="stiffcli")
+        channels: dict[str, int] = {}
+        for name, (topic, msgtype) in TOPICS.items():
+            if name not in signals:
+                continue
+            text, _ = ts.generate_msgdef(msgtype, ros_version=2)
+            schema = writer.register_schema(msgtype, "ros2msg", text.encode())
+            channels[topic] = writer.register_channel(topic, "cdr", schema)
+        for seq, (topic, msgtype, log_ns, msg) in enumerate(_messages(ts, False, t_ns, signals, axis)):
+            writer.add_message(channels[topic], log_time=log_ns, data=bytes(ts.serialize_cdr(msg, msgtype)),
+                               publish_time=log_ns, sequence=seq)
+        if metadata_toml:
+            from stiffcli.io.mcap import METADATA_KEY, METADATA_NAME
+
+            writer.add_metadata(METADATA_NAME, {METADATA_KEY: metadata_toml})
+        writer.finish()
+
+
+def _write_rosbag1(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str) -> None:
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Writer(path) as writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts)
+                 for name, (topic, msgtype) in TOPICS.items() if name in signals}
+        for topic, msgtype, log_ns, msg in _messages(ts, True, t_ns, signals, axis):
+            writer.write(conns[topic], log_ns, bytes(ts.serialize_ros1(msg, msgtype)))
+
+
+def _write_rosbag2(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str, storage: str) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts)
+                 for name, (topic, msgtype) in TOPICS.items() if name in signals}
+        for topic, msgtype, log_ns, msg in _messages(ts, False, t_ns, signals, axis):
+            writer.write(conns[topic], log_ns, bytes(ts.serialize_cdr(msg, msgtype)))
