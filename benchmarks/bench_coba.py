@@ -37,8 +37,11 @@ def main() -> None:
     args = ap.parse_args()
 
     model = ModelParams(nominal_stiffness=800.0)
-    base = simulate(SimConfig(model=model, duration=20.0, stiffness=((0.0, 1000.0),),
-                              input_force=TeleopInput(), noise_std=0.04, seed=1))
+    base = simulate(
+        SimConfig(
+            model=model, duration=20.0, stiffness=((0.0, 1000.0),), input_force=TeleopInput(), noise_std=0.04, seed=1
+        )
+    )
     reps = -(-args.samples // base.t.shape[0])
     signals = {k: np.tile(v, reps)[: args.samples] for k, v in base.signals.items()}
     n = signals["force"].shape[0]

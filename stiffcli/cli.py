@@ -74,21 +74,69 @@ def main() -> None:
 
 @main.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("-e", "--estimator", "estimators", multiple=True, default=("coba",), show_default=True,
-              help="Estimator to run (repeatable).")
-@click.option("-c", "--config", "config_path", type=click.Path(path_type=Path),
-              help="TOML config with [model], [coba] and [signals] tables.")
-@click.option("-o", "--output", "outdir", type=click.Path(path_type=Path),
-              help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).")
-@click.option("--signal", "signals", multiple=True, metavar="NAME=COLUMN",
-              help="Map a canonical signal to a column, e.g. --signal force=Fz (repeatable, wins over the config).")
+@click.option(
+    "-e",
+    "--estimator",
+    "estimators",
+    multiple=True,
+    default=("coba",),
+    show_default=True,
+    help="Estimator to run (repeatable).",
+)
+@click.option(
+    "-c",
+    "--config",
+    "config_path",
+    type=click.Path(path_type=Path),
+    help="TOML config with [model], [coba] and [signals] tables.",
+)
+@click.option(
+    "-o",
+    "--output",
+    "outdir",
+    type=click.Path(path_type=Path),
+    help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).",
+)
+@click.option(
+    "--signal",
+    "signals",
+    multiple=True,
+    metavar="NAME=COLUMN",
+    help="Map a canonical signal to a column, e.g. --signal force=Fz (repeatable, wins over the config).",
+)
+@click.option("--axis", type=click.Choice(["x", "y", "z"]), help="Wrench/pose axis for automatic mapping (default z).")
+@click.option(
+    "--time",
+    "time_source",
+    type=click.Choice(["auto", "header", "log"]),
+    help="Time stamps of message logs: header stamps, log times, or header when present (default).",
+)
+@click.option(
+    "--resample",
+    is_flag=True,
+    default=None,
+    help="Interpolate a log with gaps or irregular stamps onto a uniform grid at the model's ts.",
+)
 @click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
 @click.option("-v", "--verbose", count=True, help="Say more (repeat for debug output).")
-def estimate(logs: tuple[Path, ...], estimators: tuple[str, ...], config_path: Path | None, outdir: Path | None,
-             signals: tuple[str, ...], no_plots: bool, force: bool, quiet: bool, verbose: int) -> None:
-    """Estimate the stiffness over each LOG and write estimates.csv, summary.json and stiffness.png."""
+def estimate(
+    logs: tuple[Path, ...],
+    estimators: tuple[str, ...],
+    config_path: Path | None,
+    outdir: Path | None,
+    signals: tuple[str, ...],
+    axis: str | None,
+    time_source: str | None,
+    resample: bool | None,
+    no_plots: bool,
+    force: bool,
+    quiet: bool,
+    verbose: int,
+) -> None:
+    """Estimate the stiffness over each LOG (CSV, MCAP, ROS 1 bag or ROS 2 bag) and write
+    estimates.csv, summary.json and stiffness.png."""
     _setup_logging(quiet, verbose)
     overrides = _signal_overrides(signals)
     from stiffcli.io.atomic import check_output_dir
@@ -109,12 +157,20 @@ def estimate(logs: tuple[Path, ...], estimators: tuple[str, ...], config_path: P
         results = []
         big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
         show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)
-        with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr,
-                               hidden=not show_bar) as bar:
+        with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
             for path in logs:
                 bar.label = f"estimating {path.name}"
-                results.append(estimate_log(path, estimators=estimators, config_path=config_path,
-                                            signal_overrides=overrides))
+                results.append(
+                    estimate_log(
+                        path,
+                        estimators=estimators,
+                        config_path=config_path,
+                        signal_overrides=overrides,
+                        axis=axis,
+                        time_source=time_source,
+                        resample=resample or None,
+                    )
+                )
                 bar.update(1)
             for result, target in zip(results, targets, strict=True):
                 bar.label = f"writing {target}"
@@ -126,13 +182,19 @@ def estimate(logs: tuple[Path, ...], estimators: tuple[str, ...], config_path: P
         return
     for result, target in zip(results, targets, strict=False):
         s = result.summary
-        click.echo(f"{result.log.path.name}: {s['samples']} samples at {s['time']['rate_hz']:.4g} Hz, "
-                   f"{s['duration_s']:.3g} s, {len(result.episodes)} contact episode(s)")
+        click.echo(
+            f"{result.log.path.name}: {s['samples']} samples at {s['time']['rate_hz']:.4g} Hz, "
+            f"{s['duration_s']:.3g} s, {len(result.episodes)} contact episode(s)"
+        )
         for note in result.log.notes:
-            log.info("  note: %s", note)
+            click.echo(f"  note: {note}") if not note.startswith("model parameters") else log.info("  note: %s", note)
+        for name, source in result.log.sources.items():
+            log.info("  %-17s <- %s", name, source)
         if result.time.jittered:
-            click.echo(f"  note: {result.time.jittered} period(s) off the nominal ts by more than 1 % "
-                       f"(largest {result.time.max_jitter:.3g} s); tolerated")
+            click.echo(
+                f"  note: {result.time.jittered} period(s) off the nominal ts by more than 1 % "
+                f"(largest {result.time.max_jitter:.3g} s); tolerated"
+            )
         for name, est in s["estimators"].items():
             parts = [f"final {_nm(est['final'])}", f"median in contact {_nm(est['median_in_contact'])}"]
             if "within_5_percent_from_s" in est:
@@ -148,13 +210,23 @@ def _nm(value: float | None) -> str:
 
 @main.command()
 @click.argument("out", type=click.Path(path_type=Path))
-@click.option("--scenario", type=click.Choice(["step", "sine", "teleop", "contact", "hetero"]), default="step",
-              show_default=True, help="What to simulate (thesis ch. 6).")
+@click.option(
+    "--scenario",
+    type=click.Choice(["step", "sine", "teleop", "contact", "hetero"]),
+    default="step",
+    show_default=True,
+    help="What to simulate (thesis ch. 6).",
+)
 @click.option("--ks", type=float, help="True stiffness K_s [N/m].")
 @click.option("--ksn", type=float, help="Nominal stiffness K_sn of the controller [N/m].")
 @click.option("--duration", type=float, help="Length of the run [s].")
-@click.option("--noise-std", type=float, default=0.0, show_default=True,
-              help="Force-sensor noise std [N] (the thesis's JR3: 0.04).")
+@click.option(
+    "--noise-std",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Force-sensor noise std [N] (the thesis's JR3: 0.04).",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--steps", metavar="T:F,...", help="Input force steps, e.g. '0.2:-5,1.8:-10' [s:N].")
 @click.option("--schedule", metavar="T:K,...", help="Stiffness schedule for hetero, e.g. '0:3000,1.8:300' [s:N/m].")
@@ -165,12 +237,53 @@ def _nm(value: float | None) -> str:
 @click.option("--bias-after-contact", type=float, help="Bias after the first contact [N] (sec. 7.3.3).")
 @click.option("--disturbance", metavar="KIND:LEVEL", help="Additional input disturbance: constant:L or two_level:L.")
 @click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML with a [model] table.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "mcap", "bag", "rosbag2"]),
+    default="csv",
+    show_default=True,
+    help="CSV, MCAP (ROS 2), ROS 1 bag or ROS 2 bag folder.",
+)
+@click.option(
+    "--storage",
+    type=click.Choice(["sqlite3", "mcap"]),
+    default="sqlite3",
+    show_default=True,
+    help="Storage of a ROS 2 bag.",
+)
+@click.option(
+    "--axis",
+    type=click.Choice(["x", "y", "z"]),
+    default="z",
+    show_default=True,
+    help="Axis of the wrench and pose that carries the simulated axis.",
+)
 @click.option("--force", is_flag=True, help="Overwrite OUT and its sidecar.")
-def simulate(out: Path, scenario: str, ks: float | None, ksn: float | None, duration: float | None,
-             noise_std: float, seed: int, steps: str | None, schedule: str | None, sine: str | None,
-             teleop: str | None, surface_gap: float | None, bias: float, bias_after_contact: float | None,
-             disturbance: str | None, config_path: Path | None, force: bool) -> None:
-    """Simulate the thesis force-control loop and write the log OUT.csv with its sidecar OUT.toml."""
+def simulate(
+    out: Path,
+    scenario: str,
+    ks: float | None,
+    ksn: float | None,
+    duration: float | None,
+    noise_std: float,
+    seed: int,
+    steps: str | None,
+    schedule: str | None,
+    sine: str | None,
+    teleop: str | None,
+    surface_gap: float | None,
+    bias: float,
+    bias_after_contact: float | None,
+    disturbance: str | None,
+    config_path: Path | None,
+    fmt: str,
+    storage: str,
+    axis: str,
+    force: bool,
+) -> None:
+    """Simulate the thesis force-control loop and write the log OUT with its model parameters
+    (a sidecar OUT.toml, or a metadata record in an MCAP file)."""
     from stiffcli.config import config_from_tables, load_toml
     from stiffcli.pipeline import simulate_to_file
     from stiffcli.sim import Disturbance, ScenarioOptions, build_scenario
@@ -181,26 +294,102 @@ def simulate(out: Path, scenario: str, ks: float | None, ksn: float | None, dura
         try:
             dist = Disturbance(kind=kind, level=float(level)) if sep else Disturbance(kind="x")
         except (ValueError, StiffcliError):
-            raise click.BadParameter(f"expected constant:LEVEL or two_level:LEVEL, got {disturbance!r}",
-                                     param_hint="--disturbance") from None
+            raise click.BadParameter(
+                f"expected constant:LEVEL or two_level:LEVEL, got {disturbance!r}", param_hint="--disturbance"
+            ) from None
     try:
         model = None
         if config_path is not None:
             tables = load_toml(config_path)
             model = config_from_tables({"model": tables.get("model", {})}).model
         options = ScenarioOptions(
-            ks=ks, ksn=ksn, duration=duration, noise_std=noise_std, seed=seed,
-            steps=_pairs(steps, "TIME:FORCE", "--steps"), schedule=_pairs(schedule, "TIME:STIFFNESS", "--schedule"),
-            sine=_triple(sine, "AMP,FREQ,OFFSET", "--sine"), teleop=_triple(teleop, "MEAN,STD,BANDWIDTH", "--teleop"),
-            surface_gap=surface_gap, bias=bias, bias_after_contact=bias_after_contact, disturbance=dist,
+            ks=ks,
+            ksn=ksn,
+            duration=duration,
+            noise_std=noise_std,
+            seed=seed,
+            steps=_pairs(steps, "TIME:FORCE", "--steps"),
+            schedule=_pairs(schedule, "TIME:STIFFNESS", "--schedule"),
+            sine=_triple(sine, "AMP,FREQ,OFFSET", "--sine"),
+            teleop=_triple(teleop, "MEAN,STD,BANDWIDTH", "--teleop"),
+            surface_gap=surface_gap,
+            bias=bias,
+            bias_after_contact=bias_after_contact,
+            disturbance=dist,
         )
         sim_config = build_scenario(scenario, options, model)
-        result = simulate_to_file(sim_config, out, scenario=scenario, force=force)
+        result = simulate_to_file(sim_config, out, scenario=scenario, force=force, fmt=fmt, storage=storage, axis=axis)
     except StiffcliError as err:
         _fail(err)
+    from stiffcli.io import sidecar_path
+
     n = result.t.shape[0]
-    click.echo(f"wrote {out} ({n} samples, {result.t[-1]:.3g} s, K_sn = {sim_config.model.nominal_stiffness:g} N/m) "
-               f"and its model parameters in {out.with_suffix('.toml').name}")
+    where = "in its metadata" if fmt == "mcap" else f"in {sidecar_path(out).name}"
+    click.echo(
+        f"wrote {out} ({n} samples, {result.t[-1]:.3g} s, K_sn = {sim_config.model.nominal_stiffness:g} N/m) "
+        f"and its model parameters {where}"
+    )
+
+
+@main.command()
+@click.argument("log_path", metavar="LOG", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for scripts.")
+@click.option("--signal", "signals", multiple=True, metavar="NAME=PATH", help="Signal map entries to try.")
+@click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML config ([signals], [log]).")
+@click.option("--axis", type=click.Choice(["x", "y", "z"]), help="Axis for automatic mapping (default z).")
+def inspect(
+    log_path: Path, as_json: bool, signals: tuple[str, ...], config_path: Path | None, axis: str | None
+) -> None:
+    """Show what LOG holds: topics, types, rates, numeric fields and the signal map stiffcli would use."""
+    import json
+
+    from stiffcli.pipeline import inspect_log
+
+    try:
+        info = inspect_log(log_path, signal_overrides=_signal_overrides(signals), config_path=config_path, axis=axis)
+    except StiffcliError as err:
+        _fail(err)
+    if as_json:
+        click.echo(json.dumps(info, indent=2))
+        return
+    click.echo(_inspect_text(info))
+
+
+def _inspect_text(info: dict) -> str:
+    lines = []
+    if info["format"] == "csv":
+        rate = f"{info['rate_hz']:.4g} Hz" if info["rate_hz"] else "unknown rate"
+        lines.append(f"{info['log']}: CSV, {info['samples']} samples at {rate}, {info['duration_s']:.4g} s")
+        lines.append(f"time: {info['time_source']}")
+        lines.append("columns: " + ", ".join(info["columns"]))
+    else:
+        lines.append(
+            f"{info['log']}: {info['format']}, {len(info['topics'])} topics, {info['messages']} messages, "
+            f"{info['duration_s']:.4g} s" + (", model parameters in metadata" if info["metadata"] else "")
+        )
+        width = max([len(t["topic"]) for t in info["topics"]] + [5])
+        twidth = max([len(t["type"]) for t in info["topics"]] + [4])
+        lines.append(f"  {'topic':<{width}}  {'type':<{twidth}}  {'count':>7}  {'rate':>10}  stamps")
+        for t in info["topics"]:
+            rate = f"{t['rate_hz']:.4g} Hz" if t["rate_hz"] else "-"
+            lines.append(f"  {t['topic']:<{width}}  {t['type']:<{twidth}}  {t['count']:>7}  {rate:>10}  {t['stamps']}")
+        lines.append("numeric fields (paste into --signal NAME=PATH or [signals]):")
+        for t in info["topics"]:
+            for f in t["numeric_fields"]:
+                lines.append(f"  {f}")
+    if info.get("sidecar"):
+        lines.append(f"model parameters: {info['sidecar']}")
+    lines.append("signal map stiffcli would use:")
+    for name, path in info["signal_map"].items():
+        lines.append(f"  {name:<17} = {path}")
+    if info.get("problem"):
+        lines.append(f"  problem: {info['problem']}")
+    if info.get("missing"):
+        lines.append("  not in the log: " + ", ".join(info["missing"]))
+    if info["signal_map"]:
+        lines.append("as a config:\n  [signals]")
+        lines.extend(f'  {k} = "{v}"' for k, v in info["signal_map"].items())
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ from stiffcli.model.params import ModelParams
 __all__ = [
     "CANONICAL_SIGNALS",
     "Config",
+    "LogOptions",
     "config_from_tables",
     "dump_toml",
     "load_toml",
@@ -42,7 +43,37 @@ CANONICAL_SIGNALS = (
 )
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", "coba", "signals", "simulate")
+_TABLES = ("model", "coba", "signals", "log", "simulate")
+
+
+@dataclass(frozen=True)
+class LogOptions:
+    """How to read a message log (MCAP, ROS bag); the [log] table.
+
+    Attributes:
+        axis: task axis for automatic force/position mapping ("x", "y" or "z").
+        time: "auto" (header stamp when present and non-zero, else log time), "header" or "log".
+        offsets: seconds added to the stamps of each named signal ([log.offsets]).
+        resample: put logs with gaps, irregular, repeated or out-of-order stamps on a uniform grid
+            at the model's ts instead of stopping with an error.
+    """
+
+    axis: str = "z"
+    time: str = "auto"
+    offsets: Mapping[str, float] = field(default_factory=dict)
+    resample: bool = False
+
+    def __post_init__(self) -> None:
+        if self.axis not in ("x", "y", "z"):
+            raise ConfigError(f"[log] axis must be x, y or z, got {self.axis!r}")
+        if self.time not in ("auto", "header", "log"):
+            raise ConfigError(f"[log] time must be auto, header or log, got {self.time!r}")
+        for name, value in self.offsets.items():
+            if name not in CANONICAL_SIGNALS[1:]:
+                raise ConfigError(
+                    f"[log.offsets] {name}: not a signal; signals are: {', '.join(CANONICAL_SIGNALS[1:])}"
+                )
+            _number("log.offsets", name, value)
 
 
 @dataclass(frozen=True)
@@ -52,6 +83,7 @@ class Config:
     model: ModelParams = field(default_factory=ModelParams)
     coba: CobaParams = field(default_factory=CobaParams)
     signals: Mapping[str, str] = field(default_factory=dict)
+    log: LogOptions = field(default_factory=LogOptions)
     sources: tuple[str, ...] = ()
 
     def tables(self) -> dict[str, dict[str, Any]]:
@@ -65,6 +97,9 @@ class Config:
         out: dict[str, dict[str, Any]] = {"model": model, "coba": coba}
         if self.signals:
             out["signals"] = dict(self.signals)
+        out["log"] = {"axis": self.log.axis, "time": self.log.time, "resample": self.log.resample}
+        if self.log.offsets:
+            out["log"]["offsets"] = dict(self.log.offsets)
         return out
 
 
@@ -134,6 +169,10 @@ def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str,
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"[{table}] {key} must be a whole number, got {value!r}")
             kwargs[key] = value
+        elif kind == "table":
+            if not isinstance(value, dict):
+                raise ConfigError(f"[{table}] {key} must be a table, e.g. [{table}.{key}]")
+            kwargs[key] = {k: _number(f"{table}.{key}", k, v) for k, v in value.items()}
         elif kind == "bool":
             if not isinstance(value, bool):
                 raise ConfigError(f"[{table}] {key} must be true or false, got {value!r}")
@@ -147,6 +186,7 @@ def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str,
 
 _MODEL_KINDS = {"q_noise": "numbers", "delay": "int"}
 _COBA_KINDS = {"candidates": "numbers", "gains": "numbers", "compensate": "bool", "initial_state": "string"}
+_LOG_KINDS = {"axis": "string", "time": "string", "offsets": "table", "resample": "bool"}
 
 
 def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[str, ...] = ()) -> Config:
@@ -167,7 +207,8 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
         if not isinstance(value, str) or not value:
             raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
         signals[key] = value
-    return Config(model=model, coba=coba, signals=signals, sources=sources)
+    log = _build(LogOptions, "log", tables.get("log", {}), _LOG_KINDS)
+    return Config(model=model, coba=coba, signals=signals, log=log, sources=sources)
 
 
 def with_signals(config: Config, overrides: Mapping[str, str]) -> Config:

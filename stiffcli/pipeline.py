@@ -13,11 +13,12 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.config import Config, config_from_tables, dump_toml, load_toml, merge_tables
-from stiffcli.errors import BadSamplesError, ConfigError
+from stiffcli.errors import BadSamplesError, ConfigError, OutputError, StiffcliError
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, sidecar_path
 from stiffcli.io.atomic import staged_dir, write_files_atomically
+from stiffcli.io.timebase import resample_uniform
 from stiffcli.report.summary import Episode, contact_episodes, summarize_estimate
 from stiffcli.sim import SimConfig, SimResult, simulate
 
@@ -25,6 +26,7 @@ __all__ = [
     "ESTIMATORS",
     "EstimateResult",
     "estimate_log",
+    "inspect_log",
     "make_estimator",
     "write_estimate_outputs",
     "simulate_to_file",
@@ -76,39 +78,83 @@ def _check_finite(log: Log, names: Sequence[str]) -> None:
             )
 
 
-def resolve_config(log_meta: Mapping[str, Mapping[str, Any]], user: Mapping[str, Mapping[str, Any]],
-                   signal_overrides: Mapping[str, str], sources: tuple[str, ...]) -> Config:
+def resolve_config(
+    log_meta: Mapping[str, Mapping[str, Any]],
+    user: Mapping[str, Mapping[str, Any]],
+    signal_overrides: Mapping[str, str],
+    sources: tuple[str, ...],
+) -> Config:
     """Defaults, then the log's sidecar ([model], [coba]), then the user's config, then --signal."""
     side = {k: v for k, v in log_meta.items() if k in ("model", "coba")}
     tables = merge_tables(side, user, {"signals": dict(signal_overrides)})
     return config_from_tables(tables, sources)
 
 
-def estimate_log(path: Path, *, estimators: Sequence[str] = ("coba",), config_path: Path | None = None,
-                 signal_overrides: Mapping[str, str] | None = None) -> EstimateResult:
-    """Read one log, check it, and run every estimator over it.
+def _trim_leading(log: Log, names: Sequence[str]) -> Log:
+    """Drop the samples before every signal in ``names`` has had its first message."""
+    start = max((log.first_valid.get(n, 0) for n in names), default=0)
+    if start <= 0:
+        return log
+    if start >= len(log):
+        late = max(names, key=lambda n: log.first_valid.get(n, 0))
+        raise BadSamplesError(f"{log.path}: the signal {late!r} has no message while force is sampled")
+    late = max(names, key=lambda n: log.first_valid.get(n, 0))
+    return replace(
+        log,
+        t=log.t[start:],
+        signals={k: v[start:] for k, v in log.signals.items()},
+        first_valid={k: max(0, v - start) for k, v in log.first_valid.items()},
+        notes=log.notes + (f"skipped the first {start} sample(s), before the first {late!r} message",),
+    )
+
+
+def estimate_log(
+    path: Path,
+    *,
+    estimators: Sequence[str] = ("coba",),
+    config_path: Path | None = None,
+    signal_overrides: Mapping[str, str] | None = None,
+    axis: str | None = None,
+    time_source: str | None = None,
+    resample: bool | None = None,
+) -> EstimateResult:
+    """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
+
+    ``axis``, ``time_source`` and ``resample`` override the config's [log] table (resampling puts
+    a log with gaps or irregular, repeated or out-of-order stamps on a uniform grid at the model's ts).
 
     Raises:
         StiffcliError: (subclasses) for every problem with the log, the config or the signals.
     """
     overrides = dict(signal_overrides or {})
     user = load_toml(config_path) if config_path is not None else {}
-    signal_map = {**user.get("signals", {}), **overrides}
-    config_from_tables({"signals": signal_map})  # validate names before touching the log
-    log = read_log(path, signal_map)
-    sources = tuple(
-        s for s in (str(sidecar_path(path)) if log.meta else "", str(config_path) if config_path else "") if s
+    side = sidecar_path(path) if path.exists() else None
+    side_tables = load_toml(side) if side is not None and side.is_file() and side != path else {}
+    log_cli = {k: v for k, v in (("axis", axis), ("time", time_source), ("resample", resample)) if v is not None}
+    reading = config_from_tables(
+        merge_tables(
+            {k: v for k, v in side_tables.items() if k in ("signals", "log")},
+            {k: v for k, v in user.items() if k in ("signals", "log")},
+            {"signals": overrides, "log": log_cli},
+        )
     )
+    log = read_log(path, reading.signals, reading.log)
+    sources = tuple(s for s in (str(side) if side_tables else "", str(config_path) if config_path else "") if s)
     config = resolve_config(log.meta, user, overrides, sources)
+    config = replace(config, signals=reading.signals, log=reading.log)
     if config.coba.initial_estimate is None and "nominal_stiffness" in log.signals:
-        k0 = float(log.signals["nominal_stiffness"][0])
+        k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
         if math.isfinite(k0) and k0 > 0:
             config = replace(config, coba=replace(config.coba, initial_estimate=k0))
-    time = check_timebase(log.t, config.model.ts)
     built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
     for est in built:
         require_signals(log.signals, est.required_signals, est.name)
     needed = sorted({name for est in built for name in est.required_signals})
+    log = _trim_leading(log, needed)
+    if config.log.resample:
+        t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
+        log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
+    time = check_timebase(log.t, config.model.ts)
     _check_finite(log, needed)
     traces = [est.run(log.signals) for est in built]
     force = log.signals.get("force")
@@ -117,8 +163,9 @@ def estimate_log(path: Path, *, estimators: Sequence[str] = ("coba",), config_pa
     return EstimateResult(log=log, config=config, time=time, traces=traces, episodes=episodes, summary=summary)
 
 
-def _summary(log: Log, config: Config, time: TimeInfo, traces: list[EstimatorTrace],
-             episodes: list[Episode]) -> dict[str, Any]:
+def _summary(
+    log: Log, config: Config, time: TimeInfo, traces: list[EstimatorTrace], episodes: list[Episode]
+) -> dict[str, Any]:
     truth = log.signals.get("stiffness")
     if truth is not None and not np.isfinite(truth).all():
         truth = None
@@ -134,6 +181,7 @@ def _summary(log: Log, config: Config, time: TimeInfo, traces: list[EstimatorTra
             "jittered_periods": time.jittered,
         },
         "signals": dict(log.sources),
+        "topics": dict(log.timing),
         "notes": list(log.notes),
         "config_sources": list(config.sources),
         "config": config.tables(),
@@ -213,21 +261,160 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def simulate_to_file(config: SimConfig, out: Path, *, scenario: str, force: bool = False) -> SimResult:
-    """Simulate and write the CSV log with its sidecar ``<stem>.toml``.
+def simulate_to_file(
+    config: SimConfig,
+    out: Path,
+    *,
+    scenario: str,
+    force: bool = False,
+    fmt: str = "csv",
+    storage: str = "sqlite3",
+    axis: str = "z",
+) -> SimResult:
+    """Simulate and write the log: CSV with a sidecar ``<stem>.toml``, MCAP with the model in a
+    metadata record, or a ROS 1 / ROS 2 bag with a sidecar.
 
     Raises:
         OutputError: if a file exists and ``force`` is False.
+        ConfigError: for a CSV output not named *.csv, or an unknown format.
     """
-    if out.suffix.lower() != ".csv":
-        raise ConfigError(f"{out}: simulate writes CSV logs; name the output *.csv")
+    from stiffcli.io.writers import EPOCH_NS, FORMATS, write_message_log
+
+    if fmt not in FORMATS:
+        raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    if fmt == "csv" and out.suffix.lower() != ".csv":
+        raise ConfigError(f"{out}: a CSV log is named *.csv (or choose --format mcap, bag or rosbag2)")
+    if fmt == "bag" and out.suffix != ".bag":
+        raise ConfigError(f"{out}: a ROS 1 bag is named *.bag")
     result = simulate(config)
     header = "Written by stiffcli simulate: the model parameters of this log (read by stiffcli estimate)."
-    write_files_atomically(
-        {
-            out: csv_text(result.t, result.signals),
-            sidecar_path(out): dump_toml(_sim_tables(config, scenario), header=header),
-        },
+    toml_text = dump_toml(_sim_tables(config, scenario), header=header)
+    side = sidecar_path(out)
+    if fmt == "csv":
+        write_files_atomically({out: csv_text(result.t, result.signals), side: toml_text}, force=force)
+        return result
+    if fmt != "mcap" and side.exists() and not force:
+        raise OutputError(f"{side} exists; pass --force to overwrite it")
+    ts_ns = round(config.model.ts * 1e9)
+    t_ns = EPOCH_NS + np.arange(result.t.shape[0], dtype=np.int64) * ts_ns
+    write_message_log(
+        out,
+        fmt,
+        t_ns,
+        result.signals,
+        axis=axis,
+        metadata_toml=toml_text if fmt == "mcap" else "",
+        storage=storage,
         force=force,
     )
+    if fmt != "mcap":
+        write_files_atomically({side: toml_text}, force=True)
     return result
+
+
+def inspect_log(
+    path: Path,
+    *,
+    signal_overrides: Mapping[str, str] | None = None,
+    config_path: Path | None = None,
+    axis: str | None = None,
+) -> dict[str, Any]:
+    """What a log holds and the signal map stiffcli would use, as plain data.
+
+    Raises:
+        StiffcliError: for unreadable logs; an ambiguous or missing mapping is reported, not raised.
+    """
+    from stiffcli.errors import MissingSignalError
+    from stiffcli.io import open_message_log, sniff
+    from stiffcli.io.messages import resolve_signal_map
+    from stiffcli.io.topics import numeric_fields
+
+    user = load_toml(config_path) if config_path is not None else {}
+    reading = config_from_tables(
+        merge_tables(
+            {k: v for k, v in user.items() if k in ("signals", "log")},
+            {"signals": dict(signal_overrides or {}), "log": {"axis": axis} if axis else {}},
+        )
+    )
+    kind = sniff(path)
+    side = sidecar_path(path)
+    info: dict[str, Any] = {"log": str(path), "format": kind, "sidecar": str(side) if side.is_file() else None}
+    if kind == "csv":
+        log = read_log(path, reading.signals)
+        import pandas as pd
+
+        columns = list(pd.read_csv(path, nrows=0).columns)
+        dt = np.diff(log.t)
+        info.update(
+            {
+                "samples": len(log),
+                "duration_s": float(log.t[-1] - log.t[0]) if len(log) else 0.0,
+                "rate_hz": float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None,
+                "time_source": f"column {log.sources['t']!r}",
+                "columns": columns,
+                "signal_map": {k: v for k, v in log.sources.items() if k != "t"},
+                "missing": [
+                    s
+                    for s in (
+                        "force",
+                        "command",
+                        "reference",
+                        "active_state",
+                        "position",
+                        "nominal_stiffness",
+                        "stiffness",
+                    )
+                    if s not in log.signals
+                ],
+            }
+        )
+        return info
+    mlog = open_message_log(path, kind)
+    data = mlog.load(set(mlog.topics))
+    topics: list[dict[str, Any]] = []
+    for name in sorted(data):
+        topic = data[name]
+        stamps = topic.log_ns
+        header = None
+        try:
+            header = topic.header_ns()
+        except StiffcliError:
+            pass
+        src = stamps if header is None or not (header > 0).all() else header
+        dt = np.diff(src) / 1e9
+        try:
+            fields = [f"{name}.{f}" for f in numeric_fields(topic.messages()[0])] if topic.payloads else []
+        except StiffcliError:
+            fields = []
+        topics.append(
+            {
+                "topic": name,
+                "type": topic.info.msgtype,
+                "encoding": topic.info.encoding,
+                "count": len(topic.payloads),
+                "rate_hz": float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None,
+                "stamps": "header" if src is header else "log",
+                "fast_decoding": topic.fixed is not None,
+                "numeric_fields": fields,
+            }
+        )
+    all_ns = [data[n].log_ns for n in data if data[n].log_ns.size]
+    start = min(int(a[0]) for a in all_ns) if all_ns else 0
+    end = max(int(a[-1]) for a in all_ns) if all_ns else 0
+    info.update(
+        {
+            "topics": topics,
+            "messages": sum(int(t["count"]) for t in topics),
+            "duration_s": (end - start) / 1e9,
+            "start_ns": start,
+            "metadata": bool(mlog.meta),
+        }
+    )
+    try:
+        mapping = resolve_signal_map(mlog, reading.signals, reading.log.axis)
+        info["signal_map"] = {k: str(v) for k, v in mapping.items()}
+        info["problem"] = None
+    except MissingSignalError as err:
+        info["signal_map"] = {}
+        info["problem"] = str(err)
+    return info

@@ -196,8 +196,15 @@ def test_noise_seed_changes_only_the_noise(tmp_path):
 
 @pytest.mark.parametrize(
     ("option", "value"),
-    [("--steps", "1-5"), ("--steps", "0.2:-5:3"), ("--steps", "a:b"), ("--schedule", "0:3000;1:300"),
-     ("--sine", "1,2"), ("--teleop", "x,1,2"), ("--disturbance", "wind:2")],
+    [
+        ("--steps", "1-5"),
+        ("--steps", "0.2:-5:3"),
+        ("--steps", "a:b"),
+        ("--schedule", "0:3000;1:300"),
+        ("--sine", "1,2"),
+        ("--teleop", "x,1,2"),
+        ("--disturbance", "wind:2"),
+    ],
 )
 def test_simulate_bad_option_syntax_is_a_usage_error(tmp_path, option, value):
     result = invoke("simulate", tmp_path / "run.csv", option, value)
@@ -272,8 +279,7 @@ def test_default_output_folder(logs, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     log = copy_log(logs["under"], tmp_path / "logs", "run1")
     ok(invoke("estimate", log, "--no-plots"))
-    assert sorted(p.name for p in (tmp_path / "stiffcli-out" / "run1").iterdir()) == ["estimates.csv",
-                                                                                      "summary.json"]
+    assert sorted(p.name for p in (tmp_path / "stiffcli-out" / "run1").iterdir()) == ["estimates.csv", "summary.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["logs", "stiffcli-out"]
 
 
@@ -282,8 +288,9 @@ def test_several_logs_with_output_folder(logs, tmp_path):
     b = copy_log(logs["under"], tmp_path / "in", "b")
     ok(invoke("estimate", a, b, "-o", tmp_path / "OUT", "--no-plots"))
     assert sorted(p.name for p in (tmp_path / "OUT").iterdir()) == ["a", "b"]
-    finals = {n: json.loads((tmp_path / "OUT" / n / "summary.json").read_text())["estimators"]["coba"]["final"]
-              for n in "ab"}
+    finals = {
+        n: json.loads((tmp_path / "OUT" / n / "summary.json").read_text())["estimators"]["coba"]["final"] for n in "ab"
+    }
     assert finals["a"] == pytest.approx(1000.0, rel=1e-6) and finals["b"] == pytest.approx(2000.0, rel=1e-3)
 
 
@@ -408,8 +415,9 @@ def test_estimate_twice_is_byte_identical(logs, tmp_path):
         assert (tmp_path / "one" / file).read_bytes() == (tmp_path / "two" / file).read_bytes()
 
 
-@pytest.mark.parametrize(("gains", "stable"), [("[1.5, 0.0]", True), ("[1.9, 0.0]", True), ("[2.1, 0.0]", False),
-                                               ("[-0.1, 0.0]", False)])
+@pytest.mark.parametrize(
+    ("gains", "stable"), [("[1.5, 0.0]", True), ("[1.9, 0.0]", True), ("[2.1, 0.0]", False), ("[-0.1, 0.0]", False)]
+)
 def test_observer_gain_stability_boundary(logs, tmp_path, gains, stable):
     # with 2K_c = 0 the FOB error eigenvalues are 1 - 1K_c and e^(-K_D T_s): stable for 0 < 1K_c < 2
     cfg = tmp_path / "g.toml"
@@ -484,9 +492,23 @@ def _case(name, tmp_path, sim):
     raise AssertionError(name)
 
 
-ERROR_CASES = ["missing file", "garbage bytes", "png", "no command column", "nan in force", "time backwards",
-               "irregular stamps", "500 Hz with default ts", "header only", "config ts = -1", "unstable gains",
-               "unknown estimator", "missing config", "bad toml", "config typo"]
+ERROR_CASES = [
+    "missing file",
+    "garbage bytes",
+    "png",
+    "no command column",
+    "nan in force",
+    "time backwards",
+    "irregular stamps",
+    "500 Hz with default ts",
+    "header only",
+    "config ts = -1",
+    "unstable gains",
+    "unknown estimator",
+    "missing config",
+    "bad toml",
+    "config typo",
+]
 
 
 @pytest.mark.parametrize("case", ERROR_CASES)
@@ -518,19 +540,40 @@ def _script():
 def test_installed_program(tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg"}
     log = tmp_path / "run.csv"
-    sim_run = subprocess.run([sys.executable, "-m", "stiffcli", "simulate", str(log), "--ks", "2000", "--ksn",
-                              "1000", "--duration", "0.6", "--steps", "0.1:-5"],
-                             capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    sim_run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "stiffcli",
+            "simulate",
+            str(log),
+            "--ks",
+            "2000",
+            "--ksn",
+            "1000",
+            "--duration",
+            "0.6",
+            "--steps",
+            "0.1:-5",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=120,
+    )
     assert sim_run.returncode == 0, sim_run.stderr
-    est_run = subprocess.run([str(_script()), "estimate", "run.csv"], capture_output=True, text=True,
-                             cwd=tmp_path, env=env, timeout=120)
+    est_run = subprocess.run(
+        [str(_script()), "estimate", "run.csv"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120
+    )
     assert est_run.returncode == 0, est_run.stderr
     out = tmp_path / "stiffcli-out" / "run"
     assert (out / "stiffness.png").read_bytes().startswith(b"\x89PNG")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["estimators"]["coba"]["final"] == pytest.approx(2000.0, rel=1e-3)
-    again = subprocess.run([str(_script()), "estimate", "run.csv"], capture_output=True, text=True,
-                           cwd=tmp_path, env=env, timeout=120)
+    again = subprocess.run(
+        [str(_script()), "estimate", "run.csv"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120
+    )
     assert again.returncode == 1
     (line,) = again.stderr.splitlines()
     assert line.startswith("Error: output folder ") and "not empty" in line and "--force" in line
@@ -538,9 +581,11 @@ def test_installed_program(tmp_path):
 
 
 def test_help_does_not_import_heavy_libraries():
-    code = ("import sys; from click.testing import CliRunner; from stiffcli.cli import main; "
-            "r = CliRunner().invoke(main, ['--help']); assert r.exit_code == 0 and 'estimate' in r.output; "
-            "print(sorted(m for m in ('matplotlib', 'pandas', 'scipy', 'torch') if m in sys.modules))")
+    code = (
+        "import sys; from click.testing import CliRunner; from stiffcli.cli import main; "
+        "r = CliRunner().invoke(main, ['--help']); assert r.exit_code == 0 and 'estimate' in r.output; "
+        "print(sorted(m for m in ('matplotlib', 'pandas', 'scipy', 'torch') if m in sys.modules))"
+    )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "[]"

@@ -47,7 +47,7 @@ def test_bad_toml(tmp_path):
 
 def test_not_utf8(tmp_path):
     path = tmp_path / "c.toml"
-    path.write_bytes(b"[model]\nname = \"\xff\"\n")
+    path.write_bytes(b'[model]\nname = "\xff"\n')
     with pytest.raises(ConfigError):
         load_toml(path)
 
@@ -137,15 +137,21 @@ def test_config_from_tables_builds_params():
     config = config_from_tables(
         {
             "model": {"ts": 0.002, "kd": 12, "nominal_stiffness": 1500.0, "q_noise": [1, 2, 3, 4]},
-            "coba": {"candidates": [200, 5000], "g_min": 0.01, "compensate": True, "initial_state": "zero",
-                     "initial_estimate": 900},
+            "coba": {
+                "candidates": [200, 5000],
+                "g_min": 0.01,
+                "compensate": True,
+                "initial_state": "zero",
+                "initial_estimate": 900,
+            },
             "signals": {"force": "Fz", "t": "stamp"},
         },
         sources=("a.toml",),
     )
     assert config.model == ModelParams(ts=0.002, kd=12.0, nominal_stiffness=1500.0, q_noise=(1.0, 2.0, 3.0, 4.0))
-    assert config.coba == CobaParams(candidates=(200.0, 5000.0), g_min=0.01, compensate=True,
-                                     initial_state="zero", initial_estimate=900.0)
+    assert config.coba == CobaParams(
+        candidates=(200.0, 5000.0), g_min=0.01, compensate=True, initial_state="zero", initial_estimate=900.0
+    )
     assert isinstance(config.model.kd, float)
     assert dict(config.signals) == {"force": "Fz", "t": "stamp"}
     assert config.sources == ("a.toml",)
@@ -157,8 +163,11 @@ def test_empty_tables_give_defaults():
 
 
 def test_unknown_signal_name():
-    with pytest.raises(ConfigError, match=r"unknown signal 'forse' in \[signals\] \(did you mean 'force'\?\); "
-                                          r"signals are: t, force"):
+    with pytest.raises(
+        ConfigError,
+        match=r"unknown signal 'forse' in \[signals\] \(did you mean 'force'\?\); "
+        r"signals are: t, force",
+    ):
         config_from_tables({"signals": {"forse": "Fz"}})
 
 
@@ -218,8 +227,9 @@ def test_dump_toml_escapes_newlines():
 
 
 def test_config_tables_round_trip_through_toml():
-    config = config_from_tables({"model": {"kd": 12.5}, "coba": {"initial_estimate": 700.0},
-                                 "signals": {"force": "Fz"}})
+    config = config_from_tables(
+        {"model": {"kd": 12.5}, "coba": {"initial_estimate": 700.0}, "signals": {"force": "Fz"}}
+    )
     back = config_from_tables(tomllib.loads(dump_toml(config.tables())))
     assert back == config
 

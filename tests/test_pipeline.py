@@ -34,8 +34,9 @@ from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, 
 
 
 def _step_config(ks=2000.0, ksn=1000.0, duration=0.8, noise_std=0.0, seed=0):
-    return build_scenario("step", ScenarioOptions(ks=ks, ksn=ksn, duration=duration, steps=((0.2, -5.0),),
-                                                  noise_std=noise_std, seed=seed))
+    return build_scenario(
+        "step", ScenarioOptions(ks=ks, ksn=ksn, duration=duration, steps=((0.2, -5.0),), noise_std=noise_std, seed=seed)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +78,7 @@ def test_simulate_to_file_refuses_overwrite(tmp_path):
 
 
 def test_simulate_to_file_wants_csv(tmp_path):
-    with pytest.raises(ConfigError, match=r"name the output \*\.csv"):
+    with pytest.raises(ConfigError, match=r"a CSV log is named \*\.csv"):
         simulate_to_file(_step_config(duration=0.1), tmp_path / "run.txt", scenario="step")
     assert list(tmp_path.iterdir()) == []
 
@@ -175,8 +176,11 @@ def test_non_finite_samples_name_signal_column_and_row(tmp_path):
     force[9] = np.inf
     path = tmp_path / "inf.csv"
     write_csv_log(path, sim.t, {**sim.signals, "force": force})
-    with pytest.raises(BadSamplesError, match=r"signal 'force' \(column 'force'\) has 1 NaN or infinite sample\(s\), "
-                                              r"the first at row 11 \(t = 0\.0108 s\)"):
+    with pytest.raises(
+        BadSamplesError,
+        match=r"signal 'force' \(column 'force'\) has 1 NaN or infinite sample\(s\), "
+        r"the first at row 11 \(t = 0\.0108 s\)",
+    ):
         estimate_log(path)
 
 

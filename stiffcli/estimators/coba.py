@@ -68,9 +68,7 @@ class CobaParams:
         if not math.isfinite(self.compensation_tau) or self.compensation_tau <= 0:
             raise ConfigError(f"[coba] compensation_tau must be positive, got {self.compensation_tau!r}")
         if self.initial_state not in ("first_sample", "zero"):
-            raise ConfigError(
-                f"[coba] initial_state must be 'first_sample' or 'zero', got {self.initial_state!r}"
-            )
+            raise ConfigError(f"[coba] initial_state must be 'first_sample' or 'zero', got {self.initial_state!r}")
         object.__setattr__(self, "candidates", cand)
         object.__setattr__(self, "gains", gains)
 
@@ -104,9 +102,7 @@ class Coba:
             )
         self.params = params
         self.model = model
-        self.required_signals: tuple[str, ...] = ("force", "command") + (
-            ("active_state",) if params.compensate else ()
-        )
+        self.required_signals: tuple[str, ...] = ("force", "command") + (("active_state",) if params.compensate else ())
         self._Phi = [discretize(K, K_D=model.kd, T_s=model.ts, d=model.delay).Phi for K in params.candidates]
         n = 2 + model.delay
         self._n = n

@@ -6,15 +6,21 @@ from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 
-from stiffcli.config import load_toml
+from stiffcli.config import load_toml, merge_tables
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_log, write_csv_log
 from stiffcli.io.detect import sniff
 from stiffcli.io.log import Log
+from stiffcli.io.mcap import read_mcap
+from stiffcli.io.messages import LogOptions, MessageLog, assemble
+from stiffcli.io.rosbag import read_rosbag
 from stiffcli.io.timebase import TimeInfo, check_timebase
 
 __all__ = [
     "Log",
+    "LogOptions",
+    "MessageLog",
+    "open_message_log",
     "TimeInfo",
     "check_timebase",
     "csv_text",
@@ -24,33 +30,48 @@ __all__ = [
     "write_csv_log",
 ]
 
-_NOT_YET = {
-    "mcap": "an MCAP file",
-    "rosbag1": "a ROS 1 bag",
-    "sqlite": "an SQLite database (a ROS 2 .db3 bag?)",
-    "rosbag2-folder": "a ROS 2 bag folder",
-}
-
 
 def sidecar_path(path: Path) -> Path:
-    """The sidecar config of a log: ``<folder>/<log stem>.toml`` (``run.csv`` -> ``run.toml``)."""
-    return path.with_suffix(".toml") if path.suffix else path.with_name(path.name + ".toml")
+    """The sidecar config of a log: ``run.csv``, ``run.mcap``, ``run.bag``, ``run.db3`` -> ``run.toml``;
+    any other name, such as a ROS 2 bag folder ``run/``, -> ``run.toml`` beside it."""
+    if path.suffix.lower() in (".csv", ".mcap", ".bag", ".db3", ".txt", ".tsv"):
+        return path.with_suffix(".toml")
+    return path.with_name(path.name + ".toml")
 
 
-def read_log(path: Path, signal_map: Mapping[str, str] | None = None) -> Log:
-    """Read the log at ``path`` with its sidecar config, if there is one.
+def open_message_log(path: Path, kind: str | None = None) -> MessageLog:
+    """Open an MCAP file or a ROS bag (``kind`` as ``sniff`` returns it).
 
     Raises:
-        LogNotFoundError, LogFormatError, MissingSignalError: see the readers.
+        LogFormatError: for CSV logs and damaged files.
+    """
+    kind = kind or sniff(path)
+    if kind == "mcap":
+        return read_mcap(path)
+    if kind == "rosbag1":
+        if path.suffix != ".bag":
+            raise LogFormatError(f"{path} is a ROS 1 bag; name it *.bag so that it opens as one")
+        return read_rosbag(path, ros1=True)
+    if kind in ("sqlite", "rosbag2-folder"):
+        return read_rosbag(path, ros1=False)
+    raise LogFormatError(f"{path} is a CSV log, not a message log")
+
+
+def read_log(path: Path, signal_map: Mapping[str, str] | None = None, options: LogOptions | None = None) -> Log:
+    """Read the log at ``path`` (CSV, MCAP, ROS 1 or ROS 2 bag) with its sidecar config, if any.
+
+    Raises:
+        LogNotFoundError, LogFormatError, MissingSignalError, TimeStampError: see the readers.
     """
     kind = sniff(path)
-    if kind != "csv":
-        raise LogFormatError(
-            f"{path} is {_NOT_YET[kind]}; this version of stiffcli reads CSV logs only "
-            "(export the topics to CSV, one row per controller sample)"
-        )
-    log = read_csv_log(path, signal_map)
+    if kind == "csv":
+        log = read_csv_log(path, signal_map)
+    else:
+        log = assemble(open_message_log(path, kind), signal_map or {}, options or LogOptions())
     side = sidecar_path(path)
     if side.is_file() and side != path:
-        log = replace(log, meta=load_toml(side), notes=log.notes + (f"model parameters from {side.name}",))
+        meta = merge_tables(log.meta, load_toml(side))
+        log = replace(log, meta=meta, notes=log.notes + (f"model parameters from {side.name}",))
+    elif log.meta:
+        log = replace(log, notes=log.notes + ("model parameters from the log's metadata",))
     return log

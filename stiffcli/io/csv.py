@@ -23,9 +23,7 @@ def _numeric(frame: pd.DataFrame, column: str, path: Path) -> np.ndarray:
     bad = np.isnan(values) & raw.notna().to_numpy()
     if bad.any():
         i = int(np.argmax(bad))
-        raise LogFormatError(
-            f"{path}: column {column!r} is not numeric: {str(raw.iloc[i])[:40]!r} at row {i + 2}"
-        )
+        raise LogFormatError(f"{path}: column {column!r} is not numeric: {str(raw.iloc[i])[:40]!r} at row {i + 2}")
     return values
 
 

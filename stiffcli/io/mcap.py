@@ -26,8 +26,7 @@ def _fail(path: Path, err: Exception) -> LogFormatError:
     text = str(err) or type(err).__name__
     if "EndOfFile" in type(err).__name__ or "end of file" in text.lower() or isinstance(err, EOFError):
         return LogFormatError(
-            f"{path} is a truncated MCAP file (it ends inside a record); "
-            "re-export it, or repair it with 'mcap recover'"
+            f"{path} is a truncated MCAP file (it ends inside a record); re-export it, or repair it with 'mcap recover'"
         )
     return LogFormatError(f"{path} is a corrupt MCAP file ({type(err).__name__}: {text[:120]}); try 'mcap doctor'")
 
@@ -93,19 +92,30 @@ def read_mcap(path: Path) -> MessageLog:
     return MessageLog(path=path, kind="mcap", topics=topics, meta=meta, loader=load)
 
 
-def _topic_data(topics: dict[str, TopicInfo], names: set[str], payloads: dict[str, list[bytes]],
-                times: dict[str, list[int]], decoders: dict[str, Any]) -> dict[str, TopicData]:
+def _topic_data(
+    topics: dict[str, TopicInfo],
+    names: set[str],
+    payloads: dict[str, list[bytes]],
+    times: dict[str, list[int]],
+    decoders: dict[str, Any],
+) -> dict[str, TopicData]:
     out = {}
     for name in names:
         info = topics[name]
         decode = decoders.get(name)
         if decode is None:
+
             def decode(_data: bytes, info: TopicInfo = info) -> Any:
                 raise LogFormatError(
                     f"{info.name}: no decoder for {info.encoding!r} messages of {info.msgtype or 'unknown type'}"
                 )
-        out[name] = TopicData(info=info, log_ns=np.asarray(times.get(name, []), dtype=np.int64),
-                              payloads=payloads.get(name, []), decode=decode)
+
+        out[name] = TopicData(
+            info=info,
+            log_ns=np.asarray(times.get(name, []), dtype=np.int64),
+            payloads=payloads.get(name, []),
+            decode=decode,
+        )
     return out
 
 
@@ -148,8 +158,12 @@ def _read_streaming(path: Path) -> MessageLog:
     decoders = {}
     for ch in channels.values():
         schema = schemas.get(ch.schema_id)
-        topics[ch.topic] = TopicInfo(ch.topic, normalize_msgtype(schema.name) if schema else "",
-                                     _ENCODINGS.get(ch.message_encoding, ch.message_encoding), len(payloads[ch.topic]))
+        topics[ch.topic] = TopicInfo(
+            ch.topic,
+            normalize_msgtype(schema.name) if schema else "",
+            _ENCODINGS.get(ch.message_encoding, ch.message_encoding),
+            len(payloads[ch.topic]),
+        )
         decoders[ch.topic] = _decoder_for(ch, schema)
     meta = _metadata(path, metadata)
 

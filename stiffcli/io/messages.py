@@ -13,12 +13,13 @@ previous value.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from stiffcli.config import LogOptions
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError, TimeStampError
 from stiffcli.io.log import Log
 from stiffcli.io.paths import SignalPath, parse_path
@@ -29,33 +30,16 @@ __all__ = ["LogOptions", "MessageLog", "assemble", "resolve_signal_map", "NUMERI
 SIGNAL_NAMES = ("force", "command", "reference", "position", "active_state", "nominal_stiffness", "stiffness")
 
 NUMERIC_TYPES = frozenset(
-    f"std_msgs/msg/{t}" for t in ("Float64", "Float32", "Int8", "Int16", "Int32", "Int64", "UInt8", "UInt16",
-                                  "UInt32", "UInt64")
+    f"std_msgs/msg/{t}"
+    for t in ("Float64", "Float32", "Int8", "Int16", "Int32", "Int64", "UInt8", "UInt16", "UInt32", "UInt64")
 )
 _WRENCH = {"geometry_msgs/msg/WrenchStamped": "wrench.force", "geometry_msgs/msg/Wrench": "force"}
-_POSE = {"geometry_msgs/msg/PoseStamped": "pose.position", "geometry_msgs/msg/Pose": "position",
-         "geometry_msgs/msg/PointStamped": "point", "geometry_msgs/msg/Point": ""}
-
-
-@dataclass(frozen=True)
-class LogOptions:
-    """How to read a message log.
-
-    Attributes:
-        axis: task axis of automatic force/position mapping ("x", "y" or "z").
-        time: "auto" (header stamp when present and non-zero, else log time), "header" or "log".
-        offsets: seconds added to the stamps of each named signal.
-    """
-
-    axis: str = "z"
-    time: str = "auto"
-    offsets: Mapping[str, float] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.axis not in ("x", "y", "z"):
-            raise ConfigError(f"axis must be x, y or z, got {self.axis!r}")
-        if self.time not in ("auto", "header", "log"):
-            raise ConfigError(f"time must be auto, header or log, got {self.time!r}")
+_POSE = {
+    "geometry_msgs/msg/PoseStamped": "pose.position",
+    "geometry_msgs/msg/Pose": "position",
+    "geometry_msgs/msg/PointStamped": "point",
+    "geometry_msgs/msg/Point": "",
+}
 
 
 @dataclass
@@ -162,7 +146,7 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
         if offset:
             stamps = stamps + int(round(offset * 1e9))
         raw[name] = (stamps, values, source)
-    t_ns, force, notes = _force_clock(raw["force"][0], raw["force"][1], paths["force"])
+    t_ns, force, notes = _force_clock(raw["force"][0], raw["force"][1], paths["force"], sort=options.resample)
     n = t_ns.shape[0]
     signals = {"force": force}
     timing: dict[str, dict[str, Any]] = {"force": _timing(paths["force"], raw["force"][2], t_ns, 0.0, 0)}
@@ -195,21 +179,36 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
     t = (t_ns - t_ns[0]).astype(np.float64) / 1e9
     sources = {name: str(path) for name, path in paths.items()}
     sources["t"] = f"{paths['force'].topic} ({timing['force']['stamps']} stamps)"
-    return Log(path=mlog.path, t=t, signals=signals, meta=mlog.meta, sources=sources, notes=tuple(notes),
-               first_valid=first_valid, timing=timing)
+    return Log(
+        path=mlog.path,
+        t=t,
+        signals=signals,
+        meta=mlog.meta,
+        sources=sources,
+        notes=tuple(notes),
+        first_valid=first_valid,
+        timing=timing,
+    )
 
 
-def _force_clock(stamps: np.ndarray, values: np.ndarray, path: SignalPath) -> tuple[np.ndarray, np.ndarray, list[str]]:
+def _force_clock(
+    stamps: np.ndarray, values: np.ndarray, path: SignalPath, *, sort: bool
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
     notes: list[str] = []
     if stamps.shape[0] < 2:
         raise TimeStampError(f"{path.topic} has {stamps.shape[0]} message(s); at least 2 are needed")
     dt = np.diff(stamps)
     back = np.flatnonzero(dt < 0)
-    if back.size:
+    if back.size and sort:
+        order = np.argsort(stamps, kind="stable")
+        stamps, values = stamps[order], values[order]
+        notes.append(f"force: {back.size} message(s) out of time order on {path.topic}; sorted by stamp")
+        dt = np.diff(stamps)
+    elif back.size:
         i = int(back[0]) + 1
         raise TimeStampError(
             f"time goes backwards on {path.topic} at message {i}: {stamps[i] / 1e9:.6f} s after "
-            f"{stamps[i - 1] / 1e9:.6f} s; check the clock or use --time log"
+            f"{stamps[i - 1] / 1e9:.6f} s; check the clock, or use --time log or --resample"
         )
     dup = np.flatnonzero(dt == 0)
     if dup.size:

@@ -69,9 +69,7 @@ def parse_path(text: str) -> SignalPath:
     text = text.strip()
     m = re.match(r"^(/?[A-Za-z0-9_~/{}\-]+?)(?=[.\[]|$)", text)
     if not m or not text.startswith("/"):
-        raise ConfigError(
-            f"signal path {text!r} must start with a topic name, e.g. /ft_sensor/wrench.wrench.force.z"
-        )
+        raise ConfigError(f"signal path {text!r} must start with a topic name, e.g. /ft_sensor/wrench.wrench.force.z")
     topic = m.group(1)
     rest = text[len(topic) :]
     steps: list[Step] = []

@@ -58,13 +58,20 @@ def read_rosbag(path: Path, *, ros1: bool) -> MessageLog:
         for name in names:
             msgtype = msgtypes.get(name, "")
             if ros1:
+
                 def decode(data: bytes, t: str = msgtype) -> Any:
                     return typestore.deserialize_ros1(data, t)
             else:
+
                 def decode(data: bytes, t: str = msgtype) -> Any:
                     return typestore.deserialize_cdr(data, t)
-            out[name] = TopicData(info=topics[name], log_ns=np.asarray(times.get(name, []), dtype=np.int64),
-                                  payloads=payloads.get(name, []), decode=decode)
+
+            out[name] = TopicData(
+                info=topics[name],
+                log_ns=np.asarray(times.get(name, []), dtype=np.int64),
+                payloads=payloads.get(name, []),
+                decode=decode,
+            )
         return out
 
     return MessageLog(path=path, kind=kind, topics=topics, meta={}, loader=load)

@@ -8,7 +8,7 @@ import numpy as np
 
 from stiffcli.errors import TimeStampError
 
-__all__ = ["TimeInfo", "check_timebase", "JITTER_TOLERANCE", "RATE_TOLERANCE"]
+__all__ = ["TimeInfo", "check_timebase", "resample_uniform", "JITTER_TOLERANCE", "RATE_TOLERANCE"]
 
 JITTER_TOLERANCE = 0.25  # a period may differ from T_s by this fraction and still count as regular
 RATE_TOLERANCE = 0.01  # the median period may differ from T_s by this fraction
@@ -52,25 +52,30 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
     back = dt < 0
     if back.any():
         i = int(np.argmax(back)) + 1
-        raise TimeStampError(f"time goes backwards at {_at(t, i)}: {t[i - 1]:.6g} s before it; sort the log by time")
+        raise TimeStampError(
+            f"time goes backwards at {_at(t, i)}: {t[i - 1]:.6g} s before it; sort the log by time, or pass --resample"
+        )
     same = dt == 0
     if same.any():
         i = int(np.argmax(same)) + 1
         raise TimeStampError(
-            f"duplicate time stamp at {_at(t, i)} ({int(same.sum())} in all); remove repeated samples"
+            f"duplicate time stamp at {_at(t, i)} ({int(same.sum())} in all); "
+            "remove repeated samples, or pass --resample"
         )
     median = float(np.median(dt))
     if abs(median - ts) > RATE_TOLERANCE * ts:
         raise TimeStampError(
             f"the log is sampled every {median:.6g} s ({1 / median:.4g} Hz) but the model's ts is {ts:.6g} s "
-            f"({1 / ts:.4g} Hz); set [model] ts = {median:.6g} in the config if that is the controller's period"
+            f"({1 / ts:.4g} Hz); set [model] ts = {median:.6g} in the config if that is the controller's period, "
+            "or pass --resample"
         )
     dev = np.abs(dt - ts)
     irregular = (dt < (1 - JITTER_TOLERANCE) * ts) | ((dt > (1 + JITTER_TOLERANCE) * ts) & (dt < 1.5 * ts))
     if irregular.any():
         i = int(np.argmax(irregular)) + 1
         raise TimeStampError(
-            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i)} where {ts:.6g} s is expected"
+            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i)} where {ts:.6g} s is expected; "
+            "pass --resample to interpolate onto a uniform grid"
         )
     gaps = dt >= 1.5 * ts
     if gaps.any():
@@ -78,7 +83,7 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
         missing = round(dt[i - 1] / ts) - 1
         raise TimeStampError(
             f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i)}; "
-            f"the estimators need a sample every {ts:.6g} s"
+            f"the estimators need a sample every {ts:.6g} s (--resample interpolates across it)"
         )
     return TimeInfo(
         rate_hz=1.0 / median,
@@ -86,3 +91,27 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
         max_jitter=float(dev.max()),
         jittered=int((dev > 0.01 * ts).sum()),
     )
+
+
+def resample_uniform(
+    t: np.ndarray, signals: dict[str, np.ndarray], ts: float
+) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
+    """Resample onto t[0] + k ts by linear interpolation, after sorting and dropping repeated stamps.
+
+    Returns the new time base, the signals and a note saying what was done.
+
+    Raises:
+        TimeStampError: if fewer than two distinct finite stamps remain.
+    """
+    ok = np.isfinite(t)
+    order = np.argsort(t[ok], kind="stable")
+    t_sorted = t[ok][order]
+    keep = np.concatenate([np.diff(t_sorted) > 0, [True]])  # of repeated stamps keep the last
+    t_sorted = t_sorted[keep]
+    if t_sorted.shape[0] < 2:
+        raise TimeStampError("fewer than two distinct time stamps; nothing to resample")
+    n = int(np.floor((t_sorted[-1] - t_sorted[0]) / ts + 1e-9)) + 1
+    t_new = t_sorted[0] + np.arange(n) * ts
+    out = {name: np.interp(t_new, t_sorted, v[ok][order][keep]) for name, v in signals.items()}
+    note = f"resampled {t.shape[0]} samples onto {n} at {1 / ts:.6g} Hz (linear interpolation)"
+    return t_new, out, note

@@ -182,13 +182,10 @@ def extract(topic: TopicData, path: SignalPath) -> np.ndarray:
         except (AttributeError, KeyError) as err:
             have = ", ".join(list(numeric_fields(msgs[0]))[:12])
             raise MissingSignalError(
-                f"{path}: {topic.info.name} ({topic.info.msgtype}) has no field {err.args[0]!r}; "
-                f"numeric fields: {have}"
+                f"{path}: {topic.info.name} ({topic.info.msgtype}) has no field {err.args[0]!r}; numeric fields: {have}"
             ) from None
         except IndexError:
-            raise MissingSignalError(
-                f"{path}: index out of range in message {i} of {topic.info.name}"
-            ) from None
+            raise MissingSignalError(f"{path}: index out of range in message {i} of {topic.info.name}") from None
         except ValueError as err:  # names.index: unknown joint name
             raise MissingSignalError(f"{path}: {err} in message {i} of {topic.info.name}") from None
         except TypeError as err:

@@ -43,17 +43,26 @@ SENSOR_LATENCY_NS = 100_000  # the wrench and pose are logged 0.1 ms after their
 CONTROL_LATENCY_NS = 400_000  # u_k is published 0.4 ms after y_k was sampled
 
 
-def _messages(ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.ndarray],
-              axis: str) -> Iterator[tuple[str, str, int, Any]]:
+def _messages(
+    ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str
+) -> Iterator[tuple[str, str, int, Any]]:
     T = ts.types
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
-    Vector3, Wrench, WrenchStamped = (T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Wrench"],
-                                      T["geometry_msgs/msg/WrenchStamped"])
-    Point, Quaternion, Pose, PoseStamped = (T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"],
-                                            T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/PoseStamped"])
+    Vector3, Wrench, WrenchStamped = (
+        T["geometry_msgs/msg/Vector3"],
+        T["geometry_msgs/msg/Wrench"],
+        T["geometry_msgs/msg/WrenchStamped"],
+    )
+    Point, Quaternion, Pose, PoseStamped = (
+        T["geometry_msgs/msg/Point"],
+        T["geometry_msgs/msg/Quaternion"],
+        T["geometry_msgs/msg/Pose"],
+        T["geometry_msgs/msg/PoseStamped"],
+    )
     Float64 = T["std_msgs/msg/Float64"]
-    scalars = [name for name in ("command", "reference", "active_state", "nominal_stiffness", "stiffness")
-               if name in signals]
+    scalars = [
+        name for name in ("command", "reference", "active_state", "nominal_stiffness", "stiffness") if name in signals
+    ]
     zero = {"x": 0.0, "y": 0.0, "z": 0.0}
     for k, stamp in enumerate(t_ns.tolist()):
         sec, nsec = divmod(stamp, 1_000_000_000)
@@ -61,14 +70,22 @@ def _messages(ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.nd
         if ros1:
             head["seq"] = k
         force = Vector3(**{**zero, axis: float(signals["force"][k])})
-        yield (*TOPICS["force"], stamp + SENSOR_LATENCY_NS,
-               WrenchStamped(header=Header(**head), wrench=Wrench(force=force, torque=Vector3(**zero))))
+        yield (
+            *TOPICS["force"],
+            stamp + SENSOR_LATENCY_NS,
+            WrenchStamped(header=Header(**head), wrench=Wrench(force=force, torque=Vector3(**zero))),
+        )
         if "position" in signals:
             pose_head = {**head, "frame_id": "base_link"}
             point = Point(**{**zero, axis: float(signals["position"][k])})
-            yield (*TOPICS["position"], stamp + SENSOR_LATENCY_NS,
-                   PoseStamped(header=Header(**pose_head),
-                               pose=Pose(position=point, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))))
+            yield (
+                *TOPICS["position"],
+                stamp + SENSOR_LATENCY_NS,
+                PoseStamped(
+                    header=Header(**pose_head),
+                    pose=Pose(position=point, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                ),
+            )
         for name in scalars:
             yield (*TOPICS[name], stamp + CONTROL_LATENCY_NS, Float64(data=float(signals[name][k])))
 
@@ -82,9 +99,17 @@ def _tmp_beside(out: Path, folder: bool) -> Path:
     return Path(name)
 
 
-def write_message_log(out: Path, fmt: str, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], *,
-                      axis: str = "z", metadata_toml: str = "", storage: str = "sqlite3",
-                      force: bool = False) -> None:
+def write_message_log(
+    out: Path,
+    fmt: str,
+    t_ns: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    *,
+    axis: str = "z",
+    metadata_toml: str = "",
+    storage: str = "sqlite3",
+    force: bool = False,
+) -> None:
     """Write ``signals`` sampled at ``t_ns`` [ns since the epoch] as an MCAP file, a ROS 1 bag or a
     ROS 2 bag folder, whole or not at all.
 
@@ -134,8 +159,13 @@ def _write_mcap(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray],
             schema = writer.register_schema(msgtype, "ros2msg", text.encode())
             channels[topic] = writer.register_channel(topic, "cdr", schema)
         for seq, (topic, msgtype, log_ns, msg) in enumerate(_messages(ts, False, t_ns, signals, axis)):
-            writer.add_message(channels[topic], log_time=log_ns, data=bytes(ts.serialize_cdr(msg, msgtype)),
-                               publish_time=log_ns, sequence=seq)
+            writer.add_message(
+                channels[topic],
+                log_time=log_ns,
+                data=bytes(ts.serialize_cdr(msg, msgtype)),
+                publish_time=log_ns,
+                sequence=seq,
+            )
         if metadata_toml:
             from stiffcli.io.mcap import METADATA_KEY, METADATA_NAME
 
@@ -149,8 +179,11 @@ def _write_rosbag1(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarra
 
     ts = get_typestore(Stores.ROS1_NOETIC)
     with Writer(path) as writer:
-        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts)
-                 for name, (topic, msgtype) in TOPICS.items() if name in signals}
+        conns = {
+            topic: writer.add_connection(topic, msgtype, typestore=ts)
+            for name, (topic, msgtype) in TOPICS.items()
+            if name in signals
+        }
         for topic, msgtype, log_ns, msg in _messages(ts, True, t_ns, signals, axis):
             writer.write(conns[topic], log_ns, bytes(ts.serialize_ros1(msg, msgtype)))
 
@@ -162,7 +195,10 @@ def _write_rosbag2(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarra
     ts = get_typestore(Stores.ROS2_HUMBLE)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
-        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts)
-                 for name, (topic, msgtype) in TOPICS.items() if name in signals}
+        conns = {
+            topic: writer.add_connection(topic, msgtype, typestore=ts)
+            for name, (topic, msgtype) in TOPICS.items()
+            if name in signals
+        }
         for topic, msgtype, log_ns, msg in _messages(ts, False, t_ns, signals, axis):
             writer.write(conns[topic], log_ns, bytes(ts.serialize_cdr(msg, msgtype)))

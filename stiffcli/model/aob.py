@@ -113,4 +113,3 @@ class ForceController:
         """
         self.design = design_force_loop(self.params, K_sn)
         self.aob.design = self.design
-

@@ -23,16 +23,24 @@ def _robust_limits(series: list[np.ndarray]) -> tuple[float, float]:
     return min(0.0, lo - 0.1 * span), hi + 0.15 * span
 
 
-def plot_stiffness(path: Path, *, title: str, t: np.ndarray, signals: Mapping[str, np.ndarray],
-                   estimates: Mapping[str, np.ndarray], episodes: list[Episode]) -> None:
+def plot_stiffness(
+    path: Path,
+    *,
+    title: str,
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    estimates: Mapping[str, np.ndarray],
+    episodes: list[Episode],
+) -> None:
     """Write the two-panel figure to ``path`` (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_f, ax_k) = plt.subplots(2, 1, sharex=True, figsize=(9, 6.2), height_ratios=[1, 1.3],
-                                     constrained_layout=True)
+    fig, (ax_f, ax_k) = plt.subplots(
+        2, 1, sharex=True, figsize=(9, 6.2), height_ratios=[1, 1.3], constrained_layout=True
+    )
     for e in episodes:
         for ax in (ax_f, ax_k):
             ax.axvspan(t[e.start], t[e.stop - 1], color="0.93", zorder=0, lw=0)
@@ -59,7 +67,15 @@ def plot_stiffness(path: Path, *, title: str, t: np.ndarray, signals: Mapping[st
     ax_k.grid(alpha=0.3)
     ax_k.legend(loc="best", fontsize=8, frameon=False)
     if episodes:
-        ax_k.text(0.995, 0.02, "shaded: contact (|force| above 0.5 N)", transform=ax_k.transAxes,
-                  ha="right", va="bottom", fontsize=7, color="0.4")
+        ax_k.text(
+            0.995,
+            0.02,
+            "shaded: contact (|force| above 0.5 N)",
+            transform=ax_k.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.4",
+        )
     fig.savefig(path, dpi=130)
     plt.close(fig)

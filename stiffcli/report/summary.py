@@ -23,8 +23,14 @@ class Episode:
     stop: int
 
 
-def contact_episodes(t: np.ndarray, force: np.ndarray, *, enter: float = CONTACT_ENTER,
-                     exit: float = CONTACT_EXIT, min_duration: float = MIN_EPISODE) -> list[Episode]:
+def contact_episodes(
+    t: np.ndarray,
+    force: np.ndarray,
+    *,
+    enter: float = CONTACT_ENTER,
+    exit: float = CONTACT_EXIT,
+    min_duration: float = MIN_EPISODE,
+) -> list[Episode]:
     """Contact episodes from the measured force with hysteresis (for reporting only).
 
     The force baseline is the median of the first 50 ms, so a constant sensor bias does not
@@ -48,8 +54,7 @@ def contact_episodes(t: np.ndarray, force: np.ndarray, *, enter: float = CONTACT
     return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
 
 
-def settling_time(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
-                  band: float = SETTLING_BAND) -> float | None:
+def settling_time(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, band: float = SETTLING_BAND) -> float | None:
     """First time [s] from which the estimate stays within +-band of the truth; None if never.
 
     Samples where the truth is not positive (free space) are not judged.
@@ -70,8 +75,9 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def summarize_estimate(t: np.ndarray, estimate: np.ndarray, episodes: list[Episode],
-                       truth: np.ndarray | None) -> dict[str, object]:
+def summarize_estimate(
+    t: np.ndarray, estimate: np.ndarray, episodes: list[Episode], truth: np.ndarray | None
+) -> dict[str, object]:
     """Final value, median in contact, per-episode medians and, with the truth, settling time."""
     out: dict[str, object] = {"final": _finite_or_none(float(estimate[-1]))}
     if episodes:

@@ -40,8 +40,9 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
     "sine": dict(ks=300.0, ksn=800.0, duration=6.0),
     "teleop": dict(ks=1000.0, ksn=800.0, duration=5.0),
     "contact": dict(ks=6000.0, ksn=3000.0, duration=1.5, steps=((0.1, -10.0),), surface_gap=0.004),
-    "hetero": dict(ks=None, ksn=1500.0, duration=3.5, steps=((0.2, -10.0), (1.8, -15.0)),
-                   schedule=((0.0, 3000.0), (1.8, 300.0))),
+    "hetero": dict(
+        ks=None, ksn=1500.0, duration=3.5, steps=((0.2, -10.0), (1.8, -15.0)), schedule=((0.0, 3000.0), (1.8, 300.0))
+    ),
 }
 
 
@@ -55,12 +56,14 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
         raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
     d = _DEFAULTS[name]
     misplaced = [
-        flag for flag, given, fits in (
+        flag
+        for flag, given, fits in (
             ("--steps", options.steps, name in ("step", "contact", "hetero")),
             ("--sine", options.sine, name == "sine"),
             ("--teleop", options.teleop, name == "teleop"),
             ("--surface-gap", options.surface_gap, name == "contact"),
-        ) if given is not None and not fits
+        )
+        if given is not None and not fits
     ]
     if misplaced:
         raise ConfigError(f"{', '.join(misplaced)} does not apply to the {name} scenario")

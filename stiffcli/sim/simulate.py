@@ -25,7 +25,7 @@ from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 from stiffcli.sim.inputs import InputForce, StepInput
 
-__all__ = ["Disturbance", "SimConfig", "SimResult", "simulate", "SIGNALS"]
+__all__ = ["Disturbance", "SimConfig", "SimResult", "simulate", "time_base", "SIGNALS"]
 
 SIGNALS = (
     "force",
@@ -117,6 +117,12 @@ class SimResult:
     config: SimConfig
 
 
+def time_base(n: int, ts: float) -> np.ndarray:
+    """Sample times k * ts [s], computed from whole nanoseconds so that a log written with integer
+    nanosecond stamps (MCAP, bags) reads back to the very same floats."""
+    return (np.arange(n, dtype=np.int64) * round(ts * 1e9)).astype(np.float64) / 1e9
+
+
 def _stiffness_at(schedule: tuple[tuple[float, float], ...], t: np.ndarray) -> np.ndarray:
     K = np.full(t.shape, schedule[0][1])
     for t_i, K_i in schedule:
@@ -129,7 +135,7 @@ def simulate(config: SimConfig) -> SimResult:
     m = config.model
     rng = np.random.default_rng(config.seed)
     N = config.n_samples
-    t = np.arange(N) * m.ts
+    t = time_base(N, m.ts)
     f = config.input_force.sample(t, rng)
     noise = rng.standard_normal(N) * config.noise_std if config.noise_std > 0 else np.zeros(N)
     K_true = _stiffness_at(config.stiffness, t)

@@ -17,8 +17,14 @@ TS = 0.0012
 @pytest.fixture(scope="module")
 def sim():
     """A short noisy run: every canonical signal, floats with full mantissas."""
-    config = SimConfig(duration=0.3, stiffness=((0.0, 1500.0),), input_force=StepInput(steps=((0.05, -5.0),)),
-                       noise_std=0.04, bias=0.1, seed=11)
+    config = SimConfig(
+        duration=0.3,
+        stiffness=((0.0, 1500.0),),
+        input_force=StepInput(steps=((0.05, -5.0),)),
+        noise_std=0.04,
+        bias=0.1,
+        seed=11,
+    )
     return simulate(config)
 
 

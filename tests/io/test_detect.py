@@ -113,24 +113,29 @@ def test_folder_without_metadata(tmp_path):
         sniff(tmp_path)
 
 
-def test_read_log_on_mcap_says_not_supported_yet(tmp_path):
+def test_read_log_on_a_damaged_mcap_says_so(tmp_path):
     path = _write(tmp_path, "run.mcap", b"\x89MCAP0\r\n" + bytes(64))
-    with pytest.raises(LogFormatError, match=r"is an MCAP file; this version of stiffcli reads CSV logs only"):
+    with pytest.raises(LogFormatError, match=r"run.mcap is a (truncated|corrupt) MCAP file"):
         read_log(path)
 
 
 @pytest.mark.parametrize(
-    ("magic", "what"),
-    [(b"#ROSBAG V2.0\n", "a ROS 1 bag"), (b"SQLite format 3\x00", "an SQLite database")],
+    ("name", "magic", "what"),
+    [("run.bag", b"#ROSBAG V2.0\n", "ROS 1 bag"), ("run.db3", b"SQLite format 3\x00", "ROS 2 bag")],
 )
-def test_read_log_on_bags_says_csv_only(tmp_path, magic, what):
-    with pytest.raises(LogFormatError, match=f"is {what}.*CSV logs only"):
-        read_log(_write(tmp_path, "run.bag", magic + bytes(64)))
+def test_read_log_on_damaged_bags_says_so(tmp_path, name, magic, what):
+    with pytest.raises(LogFormatError, match=f"cannot read .*{name} as a {what}"):
+        read_log(_write(tmp_path, name, magic + bytes(64)))
+
+
+def test_a_ros1_bag_without_the_bag_suffix_is_named_as_one(tmp_path):
+    with pytest.raises(LogFormatError, match="is a ROS 1 bag; name it"):
+        read_log(_write(tmp_path, "run.log", b"#ROSBAG V2.0\n" + bytes(64)))
 
 
 def test_read_log_on_rosbag2_folder(tmp_path):
     (tmp_path / "metadata.yaml").write_text("x: 1\n")
-    with pytest.raises(LogFormatError, match="a ROS 2 bag folder.*CSV logs only"):
+    with pytest.raises(LogFormatError, match="cannot read .* as a ROS 2 bag: .*metadata"):
         read_log(tmp_path)
 
 
