@@ -80,7 +80,8 @@ def read_mcap(path: Path) -> MessageLog:
         try:
             with open(path, "rb") as fh:
                 reader = make_reader(fh)
-                for schema, channel, message in reader.iter_messages(topics=sorted(names)):
+                # file order, sorted by log time below with numpy (the library's heap is slow)
+                for schema, channel, message in reader.iter_messages(topics=sorted(names), log_time_order=False):
                     payloads[channel.topic].append(message.data)
                     times[channel.topic].append(message.log_time)
                     if channel.topic not in decoders:
@@ -110,12 +111,8 @@ def _topic_data(
                     f"{info.name}: no decoder for {info.encoding!r} messages of {info.msgtype or 'unknown type'}"
                 )
 
-        out[name] = TopicData(
-            info=info,
-            log_ns=np.asarray(times.get(name, []), dtype=np.int64),
-            payloads=payloads.get(name, []),
-            decode=decode,
-        )
+        ordered, log_ns = _in_time_order(payloads.get(name, []), times.get(name, []))
+        out[name] = TopicData(info=info, log_ns=log_ns, payloads=ordered, decode=decode)
     return out
 
 
