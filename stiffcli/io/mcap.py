@@ -93,6 +93,14 @@ def read_mcap(path: Path) -> MessageLog:
     return MessageLog(path=path, kind="mcap", topics=topics, meta=meta, loader=load)
 
 
+def _in_time_order(payloads: list[bytes], times: list[int]) -> tuple[list[bytes], np.ndarray]:
+    log_ns = np.asarray(times, dtype=np.int64)
+    if log_ns.size > 1 and (np.diff(log_ns) < 0).any():
+        order = np.argsort(log_ns, kind="stable")
+        return [payloads[i] for i in order], log_ns[order]
+    return payloads, log_ns
+
+
 def _topic_data(
     topics: dict[str, TopicInfo],
     names: set[str],
