@@ -178,7 +178,9 @@ def _write_rosbag1(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarra
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
-    with Writer(path) as writer:
+    bag = Writer(path)
+    bag.set_compression(Writer.CompressionFormat.LZ4)  # as `rosbag record --lz4`
+    with bag as writer:
         conns = {
             topic: writer.add_connection(topic, msgtype, typestore=ts)
             for name, (topic, msgtype) in TOPICS.items()
