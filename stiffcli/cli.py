@@ -88,7 +88,7 @@ def main() -> None:
     "--config",
     "config_path",
     type=click.Path(path_type=Path),
-    help="TOML config with [model], [coba] and [signals] tables.",
+    help="TOML config with [model], [coba], [signals] and [log] tables.",
 )
 @click.option(
     "-o",
@@ -101,8 +101,9 @@ def main() -> None:
     "--signal",
     "signals",
     multiple=True,
-    metavar="NAME=COLUMN",
-    help="Map a canonical signal to a column, e.g. --signal force=Fz (repeatable, wins over the config).",
+    metavar="NAME=PATH",
+    help="Map a signal to a topic field or CSV column, e.g. force=/ft_sensor/wrench.wrench.force.z or "
+    "force=Fz (repeatable, wins over the config).",
 )
 @click.option("--axis", type=click.Choice(["x", "y", "z"]), help="Wrench/pose axis for automatic mapping (default z).")
 @click.option(
