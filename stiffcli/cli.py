@@ -21,7 +21,7 @@ def _fail(err: StiffcliError) -> None:
     sys.exit(1)
 
 
-def _pairs(value: str | None, what: str, param: str) -> tuple[tuple[float, float], ...] | None:
+def _pairs(value: str | None, what: str, param: str, example: str) -> tuple[tuple[float, float], ...] | None:
     if value is None:
         return None
     try:
@@ -31,9 +31,7 @@ def _pairs(value: str | None, what: str, param: str) -> tuple[tuple[float, float
             pairs.append((float(a), float(b)))
         return tuple(pairs)
     except ValueError:
-        raise click.BadParameter(
-            f"expected {what} pairs like '0.2:-5,1.8:-10', got {value!r}", param_hint=param
-        ) from None
+        raise click.BadParameter(f"expected {what} pairs like {example!r}, got {value!r}", param_hint=param) from None
 
 
 def _triple(value: str | None, what: str, param: str) -> tuple[float, float, float] | None:
@@ -113,8 +111,7 @@ def main() -> None:
     help="Time stamps of message logs: header stamps, log times, or header when present (default).",
 )
 @click.option(
-    "--resample",
-    is_flag=True,
+    "--resample/--no-resample",
     default=None,
     help="Interpolate a log with gaps or irregular stamps onto a uniform grid at the model's ts.",
 )
@@ -169,7 +166,7 @@ def estimate(
                         signal_overrides=overrides,
                         axis=axis,
                         time_source=time_source,
-                        resample=resample or None,
+                        resample=resample,
                     )
                 )
                 bar.update(1)
@@ -230,7 +227,11 @@ def _nm(value: float | None) -> str:
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--steps", metavar="T:F,...", help="Input force steps, e.g. '0.2:-5,1.8:-10' [s:N].")
-@click.option("--schedule", metavar="T:K,...", help="Stiffness schedule for hetero, e.g. '0:3000,1.8:300' [s:N/m].")
+@click.option(
+    "--schedule",
+    metavar="T:K,...",
+    help="Piecewise true stiffness instead of --ks, e.g. '0:3000,1.8:300' [s:N/m] (not for contact).",
+)
 @click.option("--sine", metavar="AMP,FREQ,OFFSET", help="Sine input force [N, Hz, N] (default 2.5,0.5,-2.5).")
 @click.option("--teleop", metavar="MEAN,STD,BW", help="Teleoperation-like input [N, N, Hz] (default -4,1.5,2).")
 @click.option("--surface-gap", type=float, help="contact: start this far above the surface [m].")
@@ -303,14 +304,16 @@ def simulate(
         if config_path is not None:
             tables = load_toml(config_path)
             model = config_from_tables({"model": tables.get("model", {})}).model
+            if ksn is None and "nominal_stiffness" in tables.get("model", {}):
+                ksn = model.nominal_stiffness  # the config's K_sn unless --ksn says otherwise
         options = ScenarioOptions(
             ks=ks,
             ksn=ksn,
             duration=duration,
             noise_std=noise_std,
             seed=seed,
-            steps=_pairs(steps, "TIME:FORCE", "--steps"),
-            schedule=_pairs(schedule, "TIME:STIFFNESS", "--schedule"),
+            steps=_pairs(steps, "TIME:FORCE", "--steps", "0.2:-5,1.8:-10"),
+            schedule=_pairs(schedule, "TIME:STIFFNESS", "--schedule", "0:3000,1.8:300"),
             sine=_triple(sine, "AMP,FREQ,OFFSET", "--sine"),
             teleop=_triple(teleop, "MEAN,STD,BANDWIDTH", "--teleop"),
             surface_gap=surface_gap,

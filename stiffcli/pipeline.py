@@ -13,7 +13,7 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.config import Config, config_from_tables, dump_toml, load_toml, merge_tables
-from stiffcli.errors import BadSamplesError, ConfigError, OutputError, StiffcliError
+from stiffcli.errors import BadSamplesError, ConfigError, OutputError, StiffcliError, TimeStampError
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, sidecar_path
@@ -71,10 +71,12 @@ def _check_finite(log: Log, names: Sequence[str]) -> None:
         bad = ~np.isfinite(values)
         if bad.any():
             i = int(np.argmax(bad))
-            column = log.sources.get(name, name)
+            where = f"row {i + 2}" if log.kind == "csv" else f"force sample {i}"
+            source = log.sources.get(name, name)
             raise BadSamplesError(
-                f"{log.path}: signal {name!r} (column {column!r}) has {int(bad.sum())} NaN or infinite "
-                f"sample(s), the first at row {i + 2} (t = {log.t[i]:.6g} s); clean or cut the log there"
+                f"{log.path}: signal {name!r} ({'column' if log.kind == 'csv' else 'from'} {source!r}) has "
+                f"{int(bad.sum())} NaN or infinite sample(s), the first at {where} (t = {log.t[i]:.6g} s); "
+                "clean or cut the log there"
             )
 
 
@@ -88,6 +90,22 @@ def resolve_config(
     side = {k: v for k, v in log_meta.items() if k in ("model", "coba")}
     tables = merge_tables(side, user, {"signals": dict(signal_overrides)})
     return config_from_tables(tables, sources)
+
+
+def reading_config(
+    path: Path, user: Mapping[str, Mapping[str, Any]], signal_overrides: Mapping[str, str], log_cli: Mapping[str, Any]
+) -> Config:
+    """The [signals] and [log] a log is read with: its sidecar's, then the user's config, then the
+    command line (the model comes later, once the log's own metadata is known)."""
+    side = sidecar_path(path) if path.exists() else None
+    side_tables = load_toml(side) if side is not None and side.is_file() and side != path else {}
+    return config_from_tables(
+        merge_tables(
+            {k: v for k, v in side_tables.items() if k in ("signals", "log")},
+            {k: v for k, v in user.items() if k in ("signals", "log")},
+            {"signals": dict(signal_overrides), "log": dict(log_cli)},
+        )
+    )
 
 
 def _trim_leading(log: Log, names: Sequence[str]) -> Log:
@@ -128,18 +146,10 @@ def estimate_log(
     """
     overrides = dict(signal_overrides or {})
     user = load_toml(config_path) if config_path is not None else {}
-    side = sidecar_path(path) if path.exists() else None
-    side_tables = load_toml(side) if side is not None and side.is_file() and side != path else {}
     log_cli = {k: v for k, v in (("axis", axis), ("time", time_source), ("resample", resample)) if v is not None}
-    reading = config_from_tables(
-        merge_tables(
-            {k: v for k, v in side_tables.items() if k in ("signals", "log")},
-            {k: v for k, v in user.items() if k in ("signals", "log")},
-            {"signals": overrides, "log": log_cli},
-        )
-    )
+    reading = reading_config(path, user, overrides, log_cli)
     log = read_log(path, reading.signals, reading.log)
-    sources = tuple(s for s in (str(side) if side_tables else "", str(config_path) if config_path else "") if s)
+    sources = log.meta_sources + ((str(config_path),) if config_path else ())
     config = resolve_config(log.meta, user, overrides, sources)
     config = replace(config, signals=reading.signals, log=reading.log)
     if config.coba.initial_estimate is None and "nominal_stiffness" in log.signals:
@@ -154,7 +164,10 @@ def estimate_log(
     if config.log.resample:
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
         log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
-    time = check_timebase(log.t, config.model.ts)
+    try:
+        time = check_timebase(log.t, config.model.ts, rows=log.kind == "csv")
+    except TimeStampError as err:
+        raise TimeStampError(f"{path}: {err}") from None
     _check_finite(log, needed)
     traces = [est.run(log.signals) for est in built]
     force = log.signals.get("force")
@@ -286,6 +299,10 @@ def simulate_to_file(
         raise ConfigError(f"{out}: a CSV log is named *.csv (or choose --format mcap, bag or rosbag2)")
     if fmt == "bag" and out.suffix != ".bag":
         raise ConfigError(f"{out}: a ROS 1 bag is named *.bag")
+    if fmt == "mcap" and out.suffix.lower() != ".mcap":
+        raise ConfigError(f"{out}: an MCAP file is named *.mcap")
+    if fmt == "rosbag2" and out.suffix.lower() in (".csv", ".mcap", ".bag", ".db3", ".toml"):
+        raise ConfigError(f"{out}: a ROS 2 bag is a folder; give it a name without {out.suffix}")
     result = simulate(config)
     header = "Written by stiffcli simulate: the model parameters of this log (read by stiffcli estimate)."
     toml_text = dump_toml(_sim_tables(config, scenario), header=header)
@@ -330,12 +347,7 @@ def inspect_log(
     from stiffcli.io.topics import numeric_fields
 
     user = load_toml(config_path) if config_path is not None else {}
-    reading = config_from_tables(
-        merge_tables(
-            {k: v for k, v in user.items() if k in ("signals", "log")},
-            {"signals": dict(signal_overrides or {}), "log": {"axis": axis} if axis else {}},
-        )
-    )
+    reading = reading_config(path, user, signal_overrides or {}, {"axis": axis} if axis else {})
     kind = sniff(path)
     side = sidecar_path(path)
     info: dict[str, Any] = {"log": str(path), "format": kind, "sidecar": str(side) if side.is_file() else None}
@@ -352,7 +364,7 @@ def inspect_log(
                 "rate_hz": float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None,
                 "time_source": f"column {log.sources['t']!r}",
                 "columns": columns,
-                "signal_map": {k: v for k, v in log.sources.items() if k != "t"},
+                "signal_map": dict(log.sources),
                 "missing": [
                     s
                     for s in (

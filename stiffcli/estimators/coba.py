@@ -67,6 +67,12 @@ class CobaParams:
             raise ConfigError(f"[coba] g_min must be a non-negative number, got {self.g_min!r}")
         if not math.isfinite(self.compensation_tau) or self.compensation_tau <= 0:
             raise ConfigError(f"[coba] compensation_tau must be positive, got {self.compensation_tau!r}")
+        if self.initial_estimate is not None and not (
+            math.isfinite(self.initial_estimate) and self.initial_estimate >= 0
+        ):
+            raise ConfigError(
+                f"[coba] initial_estimate must be a non-negative stiffness, got {self.initial_estimate!r}"
+            )
         if self.initial_state not in ("first_sample", "zero"):
             raise ConfigError(f"[coba] initial_state must be 'first_sample' or 'zero', got {self.initial_state!r}")
         object.__setattr__(self, "candidates", cand)

@@ -33,7 +33,10 @@ __all__ = [
 
 def sidecar_path(path: Path) -> Path:
     """The sidecar config of a log: ``run.csv``, ``run.mcap``, ``run.bag``, ``run.db3`` -> ``run.toml``;
-    any other name, such as a ROS 2 bag folder ``run/``, -> ``run.toml`` beside it."""
+    any other name, such as a ROS 2 bag folder ``run/``, -> ``run.toml`` beside it; the storage file
+    of a ROS 2 bag folder -> the folder's sidecar."""
+    if path.suffix.lower() in (".db3", ".mcap") and (path.parent / "metadata.yaml").is_file():
+        return sidecar_path(path.parent)  # the storage file of a ROS 2 bag: the bag's sidecar
     if path.suffix.lower() in (".csv", ".mcap", ".bag", ".db3", ".txt", ".tsv"):
         return path.with_suffix(".toml")
     return path.with_name(path.name + ".toml")
@@ -68,10 +71,12 @@ def read_log(path: Path, signal_map: Mapping[str, str] | None = None, options: L
         log = read_csv_log(path, signal_map)
     else:
         log = assemble(open_message_log(path, kind), signal_map or {}, options or LogOptions())
+    meta_sources: tuple[str, ...] = (f"{path} (metadata record)",) if log.meta else ()
     side = sidecar_path(path)
     if side.is_file() and side != path:
-        meta = merge_tables(log.meta, load_toml(side))
-        log = replace(log, meta=meta, notes=log.notes + (f"model parameters from {side.name}",))
-    elif log.meta:
-        log = replace(log, notes=log.notes + ("model parameters from the log's metadata",))
+        log = replace(log, meta=merge_tables(log.meta, load_toml(side)))
+        meta_sources += (str(side),)
+    if meta_sources:
+        names = " and ".join(Path(s).name for s in meta_sources)
+        log = replace(log, meta_sources=meta_sources, notes=log.notes + (f"model parameters from {names}",))
     return log

@@ -25,6 +25,8 @@ class Log:
         first_valid: per signal, the first sample that has a value (message logs: samples before
             the first message of a signal have none).
         timing: per signal, where its time stamps came from, its rate and lag (message logs).
+        kind: "csv", "mcap", "rosbag1" or "rosbag2".
+        meta_sources: where ``meta`` came from (a metadata record, a sidecar), lowest first.
     """
 
     path: Path
@@ -35,6 +37,8 @@ class Log:
     notes: tuple[str, ...] = ()
     first_valid: dict[str, int] = field(default_factory=dict)
     timing: dict[str, dict[str, Any]] = field(default_factory=dict)
+    kind: str = "csv"
+    meta_sources: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:

@@ -188,6 +188,7 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
         notes=tuple(notes),
         first_valid=first_valid,
         timing=timing,
+        kind=mlog.kind,
     )
 
 

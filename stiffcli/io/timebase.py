@@ -31,12 +31,16 @@ class TimeInfo:
     jittered: int
 
 
-def _at(t: np.ndarray, i: int) -> str:
-    return f"row {i + 2} (t = {t[i]:.6g} s)"  # +2: one header line, rows counted from 1
+def _at(t: np.ndarray, i: int, rows: bool) -> str:
+    if rows:
+        return f"row {i + 2} (t = {t[i]:.6g} s)"  # +2: one header line, rows counted from 1
+    return f"force sample {i} (t = {t[i]:.6g} s)"
 
 
-def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
+def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
     """Check that ``t`` [s] increases uniformly at ``ts`` [s]; tolerate and count small jitter.
+
+    ``rows``: name places as CSV rows (else as force samples of a message log).
 
     Raises:
         TimeStampError: non-finite stamps, stamps that repeat or go backwards, gaps, a rate that
@@ -47,19 +51,20 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
     bad = ~np.isfinite(t)
     if bad.any():
         i = int(np.argmax(bad))
-        raise TimeStampError(f"time stamp at row {i + 2} is {t[i]}; every time stamp must be a finite number")
+        where = f"row {i + 2}" if rows else f"force sample {i}"
+        raise TimeStampError(f"time stamp at {where} is {t[i]}; every time stamp must be a finite number")
     dt = np.diff(t)
     back = dt < 0
     if back.any():
         i = int(np.argmax(back)) + 1
         raise TimeStampError(
-            f"time goes backwards at {_at(t, i)}: {t[i - 1]:.6g} s before it; sort the log by time, or pass --resample"
+            f"time goes backwards at {_at(t, i, rows)}: {t[i - 1]:.6g} s before it; sort the log by time, or pass --resample"
         )
     same = dt == 0
     if same.any():
         i = int(np.argmax(same)) + 1
         raise TimeStampError(
-            f"duplicate time stamp at {_at(t, i)} ({int(same.sum())} in all); "
+            f"duplicate time stamp at {_at(t, i, rows)} ({int(same.sum())} in all); "
             "remove repeated samples, or pass --resample"
         )
     median = float(np.median(dt))
@@ -74,7 +79,7 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
     if irregular.any():
         i = int(np.argmax(irregular)) + 1
         raise TimeStampError(
-            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i)} where {ts:.6g} s is expected; "
+            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i, rows)} where {ts:.6g} s is expected; "
             "pass --resample to interpolate onto a uniform grid"
         )
     gaps = dt >= 1.5 * ts
@@ -82,7 +87,7 @@ def check_timebase(t: np.ndarray, ts: float) -> TimeInfo:
         i = int(np.argmax(gaps)) + 1
         missing = round(dt[i - 1] / ts) - 1
         raise TimeStampError(
-            f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i)}; "
+            f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i, rows)}; "
             f"the estimators need a sample every {ts:.6g} s (--resample interpolates across it)"
         )
     return TimeInfo(

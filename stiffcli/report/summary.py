@@ -54,12 +54,16 @@ def contact_episodes(
     return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
 
 
-def settling_time(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, band: float = SETTLING_BAND) -> float | None:
+def settling_time(
+    t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, band: float = SETTLING_BAND, *, start: int = 0
+) -> float | None:
     """First time [s] from which the estimate stays within +-band of the truth; None if never.
 
-    Samples where the truth is not positive (free space) are not judged.
+    Samples before index ``start`` and samples where the truth is not positive (free space) are
+    not judged.
     """
     judged = truth > 0
+    judged[:start] = False
     if not judged.any():
         return None
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -94,7 +98,9 @@ def summarize_estimate(
         for e in episodes
     ]
     if truth is not None:
-        out["within_5_percent_from_s"] = settling_time(t, estimate, truth)
+        # judged from the first contact on: before it an estimator can only hold its initial value
+        first = episodes[0].start if episodes else 0
+        out["within_5_percent_from_s"] = settling_time(t, estimate, truth, start=first)
         # judged where the robot pushes; elsewhere an estimator can only hold a value
         judged = np.zeros(truth.shape[0], dtype=bool)
         for e in episodes:

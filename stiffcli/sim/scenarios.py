@@ -34,7 +34,9 @@ class ScenarioOptions:
     disturbance: Disturbance = Disturbance()
 
 
-# Defaults: thesis sec. 6.5.1 (step), 7.3.1 (sine), 6.6 (teleop), 6.5.3 (contact), 6.5.2 (hetero).
+# Scenario defaults after thesis sec. 6.5.1 (step), 7.3.1 (sine), 6.6 (teleop), 6.5.3 (contact) and
+# 6.5.2 (hetero). The control design is ModelParams' (Table 7.1, AOB noise included) unless a config
+# gives another; Table 6.1's Q = diag(1e-6, 1e-12, 1e-12, 1e-5) comes with -c.
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "step": dict(ks=1000.0, ksn=1000.0, duration=2.0, steps=((1.0, -5.0),)),
     "sine": dict(ks=300.0, ksn=800.0, duration=6.0),
@@ -59,6 +61,7 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
         flag
         for flag, given, fits in (
             ("--steps", options.steps, name in ("step", "contact", "hetero")),
+            ("--schedule", options.schedule, name != "contact"),
             ("--sine", options.sine, name == "sine"),
             ("--teleop", options.teleop, name == "teleop"),
             ("--surface-gap", options.surface_gap, name == "contact"),
@@ -70,13 +73,13 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     ksn = options.ksn if options.ksn is not None else d["ksn"]
     model = replace(model or ModelParams(), nominal_stiffness=float(ksn))
     duration = options.duration if options.duration is not None else d["duration"]
+    if options.ks is not None and options.schedule is not None:
+        raise ConfigError("give the true stiffness either as --ks or as --schedule, not both")
     if name == "hetero":
-        if options.ks is not None and options.schedule is None:
+        if options.ks is not None:
             raise ConfigError("the hetero scenario takes --schedule T:K,... instead of --ks")
         schedule = options.schedule or d["schedule"]
     else:
-        if options.schedule is not None and name == "contact":
-            raise ConfigError("the contact scenario takes one --ks for the object; use hetero for a schedule")
         ks = options.ks if options.ks is not None else d["ks"]
         schedule = options.schedule or ((0.0, float(ks)),)
     input_force: InputForce
