@@ -58,7 +58,8 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
     if back.any():
         i = int(np.argmax(back)) + 1
         raise TimeStampError(
-            f"time goes backwards at {_at(t, i, rows)}: {t[i - 1]:.6g} s before it; sort the log by time, or pass --resample"
+            f"time goes backwards at {_at(t, i, rows)}: {t[i - 1]:.6g} s before it; "
+            "sort the log by time, or pass --resample"
         )
     same = dt == 0
     if same.any():
@@ -79,8 +80,8 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
     if irregular.any():
         i = int(np.argmax(irregular)) + 1
         raise TimeStampError(
-            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i, rows)} where {ts:.6g} s is expected; "
-            "pass --resample to interpolate onto a uniform grid"
+            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i, rows)} "
+            f"where {ts:.6g} s is expected; pass --resample to interpolate onto a uniform grid"
         )
     gaps = dt >= 1.5 * ts
     if gaps.any():
