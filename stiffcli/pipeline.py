@@ -13,7 +13,14 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.config import Config, config_from_tables, dump_toml, load_toml, merge_tables
-from stiffcli.errors import BadSamplesError, ConfigError, OutputError, StiffcliError, TimeStampError
+from stiffcli.errors import (
+    BadSamplesError,
+    ConfigError,
+    MissingSignalError,
+    OutputError,
+    StiffcliError,
+    TimeStampError,
+)
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, sidecar_path
@@ -158,6 +165,9 @@ def estimate_log(
             config = replace(config, coba=replace(config.coba, initial_estimate=k0))
     built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
     for est in built:
+        for name in est.required_signals:
+            if name not in log.signals and name in log.unresolved:
+                raise MissingSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
         require_signals(log.signals, est.required_signals, est.name)
     needed = sorted({name for est in built for name in est.required_signals})
     log = _trim_leading(log, needed)
@@ -341,7 +351,6 @@ def inspect_log(
     Raises:
         StiffcliError: for unreadable logs; an ambiguous or missing mapping is reported, not raised.
     """
-    from stiffcli.errors import MissingSignalError
     from stiffcli.io import open_message_log, sniff
     from stiffcli.io.messages import resolve_signal_map
     from stiffcli.io.topics import numeric_fields
@@ -424,8 +433,9 @@ def inspect_log(
     )
     try:
         mapping = resolve_signal_map(mlog, reading.signals, reading.log.axis)
-        info["signal_map"] = {k: str(v) for k, v in mapping.items()}
-        info["problem"] = None
+        info["signal_map"] = {k: str(v) for k, v in mapping.paths.items()}
+        ambiguous = [why for why in mapping.unresolved.values() if why.startswith("several topics")]
+        info["problem"] = "; ".join(ambiguous) or None
     except MissingSignalError as err:
         info["signal_map"] = {}
         info["problem"] = str(err)

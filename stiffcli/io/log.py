@@ -27,6 +27,7 @@ class Log:
         timing: per signal, where its time stamps came from, its rate and lag (message logs).
         kind: "csv", "mcap", "rosbag1" or "rosbag2".
         meta_sources: where ``meta`` came from (a metadata record, a sidecar), lowest first.
+        unresolved: for signals the log lacks, why and how to map them (message logs).
     """
 
     path: Path
@@ -39,6 +40,7 @@ class Log:
     timing: dict[str, dict[str, Any]] = field(default_factory=dict)
     kind: str = "csv"
     meta_sources: tuple[str, ...] = ()
+    unresolved: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:

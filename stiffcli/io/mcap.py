@@ -28,7 +28,10 @@ def _fail(path: Path, err: Exception) -> LogFormatError:
         return LogFormatError(
             f"{path} is a truncated MCAP file (it ends inside a record); re-export it, or repair it with 'mcap recover'"
         )
-    return LogFormatError(f"{path} is a corrupt MCAP file ({type(err).__name__}: {text[:120]}); try 'mcap doctor'")
+    return LogFormatError(
+        f"{path} is a truncated or corrupt MCAP file ({type(err).__name__}: {text[:120]}); "
+        "check it with 'mcap doctor', repair it with 'mcap recover'"
+    )
 
 
 def _decoder_for(channel: Any, schema: Any) -> Any:
@@ -56,7 +59,7 @@ def read_mcap(path: Path) -> MessageLog:
 
     try:
         with open(path, "rb") as fh:
-            reader = make_reader(fh)
+            reader = make_reader(fh, validate_crcs=True)
             summary = reader.get_summary()
             if summary is None or summary.statistics is None:
                 return _read_streaming(path)
@@ -79,7 +82,7 @@ def read_mcap(path: Path) -> MessageLog:
         decoders: dict[str, Any] = {}
         try:
             with open(path, "rb") as fh:
-                reader = make_reader(fh)
+                reader = make_reader(fh, validate_crcs=True)
                 # file order, sorted by log time below with numpy (the library's heap is slow)
                 for schema, channel, message in reader.iter_messages(topics=sorted(names), log_time_order=False):
                     payloads[channel.topic].append(message.data)

@@ -25,7 +25,7 @@ from stiffcli.io.log import Log
 from stiffcli.io.paths import SignalPath, parse_path
 from stiffcli.io.topics import TopicData, TopicInfo, extract
 
-__all__ = ["LogOptions", "MessageLog", "assemble", "resolve_signal_map", "NUMERIC_TYPES"]
+__all__ = ["LogOptions", "MessageLog", "SignalMap", "assemble", "resolve_signal_map", "NUMERIC_TYPES"]
 
 SIGNAL_NAMES = ("force", "command", "reference", "position", "active_state", "nominal_stiffness", "stiffness")
 
@@ -80,12 +80,23 @@ def auto_candidates(topics: Mapping[str, TopicInfo], name: str, axis: str) -> li
     return out
 
 
-def resolve_signal_map(mlog: MessageLog, signal_map: Mapping[str, str], axis: str) -> dict[str, SignalPath]:
+@dataclass(frozen=True)
+class SignalMap:
+    """The signal paths found, and for each signal not found, why (for an error if it is needed)."""
+
+    paths: dict[str, SignalPath]
+    unresolved: dict[str, str]
+
+
+def resolve_signal_map(mlog: MessageLog, signal_map: Mapping[str, str], axis: str) -> SignalMap:
     """The signal path of each canonical signal found in the log.
+
+    A signal that several topics could give is left out (with the reason in ``unresolved``), so it
+    stops only an estimator that needs it; ``force`` is always needed.
 
     Raises:
         MissingSignalError: a mapped topic that is not in the log (the message lists the topics),
-            no force topic, or a signal that several topics could give.
+            no force topic, or several.
         ConfigError: a path that does not parse.
     """
     paths: dict[str, SignalPath] = {}
@@ -98,29 +109,41 @@ def resolve_signal_map(mlog: MessageLog, signal_map: Mapping[str, str], axis: st
                 f"topic {path.topic} (for {name!r}) is not in {mlog.path}; topics: {_topic_list(mlog.topics)}"
             )
         paths[name] = path
+    unresolved: dict[str, str] = {}
     for name in SIGNAL_NAMES:
         if name in paths:
             continue
         found = auto_candidates(mlog.topics, name, axis)
         if len(found) > 1:
-            raise _ambiguous(name, found)
-        if found:
+            if name == "force":
+                raise _ambiguous(name, found)
+            unresolved[name] = str(_ambiguous(name, found))
+        elif found:
             paths[name] = parse_path(found[0])
+        else:
+            unresolved[name] = (
+                f"no topic of {mlog.path} gives {name!r} by itself (topics: {_topic_list(mlog.topics)}); "
+                f"map one with --signal {name}=/TOPIC.FIELD (stiffcli inspect lists the fields)"
+            )
     if "force" not in paths:
         raise MissingSignalError(
             f"no force topic in {mlog.path} (no WrenchStamped topic and no numeric topic named 'force'); "
             f"topics: {_topic_list(mlog.topics)}; map one with --signal force=/TOPIC.FIELD"
         )
-    return paths
+    return SignalMap(paths=paths, unresolved=unresolved)
 
 
-def _stamps(topic: TopicData, mode: str) -> tuple[np.ndarray, str]:
+def _stamps(topic: TopicData, mode: str, *, clock: bool) -> tuple[np.ndarray, str]:
+    """Stamps of a topic: "auto" takes non-zero header stamps, "header" any header stamps (the
+    force topic, which sets the clock, must have them), "log" the log times."""
     if mode != "log":
         header = topic.header_ns()
         if header is not None and (mode == "header" or (header > 0).all()):
             return header, "header"
-        if mode == "header":
-            raise TimeStampError(f"{topic.info.name} ({topic.info.msgtype}) has no header stamps; use --time log")
+        if mode == "header" and clock:
+            raise TimeStampError(
+                f"{topic.info.name} ({topic.info.msgtype}) has no header stamps to set the force clock; use --time log"
+            )
     return topic.log_ns, "log"
 
 
@@ -130,7 +153,8 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
     Raises:
         MissingSignalError, LogFormatError, TimeStampError: see the messages.
     """
-    paths = resolve_signal_map(mlog, signal_map, options.axis)
+    resolved = resolve_signal_map(mlog, signal_map, options.axis)
+    paths = resolved.paths
     data = mlog.load({p.topic for p in paths.values()})
     for name in options.offsets:
         if name not in SIGNAL_NAMES:
@@ -141,7 +165,7 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
         if not topic.payloads:
             raise LogFormatError(f"topic {path.topic} (for {name!r}) has no messages in {mlog.path}")
         values = extract(topic, path)
-        stamps, source = _stamps(topic, options.time)
+        stamps, source = _stamps(topic, options.time, clock=name == "force")
         offset = float(options.offsets.get(name, 0.0))
         if offset:
             stamps = stamps + int(round(offset * 1e9))
@@ -149,7 +173,9 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
     t_ns, force, notes = _force_clock(raw["force"][0], raw["force"][1], paths["force"], sort=options.resample)
     n = t_ns.shape[0]
     signals = {"force": force}
-    timing: dict[str, dict[str, Any]] = {"force": _timing(paths["force"], raw["force"][2], t_ns, 0.0, 0)}
+    force_dropped = int(raw["force"][0].shape[0]) - n
+    timing: dict[str, dict[str, Any]] = {"force": _timing(paths["force"], raw["force"][2], t_ns, 0.0, force_dropped)}
+    timing["force"]["messages"] = int(raw["force"][0].shape[0])
     first_valid = {"force": 0}
     for name, (stamps, values, source) in raw.items():
         if name == "force":
@@ -189,6 +215,7 @@ def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOption
         first_valid=first_valid,
         timing=timing,
         kind=mlog.kind,
+        unresolved=resolved.unresolved,
     )
 
 
@@ -212,6 +239,11 @@ def _force_clock(
             f"{stamps[i - 1] / 1e9:.6f} s; check the clock, or use --time log or --resample"
         )
     dup = np.flatnonzero(dt == 0)
+    if dup.size > 0.1 * stamps.shape[0]:
+        raise TimeStampError(
+            f"the stamps of {path.topic} repeat ({dup.size} of {stamps.shape[0]} messages share a stamp with "
+            "the one before); the clock is not the sample clock: check it, or use --time log"
+        )
     if dup.size:
         keep = np.ones(stamps.shape[0], dtype=bool)
         keep[dup] = False  # of two messages with one stamp, keep the later

@@ -69,9 +69,11 @@ class TopicData:
         if not msgs or not _has_header(msgs[0]):
             return None
         out = np.empty(len(msgs), dtype=np.int64)
+        wrap = 2**32 if self.info.encoding == "ros1" else 0  # ROS 1 secs are uint32 on the wire
         for i, m in enumerate(msgs):
             stamp = _get(_get(m, "header"), "stamp")
-            out[i] = int(_get(stamp, "sec")) * 1_000_000_000 + int(_get(stamp, "nanosec"))
+            sec = int(_get(stamp, "sec"))
+            out[i] = (sec + wrap if sec < 0 else sec) * 1_000_000_000 + int(_get(stamp, "nanosec"))
         return out
 
 
@@ -133,11 +135,18 @@ def numeric_fields(msg: Any, prefix: str = "") -> Iterator[str]:
             yield from numeric_fields(value, path)
 
 
+class _NoFieldError(Exception):
+    """A step of a signal path names a field the message does not have."""
+
+
 def _walk(msg: Any, path: SignalPath) -> float:
     obj, parent = msg, None
     for step in path.steps:
         if isinstance(step, Field):
-            parent, obj = obj, _get(obj, step.name)
+            try:
+                parent, obj = obj, _get(obj, step.name)
+            except (AttributeError, KeyError, TypeError):
+                raise _NoFieldError(step.name) from None
         elif isinstance(step, Index):
             obj = obj[step.index]
         else:
@@ -179,7 +188,7 @@ def extract(topic: TopicData, path: SignalPath) -> np.ndarray:
     for i, m in enumerate(msgs):
         try:
             out[i] = _walk(m, path)
-        except (AttributeError, KeyError) as err:
+        except _NoFieldError as err:
             have = ", ".join(list(numeric_fields(msgs[0]))[:12])
             raise MissingSignalError(
                 f"{path}: {topic.info.name} ({topic.info.msgtype}) has no field {err.args[0]!r}; numeric fields: {have}"

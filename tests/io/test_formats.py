@@ -191,12 +191,6 @@ def test_other_topic_names_without_a_map_fail_with_a_signal_hint(robot, tmp_path
     assert not out.exists()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="for a message log, the missing-signal error of `estimate` (require_signals) names only the "
-    "signals found and says 'COLUMN'; it does not list the log's topics or candidate paths such as /ctrl/u",
-)
 def test_other_topic_names_without_a_map_list_the_topics(robot, tmp_path):
     bag, _, _ = robot
     line = one_line_error(invoke("estimate", bag, "-e", "coba", "-o", tmp_path / "out", "--no-plots"))
@@ -425,12 +419,6 @@ def test_custom_type_missing_field_lists_the_numeric_fields(tmp_path):
         read_log(tmp_path / "custom", {"force": "/sensor.nope"})
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="topics.extract formats err.args[0] as the field name; for ROS messages (AttributeError) that is the "
-    "whole message \"'my_pkg__msg__Sensor' object has no attribute 'nope'\", not 'nope'",
-)
 def test_missing_field_of_a_ros_message_is_named_plainly(tmp_path):
     _custom_bag(tmp_path / "custom")
     with pytest.raises(MissingSignalError) as info:
@@ -499,12 +487,6 @@ def test_bit_flipped_mcap_chunk(simulated, tmp_path):
     fails_cleanly(tmp_path, bad, parts=("corrupt MCAP file",))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="read_mcap opens files with make_reader(..., validate_crcs=False): a damaged chunk whose CRC is in "
-    "the file is read silently with wrong values (with validate_crcs=True mcap raises CRCValidationError)",
-)
 def test_damaged_chunk_with_a_crc_is_detected(tmp_path):
     f, _, topics = _plain_topics(ROS2)
     path = write_mcap(tmp_path / "crc.mcap", topics, compress=False)
@@ -629,12 +611,6 @@ def test_duplicate_force_stamps_are_dropped_and_reported(tmp_path):
     assert summary["samples"] == 60
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="messages._force_clock drops duplicate force stamps but assemble builds timing['force'] with "
-    "dropped=0 (and messages counted after the drop), so summary.json's per-signal 'dropped' hides them",
-)
 def test_dropped_force_messages_are_counted_in_the_timing(tmp_path):
     stamps = T0_NS + np.arange(60, dtype=np.int64) * TS_NS
     stamps = np.insert(stamps, [10, 30], stamps[[10, 30]])

@@ -92,7 +92,7 @@ STIFFCLI_TOPICS = [
 
 @pytest.mark.parametrize("axis", ["x", "y", "z"])
 def test_automatic_map(axis):
-    paths = resolve_signal_map(memory_log(*STIFFCLI_TOPICS), {}, axis)
+    paths = resolve_signal_map(memory_log(*STIFFCLI_TOPICS), {}, axis).paths
     assert {k: str(v) for k, v in paths.items()} == {
         "force": f"{FT}.wrench.force.{axis}",
         "position": f"/end_effector/pose.pose.position.{axis}",
@@ -105,7 +105,7 @@ def test_automatic_map(axis):
 
 
 def test_a_numeric_topic_named_force_gives_force():
-    paths = resolve_signal_map(memory_log(("/robot/force", "std_msgs/msg/Float32"), (CMD, FLOAT64)), {}, "z")
+    paths = resolve_signal_map(memory_log(("/robot/force", "std_msgs/msg/Float32"), (CMD, FLOAT64)), {}, "z").paths
     assert str(paths["force"]) == "/robot/force.data" and str(paths["command"]) == f"{CMD}.data"
 
 
@@ -118,12 +118,12 @@ def test_ambiguous_force_lists_candidates_and_signal_lines():
     assert "/left/wrench.wrench.force.z, /right/wrench.wrench.force.z" in text
     assert "--signal force=/left/wrench.wrench.force.z or --signal force=/right/wrench.wrench.force.z" in text
     # naming one settles it, and the map keeps what was named
-    paths = resolve_signal_map(mlog, {"force": "/right/wrench.wrench.force.x"}, "z")
+    paths = resolve_signal_map(mlog, {"force": "/right/wrench.wrench.force.x"}, "z").paths
     assert str(paths["force"]) == "/right/wrench.wrench.force.x"
 
 
 def test_explicit_entries_win_over_automatic_ones():
-    paths = resolve_signal_map(memory_log(*STIFFCLI_TOPICS), {"command": "/force_controller/reference.data"}, "z")
+    paths = resolve_signal_map(memory_log(*STIFFCLI_TOPICS), {"command": "/force_controller/reference.data"}, "z").paths
     assert str(paths["command"]) == "/force_controller/reference.data"
     assert str(paths["force"]) == f"{FT}.wrench.force.z"
 
@@ -343,7 +343,7 @@ def test_time_header_on_a_float64_force_topic_is_an_error(tmp_path):
             "/u": (FLOAT64, [(int(s) + 300_000, float64(ROS2, 1.0)) for s in stamps()]),
         },
     )
-    with pytest.raises(TimeStampError, match="/force .*has no header stamps; use --time log"):
+    with pytest.raises(TimeStampError, match="/force .*has no header stamps to set the force clock; use --time log"):
         read_log(path, {"force": "/force.data"}, LogOptions(time="header"))
     out = tmp_path / "out"
     one_line_error(
@@ -359,7 +359,7 @@ def test_time_header_on_a_float64_force_topic_is_an_error(tmp_path):
             "-o",
             out,
         ),
-        "/force (std_msgs/msg/Float64) has no header stamps",
+        "/force (std_msgs/msg/Float64) has no header stamps to set the force clock",
         "--time log",
     )
     assert not out.exists()
@@ -379,15 +379,25 @@ def test_zero_header_stamps_fall_back_to_log_times(tmp_path):
     assert np.array_equal(log.signals["force"], f)
 
 
-def test_time_header_applies_to_every_topic(tmp_path):
-    """docs/logs.md: --time header forces header stamps for every topic; a Float64 command has none."""
+def test_time_header_uses_header_stamps_where_a_topic_has_them(tmp_path):
+    """--time header: header stamps for the wrench, log times for a headerless Float64 command."""
     u = u_values()
     path = bag(tmp_path / "b", [(int(s) + 300_000, u[k]) for k, s in enumerate(stamps())])
-    with pytest.raises(TimeStampError, match=f"{CMD} \\(std_msgs/msg/Float64\\) has no header stamps"):
+    forced = read_log(path, options=LogOptions(time="header"))
+    log = read_log(path)  # auto: the same here, the header stamps being non-zero
+    for one in (forced, log):
+        assert one.timing["force"]["stamps"] == "header" and one.timing["command"]["stamps"] == "log"
+        assert np.array_equal(one.signals["command"], u)
+
+
+def test_time_header_keeps_zero_header_stamps_that_auto_skips(tmp_path):
+    f = force_values()
+    msgs = [(int(s) + SENSOR_LAG, wrench_stamped(ROS2, 0, (0.0, 0.0, f[k]))) for k, s in enumerate(stamps())]
+    path = write_rosbag2(tmp_path / "zero", {FT: (WRENCH, msgs)})
+    assert read_log(path).timing["force"]["stamps"] == "log"
+    with pytest.raises(TimeStampError, match="repeat"):
+        # every header stamp is 0: as the force clock they collapse onto one instant
         read_log(path, options=LogOptions(time="header"))
-    log = read_log(path)  # auto: header stamps for the wrench, log times for the command
-    assert log.timing["force"]["stamps"] == "header" and log.timing["command"]["stamps"] == "log"
-    assert np.array_equal(log.signals["command"], u)
 
 
 # --- JointState entries by joint name -------------------------------------------------------------

@@ -300,12 +300,6 @@ def test_float64_in_ros1_has_no_encapsulation_header():
     assert fixed_topic([r1 + b"\x00" * 4], FLOAT64, "cdr") is None  # no CDR header: refused, not misread
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="ROS 1 stamps past 2**31 s: the fast path reads secs as uint32 (the ROS 1 wire format), the generic "
-    "fallback (rosbags' deserialize_ros1) as int32, so one bag gives two different clocks depending on "
-    "whether its frame_id length varies",
-)
 def test_ros1_stamps_past_2038_agree_between_fast_and_generic():
     whole = bytearray(serialize("ros1", wrench_stamped(ROS1, 7), WRENCH))
     whole[4:8] = (2**32 - 1).to_bytes(4, "little")  # secs = 4294967295
