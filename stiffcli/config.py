@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from stiffcli.errors import ConfigError
+from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
 from stiffcli.model.params import ModelParams
 
@@ -43,7 +44,7 @@ CANONICAL_SIGNALS = (
 )
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", "coba", "signals", "log", "simulate")
+_TABLES = ("model", "coba", "asba", "rls", "signals", "log", "simulate")
 
 
 @dataclass(frozen=True)
@@ -82,25 +83,34 @@ class Config:
 
     model: ModelParams = field(default_factory=ModelParams)
     coba: CobaParams = field(default_factory=CobaParams)
+    asba: AsbaParams = field(default_factory=AsbaParams)
     signals: Mapping[str, str] = field(default_factory=dict)
     log: LogOptions = field(default_factory=LogOptions)
     sources: tuple[str, ...] = ()
 
     def tables(self) -> dict[str, dict[str, Any]]:
         """The configuration as TOML tables (what ``dump_toml`` writes)."""
-        model = {f.name: getattr(self.model, f.name) for f in fields(self.model)}
-        model["q_noise"] = list(self.model.q_noise)
-        coba = {f.name: getattr(self.coba, f.name) for f in fields(self.coba)}
-        coba["candidates"], coba["gains"] = list(self.coba.candidates), list(self.coba.gains)
-        if coba["initial_estimate"] is None:
-            del coba["initial_estimate"]
-        out: dict[str, dict[str, Any]] = {"model": model, "coba": coba}
+        out: dict[str, dict[str, Any]] = {
+            "model": _as_table(self.model),
+            "coba": _as_table(self.coba),
+            "asba": _as_table(self.asba),
+        }
         if self.signals:
             out["signals"] = dict(self.signals)
         out["log"] = {"axis": self.log.axis, "time": self.log.time, "resample": self.log.resample}
         if self.log.offsets:
             out["log"]["offsets"] = dict(self.log.offsets)
         return out
+
+
+def _as_table(params: Any) -> dict[str, Any]:
+    """A parameter dataclass as a TOML table: tuples as lists, unset (None) keys left out."""
+    out = {}
+    for f in fields(params):
+        value = getattr(params, f.name)
+        if value is not None:
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
 
 
 def load_toml(path: Path) -> dict[str, Any]:
@@ -187,6 +197,15 @@ def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str,
 _MODEL_KINDS = {"q_noise": "numbers", "delay": "int"}
 _COBA_KINDS = {"candidates": "numbers", "gains": "numbers", "compensate": "bool", "initial_state": "string"}
 _LOG_KINDS = {"axis": "string", "time": "string", "offsets": "table", "resample": "bool"}
+_ASBA_KINDS = {
+    "candidates": "numbers",
+    "w": "int",
+    "w2": "int",
+    "t_lse": "int",
+    "t_u": "int",
+    "t_o": "int",
+    "cache": "bool",
+}
 
 
 def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[str, ...] = ()) -> Config:
@@ -197,6 +216,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
     """
     model = _build(ModelParams, "model", tables.get("model", {}), _MODEL_KINDS)
     coba = _build(CobaParams, "coba", tables.get("coba", {}), _COBA_KINDS)
+    asba = _build(AsbaParams, "asba", tables.get("asba", {}), _ASBA_KINDS)
     signals: dict[str, str] = {}
     for key, value in tables.get("signals", {}).items():
         if key not in CANONICAL_SIGNALS:
@@ -208,7 +228,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
             raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
         signals[key] = value
     log = _build(LogOptions, "log", tables.get("log", {}), _LOG_KINDS)
-    return Config(model=model, coba=coba, signals=signals, log=log, sources=sources)
+    return Config(model=model, coba=coba, asba=asba, signals=signals, log=log, sources=sources)
 
 
 def with_signals(config: Config, overrides: Mapping[str, str]) -> Config:

@@ -44,7 +44,13 @@ def _coba(config: Config) -> Estimator:
     return Coba(config.coba, config.model)
 
 
-ESTIMATORS: dict[str, Callable[[Config], Estimator]] = {"coba": _coba}
+def _asba(config: Config) -> Estimator:
+    from stiffcli.estimators.asba import Asba
+
+    return Asba(config.asba, config.model)
+
+
+ESTIMATORS: dict[str, Callable[[Config], Estimator]] = {"coba": _coba, "asba": _asba}
 
 
 def make_estimator(name: str, config: Config) -> Estimator:
@@ -97,6 +103,33 @@ def resolve_config(
     side = {k: v for k, v in log_meta.items() if k in ("model", "coba")}
     tables = merge_tables(side, user, {"signals": dict(signal_overrides)})
     return config_from_tables(tables, sources)
+
+
+def _with_active_state(log: Log, config: Config) -> Log:
+    """Recompute a missing active state by replaying the AOB from force and command, and say so."""
+    if "active_state" in log.signals or not {"force", "command"} <= set(log.signals):
+        return log
+    from stiffcli.model.aob import replay_active_state
+
+    start = max(log.first_valid.get("force", 0), log.first_valid.get("command", 0))
+    force, command = log.signals["force"][start:], log.signals["command"][start:]
+    if not (np.isfinite(force).all() and np.isfinite(command).all()):
+        return log  # the finiteness check names the bad samples
+    nominal = log.signals.get("nominal_stiffness")
+    p_hat = np.full(len(log), np.nan)
+    p_hat[start:] = replay_active_state(
+        config.model,
+        force,
+        command,
+        None if nominal is None or not np.isfinite(nominal[start:]).all() else nominal[start:],
+    )
+    return replace(
+        log,
+        signals={**log.signals, "active_state": p_hat},
+        first_valid={**log.first_valid, "active_state": start},
+        sources={**log.sources, "active_state": "recomputed: the AOB replayed from force and command"},
+        notes=log.notes + ("the log has no active state: recomputed by replaying the AOB from force and command",),
+    )
 
 
 def reading_config(
@@ -164,6 +197,8 @@ def estimate_log(
         if math.isfinite(k0) and k0 > 0:
             config = replace(config, coba=replace(config.coba, initial_estimate=k0))
     built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
+    if any("active_state" in est.required_signals for est in built):
+        log = _with_active_state(log, config)
     for est in built:
         for name in est.required_signals:
             if name not in log.signals and name in log.unresolved:

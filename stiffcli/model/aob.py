@@ -13,7 +13,7 @@ import numpy as np
 from stiffcli.model.controller import ForceLoopDesign, design_force_loop
 from stiffcli.model.params import ModelParams
 
-__all__ = ["ActiveObserver", "ForceController", "kalman_gains"]
+__all__ = ["ActiveObserver", "ForceController", "kalman_gains", "replay_active_state"]
 
 
 class ActiveObserver:
@@ -113,3 +113,28 @@ class ForceController:
         """
         self.design = design_force_loop(self.params, K_sn)
         self.aob.design = self.design
+
+
+def replay_active_state(
+    params: ModelParams, force: np.ndarray, command: np.ndarray, nominal_stiffness: np.ndarray | None = None
+) -> np.ndarray:
+    """The AOB active state p_hat_k recomputed from a log's force y_k and command u_k, shape (N,).
+
+    The observer starts at rest with P_1 = Q_noise and is retuned wherever ``nominal_stiffness``
+    changes; it equals the controller's own p_hat when the model is the controller's.
+    """
+    y = np.asarray(force, dtype=float)
+    u = np.asarray(command, dtype=float)
+    n = y.shape[0]
+    K_sn = np.full(n, params.nominal_stiffness) if nominal_stiffness is None else np.asarray(nominal_stiffness, float)
+    observer = ActiveObserver(design_force_loop(params, float(K_sn[0])) if n else design_force_loop(params), params)
+    out = np.empty(n)
+    u_prev = 0.0
+    current = float(K_sn[0]) if n else params.nominal_stiffness
+    for k in range(n):
+        if K_sn[k] != current:
+            current = float(K_sn[k])
+            observer.design = design_force_loop(params, current)
+        out[k] = observer.step(y[k], u_prev)[-1]
+        u_prev = u[k]
+    return out

@@ -1,0 +1,340 @@
+"""ASBA, the active-state based algorithm (thesis sec. 4.2, Algorithms 1-2, Theorem 1).
+
+Offline, for every pair (K_sn, K_sc) of nominal and candidate stiffness, the closed loop (plant with
+K_sc, controller and AOB designed for K_sn, steady Kalman gains) is driven by a unit step of the
+reference r; the AOB active state's response I^{K_sn,K_sc}, truncated to T_I samples, goes into a
+bank cached on disk. Online, every candidate's expected active state is the convolution of its curve
+with the reference differences over the last w samples (eq. 4.1, Theorem 1); the candidate whose
+curve is closest to the measured active state over T_LSE samples is the proposal, and a proposal
+that stays the same for t_u (above K_sn) or t_o (below) samples becomes the estimate (Algorithm 1).
+Candidate curves are valid only while a large reference variation lies within the last w samples:
+|dr_j| >= T_L times the mean |r| over the w2 samples before j (Algorithm 2, step 1).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import oaconvolve
+
+from stiffcli.errors import ConfigError, StiffcliError
+from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.model.controller import design_force_loop
+from stiffcli.model.params import ModelParams
+from stiffcli.model.plant import discretize
+
+__all__ = ["AsbaParams", "Asba", "CurveBank", "active_state_step_response", "default_cache_dir"]
+
+
+def _default_candidates() -> tuple[float, ...]:
+    return tuple(float(k) for k in range(100, 6001, 100))
+
+
+@dataclass(frozen=True)
+class AsbaParams:
+    """ASBA parameters (thesis sec. 4.2.4). Table 6.2 is garbled in the source; the defaults are
+    the one consistent set the thesis gives, its illustrative example of sec. 4.2.5 (w = w2 = 835,
+    T_L = 0.1, T_LSE = 12, t_u = 6), with S and T_I of sec. 6.4 and t_o = 20 of Table 6.2.
+
+    Attributes:
+        candidates: the candidate stiffness set S [N/m], increasing.
+        t_i: length T_I of the step responses [s].
+        w: convolution window [samples]; None means the whole curve (T_I).
+        w2: window of the mean |r| that a large variation is compared with [samples].
+        t_l: T_L, how many times that mean a reference variation must exceed.
+        t_lse: window of the least-squares match [samples].
+        t_u: proposals above K_sn must agree for t_u samples before they are accepted.
+        t_o: proposals below K_sn must agree for t_o samples.
+        initial_estimate: held until the first accepted estimate [N/m]; None means K_sn.
+        cache: cache the curve bank on disk (under $XDG_CACHE_HOME/stiffcli or ~/.cache/stiffcli).
+    """
+
+    candidates: tuple[float, ...] = field(default_factory=_default_candidates)
+    t_i: float = 2.0
+    w: int | None = 835
+    w2: int = 835
+    t_l: float = 0.1
+    t_lse: int = 12
+    t_u: int = 6
+    t_o: int = 20
+    initial_estimate: float | None = None
+    cache: bool = True
+
+    def __post_init__(self) -> None:
+        cand = tuple(float(v) for v in self.candidates)
+        if len(cand) < 2 or any(not math.isfinite(v) or v <= 0 for v in cand) or list(cand) != sorted(set(cand)):
+            raise ConfigError("[asba] candidates must be at least two distinct positive stiffnesses, increasing")
+        object.__setattr__(self, "candidates", cand)
+        if not (math.isfinite(self.t_i) and self.t_i > 0):
+            raise ConfigError(f"[asba] t_i must be a positive time [s], got {self.t_i!r}")
+        for name in ("w2", "t_lse", "t_u", "t_o"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name in ("t_u", "t_o") else 1):
+                raise ConfigError(f"[asba] {name} must be a whole number of samples, got {value!r}")
+        if self.w is not None and (isinstance(self.w, bool) or not isinstance(self.w, int) or self.w < 1):
+            raise ConfigError(f"[asba] w must be a whole number of samples >= 1, got {self.w!r}")
+        if not (math.isfinite(self.t_l) and self.t_l > 0):
+            raise ConfigError(f"[asba] t_l must be positive, got {self.t_l!r}")
+
+
+def _steady_gain(design, params: ModelParams) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Steady-state AOB Kalman gain: the recursion of eqs. 3.32-3.34 iterated to convergence."""
+    Q = np.diag(params.q_noise)
+    C = design.C_a
+    P = np.zeros_like(Q)
+    K = np.zeros(Q.shape[0])
+    for _ in range(200_000):
+        P1 = design.Phi_a @ P @ design.Phi_a.T + Q
+        PC = P1 @ C
+        K_new = PC / (C @ PC + params.r_noise)
+        P = P1 - np.outer(K_new, PC)
+        if np.max(np.abs(K_new - K)) <= 1e-15 * max(1.0, np.max(np.abs(K_new))):
+            return K_new
+        K = K_new
+    return K
+
+
+def active_state_step_response(params: ModelParams, K_sn: float, K_sc: np.ndarray, n: int) -> np.ndarray:
+    """I^{K_sn,K_sc}: the active state after a unit step of the reference r at k = 0, shape (len(K_sc), n).
+
+    The loop starts at rest; the plant has stiffness K_sc, the controller and AOB are designed for K_sn
+    with steady Kalman gains (a log's step comes long after the gains have converged).
+    """
+    design = design_force_loop(params, K_sn)
+    gain = _steady_gain(design, params)
+    nx = design.plant.n
+    Phi_sn, Gamma, L_r = design.plant.Phi, design.plant.Gamma, design.L_r
+    K_sc = np.atleast_1d(np.asarray(K_sc, dtype=float))
+    m = K_sc.shape[0]
+    unit = discretize(1.0, K_D=params.kd, T_s=params.ts, d=params.delay).Phi
+    zero = discretize(0.0, K_D=params.kd, T_s=params.ts, d=params.delay).Phi
+    Phi_true = zero[None, :, :] + K_sc[:, None, None] * (unit - zero)[None, :, :]  # (m, nx, nx)
+    x = np.zeros((m, nx))  # true plant states
+    xh = np.zeros((m, nx + 1))  # AOB states
+    u_prev = np.zeros(m)
+    out = np.empty((m, n))
+    for k in range(n):
+        if k > 0:
+            x = np.einsum("mij,mj->mi", Phi_true, x) + Gamma[None, :] * u_prev[:, None]
+        pred = xh[:, :nx] @ Phi_sn.T + Gamma[None, :] * (u_prev + xh[:, nx])[:, None]  # eq. 3.28
+        innovation = x[:, 0] - pred[:, 0]
+        xh = np.concatenate([pred, xh[:, nx:]], axis=1) + innovation[:, None] * gain[None, :]
+        u_prev = 1.0 - xh[:, :nx] @ L_r - xh[:, nx]  # u_k = r_k - L_r x_k - p_k with r = 1
+        out[:, k] = xh[:, nx]
+    return out
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "stiffcli"
+
+
+class CurveBank:
+    """Step responses I^{K_sn,K_sc} for the candidates, per nominal stiffness, cached on disk.
+
+    The cache file is keyed by the model parameters (K_sn excluded), the candidates and T_I; rows for
+    nominal stiffnesses not yet in it are computed and added.
+    """
+
+    def __init__(
+        self,
+        model: ModelParams,
+        candidates: tuple[float, ...],
+        n: int,
+        *,
+        cache: bool = True,
+        cache_dir: Path | None = None,
+    ) -> None:
+        self.model, self.candidates, self.n = model, np.asarray(candidates, dtype=float), n
+        key = {k: v for k, v in asdict(model).items() if k != "nominal_stiffness"}
+        key.update(candidates=list(candidates), n=n, version=1)
+        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+        self.path = (cache_dir or default_cache_dir()) / f"asba-bank-{digest}.npz" if cache else None
+        self.rows: dict[float, np.ndarray] = {}
+        self.computed = 0
+        if self.path is not None and self.path.is_file():
+            try:
+                with np.load(self.path) as data:
+                    for k_sn, row in zip(data["k_sn"], data["curves"], strict=True):
+                        self.rows[float(k_sn)] = row
+            except (OSError, ValueError, KeyError):
+                self.rows = {}  # a damaged cache is recomputed
+
+    def row(self, K_sn: float) -> np.ndarray:
+        """Curves for nominal stiffness K_sn, shape (len(candidates), n)."""
+        K_sn = float(K_sn)
+        if K_sn not in self.rows:
+            self.rows[K_sn] = active_state_step_response(self.model, K_sn, self.candidates, self.n)
+            self.computed += 1
+        return self.rows[K_sn]
+
+    def ensure(self, nominals: np.ndarray) -> None:
+        """Compute the rows of every K_sn in ``nominals`` and save the cache if anything was added."""
+        before = self.computed
+        for k in np.unique(nominals):
+            self.row(float(k))
+        if self.computed > before and self.path is not None:
+            self._save()
+
+    def _save(self) -> None:
+        assert self.path is not None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            keys = sorted(self.rows)
+            tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, k_sn=np.array(keys), curves=np.stack([self.rows[k] for k in keys]))
+            os.replace(tmp, self.path)
+        except OSError:
+            pass  # a cache that cannot be written only costs time
+
+
+class Asba:
+    """ASBA over one task axis; needs ``reference`` (the input force f_k) and ``active_state``.
+
+    The nominal stiffness comes from the ``nominal_stiffness`` signal when the log has it, else from
+    the model; each K_sn in use gets its own row of candidate curves.
+    """
+
+    name = "asba"
+    required_signals: tuple[str, ...] = ("reference", "active_state")
+
+    def __init__(self, params: AsbaParams, model: ModelParams, *, cache_dir: Path | None = None) -> None:
+        self.params, self.model = params, model
+        self.n_curve = int(round(params.t_i / model.ts)) + 1
+        self.w = min(params.w if params.w is not None else self.n_curve, self.n_curve)
+        self.bank = CurveBank(model, params.candidates, self.n_curve, cache=params.cache, cache_dir=cache_dir)
+        self.candidates = np.asarray(params.candidates)
+        self._initial = model.nominal_stiffness if params.initial_estimate is None else params.initial_estimate
+        self._dc_gains: dict[float, float] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        w = self.w
+        self._dr = np.zeros(w + 1)  # dr_k ... dr_{k-w}, newest first
+        self._absr = np.zeros(self.params.w2)  # |r| of the previous w2 samples, newest first
+        self._r_prev = 0.0
+        self._k = 0
+        self._last_large = -(10**18)
+        self._err = np.zeros((self.params.t_lse, self.candidates.shape[0]))  # squared errors, ring
+        self._valid_run = 0
+        self._proposals: list[float] = []
+        self._estimate = float(self._initial)
+
+    def _L1(self, K_sn: float) -> float:
+        if K_sn not in self._dc_gains:
+            self._dc_gains[K_sn] = design_force_loop(self.model, K_sn).L_1
+        return self._dc_gains[K_sn]
+
+    def step(self, sample: Mapping[str, float]) -> float:
+        """Take ``reference`` f_k [N], ``active_state`` and optionally ``nominal_stiffness``; return K_s,k."""
+        p = self.params
+        K_sn = float(sample.get("nominal_stiffness", self.model.nominal_stiffness))
+        r = self._L1(K_sn) * float(sample["reference"])
+        dr = r - self._r_prev
+        mean_abs = float(np.mean(self._absr[: min(self._k, p.w2)])) if self._k > 0 else 0.0
+        if dr != 0.0 and abs(dr) >= p.t_l * mean_abs:
+            self._last_large = self._k
+        self._dr = np.roll(self._dr, 1)
+        self._dr[0] = dr
+        self._absr = np.roll(self._absr, 1)
+        self._absr[0] = abs(r)
+        self._r_prev = r
+        valid = self._k - self._last_large < self.w
+        curves = self.bank.row(K_sn)[:, : self.w + 1]
+        predicted = curves @ self._dr[: curves.shape[1]]  # eq. 4.1
+        self._err = np.roll(self._err, 1, axis=0)
+        self._err[0] = (float(sample["active_state"]) - predicted) ** 2
+        self._valid_run = self._valid_run + 1 if valid else 0
+        self._k += 1
+        if self._valid_run < p.t_lse:
+            self._proposals.clear()
+            return self._estimate
+        proposal = float(self.candidates[int(np.argmin(self._err.sum(axis=0)))])
+        self._proposals.append(proposal)
+        need = p.t_u if proposal > K_sn else p.t_o
+        recent = self._proposals[-(need + 1) :]
+        if proposal != K_sn and len(recent) == need + 1 and all(v == proposal for v in recent):
+            self._estimate = proposal
+        del self._proposals[: max(0, len(self._proposals) - (max(p.t_u, p.t_o) + 1))]
+        return self._estimate
+
+    def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
+        """Estimate over whole signals; equals a loop over ``step``."""
+        require_signals(signals, self.required_signals, "asba")
+        p = self.params
+        f = np.asarray(signals["reference"], dtype=float)
+        a = np.asarray(signals["active_state"], dtype=float)
+        N = f.shape[0]
+        if "nominal_stiffness" in signals:
+            K_sn = np.asarray(signals["nominal_stiffness"], dtype=float)
+        else:
+            K_sn = np.full(N, float(self.model.nominal_stiffness))
+        if N == 0:
+            return EstimatorTrace(self.name, np.empty(0), {"proposal": np.empty(0)})
+        if not np.isfinite(K_sn).all() or (K_sn <= 0).any():
+            raise StiffcliError("asba needs a positive, finite nominal stiffness at every sample")
+        self.bank.ensure(K_sn)
+        L1 = {k: self._L1(k) for k in np.unique(K_sn)}
+        r = f * np.vectorize(L1.__getitem__, otypes=[float])(K_sn)
+        dr = np.diff(r, prepend=0.0)
+        # large variations: |dr_j| >= T_L mean(|r_{j-w2} .. r_{j-1}|), the mean over fewer at the start
+        absr = np.abs(r)
+        csum = np.concatenate([[0.0], np.cumsum(absr)])
+        idx = np.arange(N)
+        lo = np.maximum(idx - p.w2, 0)
+        count = idx - lo
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_abs = np.where(count > 0, (csum[idx] - csum[lo]) / np.maximum(count, 1), 0.0)
+        large = (dr != 0.0) & (np.abs(dr) >= p.t_l * mean_abs)
+        last = np.where(large, idx, -(10**18))
+        np.maximum.accumulate(last, out=last)
+        valid = idx - last < self.w
+        # candidate curves (eq. 4.1) per segment of constant K_sn
+        C = self.candidates.shape[0]
+        err = np.empty((N, C))
+        edges = np.flatnonzero(np.diff(K_sn)) + 1
+        for start, stop in zip(np.concatenate([[0], edges]), np.concatenate([edges, [N]]), strict=True):
+            taps = self.bank.row(float(K_sn[start]))[:, : self.w + 1]
+            for c in range(C):
+                full = oaconvolve(dr[:stop], taps[c])[:stop]
+                err[start:stop, c] = (a[start:stop] - full[start:stop]) ** 2
+        # least squares over the last t_lse samples
+        cerr = np.cumsum(np.concatenate([np.zeros((1, C)), err]), axis=0)
+        lse = cerr[p.t_lse :] - cerr[: -p.t_lse]  # rows: samples t_lse-1 .. N-1
+        run_len = _run_lengths(valid)
+        proposal = np.full(N, np.nan)
+        ok = run_len >= p.t_lse
+        ok_idx = np.flatnonzero(ok)
+        proposal[ok_idx] = self.candidates[np.argmin(lse[ok_idx - (p.t_lse - 1)], axis=1)]
+        estimate = self._accept(proposal, ok, K_sn)
+        return EstimatorTrace(self.name, estimate, {"proposal": proposal})
+
+    def _accept(self, proposal: np.ndarray, ok: np.ndarray, K_sn: np.ndarray) -> np.ndarray:
+        """Algorithm 1, step 3: a proposal that stayed the same for t_u / t_o samples is accepted."""
+        p = self.params
+        N = proposal.shape[0]
+        same = np.zeros(N, dtype=np.int64)  # how many consecutive valid samples gave this proposal
+        same_prev = np.concatenate([[False], (proposal[1:] == proposal[:-1]) & ok[1:] & ok[:-1]])
+        runs = _run_lengths(same_prev)  # extra samples that repeated the proposal
+        same[ok] = runs[ok]
+        need = np.where(proposal > K_sn, p.t_u, p.t_o)
+        accept = ok & (proposal != K_sn) & (same >= need)
+        idx = np.where(accept, np.arange(N), -1)
+        np.maximum.accumulate(idx, out=idx)
+        return np.where(idx >= 0, proposal[np.maximum(idx, 0)], float(self._initial))
+
+
+def _run_lengths(mask: np.ndarray) -> np.ndarray:
+    """For each index, how many consecutive True values end there (0 where False)."""
+    n = mask.shape[0]
+    idx = np.arange(n)
+    last_false = np.where(~mask, idx, -1)
+    np.maximum.accumulate(last_false, out=last_false)
+    return np.where(mask, idx - last_false, 0)
