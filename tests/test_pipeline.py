@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from stiffcli.config import config_from_tables
+from stiffcli.config import config_from_tables, dump_toml
 from stiffcli.errors import (
     BadSamplesError,
     ConfigError,
@@ -144,20 +144,35 @@ def test_unknown_signal_is_refused_before_reading(tmp_path):
 
 
 def test_make_estimator():
-    assert set(ESTIMATORS) == {"coba"}
+    assert {"coba", "asba"} <= set(ESTIMATORS)
     est = make_estimator("coba", config_from_tables({}))
     assert isinstance(est, Coba) and est.required_signals == ("force", "command")
-    with pytest.raises(ConfigError, match="unknown estimator 'foo'; available: coba"):
+    with pytest.raises(ConfigError, match="unknown estimator 'foo'; available: coba, asba"):
         make_estimator("foo", config_from_tables({}))
 
 
-def test_compensation_needs_active_state(tmp_path):
+def test_a_missing_active_state_is_replayed_from_force_and_command(tmp_path):
+    result = simulate(_step_config(duration=0.5))
+    path = tmp_path / "run.csv"
+    signals = {k: v for k, v in result.signals.items() if k != "active_state"}
+    path.write_text(csv_text(result.t, signals))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(dump_toml({"model": {"nominal_stiffness": result.config.model.nominal_stiffness,
+                                        "q_noise": list(result.config.model.q_noise)},
+                              "coba": {"compensate": True}}))
+    out = estimate_log(path, config_path=cfg)
+    assert any("recomputed by replaying the AOB" in n for n in out.log.notes)
+    # the replayed active state is the controller's own
+    assert np.allclose(out.log.signals["active_state"], result.signals["active_state"], rtol=0, atol=1e-12)
+
+
+def test_compensation_without_active_state_or_command_names_what_is_missing(tmp_path):
     t = np.arange(200) * 0.0012
     path = tmp_path / "run.csv"
-    path.write_text(csv_text(t, {"force": np.zeros(200), "command": np.zeros(200)}))
+    path.write_text(csv_text(t, {"force": np.zeros(200)}))
     cfg = tmp_path / "c.toml"
     cfg.write_text("[coba]\ncompensate = true\n")
-    with pytest.raises(MissingSignalError, match="coba needs the signal 'active_state'"):
+    with pytest.raises(MissingSignalError, match="coba needs the signal 'command'"):
         estimate_log(path, config_path=cfg)
 
 
