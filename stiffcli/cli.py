@@ -336,6 +336,104 @@ def simulate(
 
 
 @main.command()
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="LOG_OR_DIR...")
+@click.option(
+    "-e",
+    "--estimator",
+    "estimators",
+    multiple=True,
+    default=("coba",),
+    show_default=True,
+    help="Estimator to compare (repeatable).",
+)
+@click.option("--baseline", help="Position-based baseline to compare with: rls or rls-joint (needs position).")
+@click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML config for every log.")
+@click.option(
+    "-o",
+    "--output",
+    "outdir",
+    type=click.Path(path_type=Path),
+    default=Path("stiffcli-compare"),
+    show_default=True,
+    help="Output folder.",
+)
+@click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel.")
+@click.option("--signal", "signals", multiple=True, metavar="NAME=PATH", help="Signal map entry (repeatable).")
+@click.option("--axis", type=click.Choice(["x", "y", "z"]), help="Axis for automatic mapping (default z).")
+@click.option("--time", "time_source", type=click.Choice(["auto", "header", "log"]), help="Time stamps to use.")
+@click.option("--resample/--no-resample", default=None, help="Interpolate irregular logs onto a uniform grid.")
+@click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
+@click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
+@click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
+def compare(
+    logs: tuple[Path, ...],
+    estimators: tuple[str, ...],
+    baseline: str | None,
+    config_path: Path | None,
+    outdir: Path,
+    jobs: int,
+    signals: tuple[str, ...],
+    axis: str | None,
+    time_source: str | None,
+    resample: bool | None,
+    skip_bad: bool,
+    no_plots: bool,
+    force: bool,
+    quiet: bool,
+) -> None:
+    """Run every estimator and a baseline on every log (a folder stands for the logs in it) and write
+    metrics.csv, summary.json, pictures, report.html and report.md."""
+    from stiffcli.io.atomic import check_output_dir
+    from stiffcli.report.compare import compare_logs, find_logs, write_comparison
+
+    overrides = _signal_overrides(signals)
+    options = {
+        "config_path": config_path,
+        "signal_overrides": overrides,
+        "axis": axis,
+        "time_source": time_source,
+        "resample": resample,
+    }
+    try:
+        check_output_dir(outdir, force=force)
+        n_logs = len(find_logs(logs))
+        show_bar = sys.stderr.isatty() and not quiet
+        with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
+            comparison = compare_logs(
+                logs,
+                estimators=estimators,
+                baseline=baseline,
+                options=options,
+                jobs=jobs,
+                skip_bad=skip_bad,
+                progress=lambda _label: bar.update(1),
+            )
+        written = write_comparison(comparison, outdir, force=force, plots=not no_plots)
+    except StiffcliError as err:
+        _fail(err)
+    if quiet:
+        return
+    for lc in comparison.logs:
+        parts = []
+        for name in comparison.estimators:
+            if name in lc.unavailable:
+                parts.append(f"{name} n/a")
+                continue
+            m = lc.metrics[name]
+            med = m.get("episode_medians") or []
+            text = ", ".join("–" if v is None else f"{v:.0f}" for v in med)
+            parts.append(f"{name} {text} N/m" if med else f"{name} no contact")
+        click.echo(f"{lc.label}: " + " · ".join(parts))
+    for path, why in comparison.skipped.items():
+        click.echo(f"left out {path}: {why}")
+    click.echo(
+        f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith('.png'))} and "
+        f"{sum(w.endswith('.png') for w in written)} picture(s))"
+    )
+
+
+@main.command()
 @click.argument("log_path", metavar="LOG", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for scripts.")
 @click.option("--signal", "signals", multiple=True, metavar="NAME=PATH", help="Signal map entries to try.")

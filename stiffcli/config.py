@@ -19,6 +19,7 @@ from typing import Any
 from stiffcli.errors import ConfigError
 from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
+from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
 
 __all__ = [
@@ -84,6 +85,7 @@ class Config:
     model: ModelParams = field(default_factory=ModelParams)
     coba: CobaParams = field(default_factory=CobaParams)
     asba: AsbaParams = field(default_factory=AsbaParams)
+    rls: RlsParams = field(default_factory=RlsParams)
     signals: Mapping[str, str] = field(default_factory=dict)
     log: LogOptions = field(default_factory=LogOptions)
     sources: tuple[str, ...] = ()
@@ -94,6 +96,7 @@ class Config:
             "model": _as_table(self.model),
             "coba": _as_table(self.coba),
             "asba": _as_table(self.asba),
+            "rls": _as_table(self.rls),
         }
         if self.signals:
             out["signals"] = dict(self.signals)
@@ -217,6 +220,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
     model = _build(ModelParams, "model", tables.get("model", {}), _MODEL_KINDS)
     coba = _build(CobaParams, "coba", tables.get("coba", {}), _COBA_KINDS)
     asba = _build(AsbaParams, "asba", tables.get("asba", {}), _ASBA_KINDS)
+    rls = _build(RlsParams, "rls", tables.get("rls", {}), {})
     signals: dict[str, str] = {}
     for key, value in tables.get("signals", {}).items():
         if key not in CANONICAL_SIGNALS:
@@ -228,7 +232,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
             raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
         signals[key] = value
     log = _build(LogOptions, "log", tables.get("log", {}), _LOG_KINDS)
-    return Config(model=model, coba=coba, asba=asba, signals=signals, log=log, sources=sources)
+    return Config(model=model, coba=coba, asba=asba, rls=rls, signals=signals, log=log, sources=sources)
 
 
 def with_signals(config: Config, overrides: Mapping[str, str]) -> Config:

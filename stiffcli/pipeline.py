@@ -50,7 +50,24 @@ def _asba(config: Config) -> Estimator:
     return Asba(config.asba, config.model)
 
 
-ESTIMATORS: dict[str, Callable[[Config], Estimator]] = {"coba": _coba, "asba": _asba}
+def _rls(config: Config) -> Estimator:
+    from stiffcli.estimators.rls import Rls
+
+    return Rls(config.rls)
+
+
+def _rls_joint(config: Config) -> Estimator:
+    from stiffcli.estimators.rls import RlsJoint
+
+    return RlsJoint(config.rls)
+
+
+ESTIMATORS: dict[str, Callable[[Config], Estimator]] = {
+    "coba": _coba,
+    "asba": _asba,
+    "rls": _rls,
+    "rls-joint": _rls_joint,
+}
 
 
 def make_estimator(name: str, config: Config) -> Estimator:

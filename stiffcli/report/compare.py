@@ -1,0 +1,533 @@
+"""``stiffcli compare``: every estimator on every log, metrics, pictures and a self-contained report."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import platform
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stiffcli import __version__
+from stiffcli.config import dump_toml
+from stiffcli.errors import ConfigError, LogNotFoundError, MissingSignalError, StiffcliError
+from stiffcli.io.atomic import staged_dir
+
+__all__ = ["LogComparison", "Comparison", "find_logs", "compare_logs", "write_comparison"]
+
+LOG_SUFFIXES = (".csv", ".mcap", ".bag", ".db3")
+COMPARE_FILES = ("metrics.csv", "summary.json", "report.html", "report.md")
+
+
+def find_logs(paths: Sequence[Path]) -> list[Path]:
+    """Logs named on the command line; a folder stands for the logs directly inside it (files with a
+    log suffix and ROS 2 bag folders).
+
+    Raises:
+        LogNotFoundError: a path that does not exist, or a folder without logs.
+    """
+    out: list[Path] = []
+    for path in paths:
+        if not path.exists():
+            raise LogNotFoundError(f"log not found: {path} (check the path)")
+        if path.is_dir() and not (path / "metadata.yaml").is_file():
+            found = sorted(
+                p
+                for p in path.iterdir()
+                if (p.is_file() and p.suffix.lower() in LOG_SUFFIXES and not p.name.startswith("."))
+                or (p.is_dir() and (p / "metadata.yaml").is_file())
+            )
+            if not found:
+                raise LogNotFoundError(
+                    f"no logs in {path} (looked for {', '.join(LOG_SUFFIXES)} and ROS 2 bag folders)"
+                )
+            out.extend(found)
+        else:
+            out.append(path)
+    return list(dict.fromkeys(out))
+
+
+@dataclass
+class LogComparison:
+    """One log: every estimator's trace (or why it could not run) and its metrics."""
+
+    path: Path
+    label: str
+    t: dict[str, np.ndarray] = field(default_factory=dict)
+    estimates: dict[str, np.ndarray] = field(default_factory=dict)
+    force: np.ndarray | None = None
+    force_t: np.ndarray | None = None
+    truth: np.ndarray | None = None
+    reference: np.ndarray | None = None
+    episodes: list[tuple[float, float]] = field(default_factory=list)
+    metrics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    unavailable: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    config: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Comparison:
+    logs: list[LogComparison]
+    estimators: list[str]
+    baseline: str | None
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+def _labels(paths: Sequence[Path]) -> list[str]:
+    stems = [p.stem if p.suffix else p.name for p in paths]
+    return [
+        (f"{s}-{p.suffix.lstrip('.')}" if p.suffix else f"{s}-rosbag2") if stems.count(s) > 1 else s
+        for s, p in zip(stems, paths, strict=True)
+    ]
+
+
+def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> LogComparison:
+    from stiffcli.pipeline import estimate_log
+    from stiffcli.report.metrics import estimator_metrics
+    from stiffcli.report.summary import contact_episodes
+
+    path, label, names, options = args
+    out = LogComparison(path=path, label=label)
+    for name in names:
+        try:
+            result = estimate_log(path, estimators=(name,), **options)
+        except MissingSignalError as err:
+            out.unavailable[name] = str(err)
+            continue
+        log = result.log
+        trace = result.traces[0]
+        out.t[name] = log.t
+        out.estimates[name] = trace.estimate
+        if out.force is None:
+            out.force_t, out.force = log.t, log.signals["force"]
+            out.reference = log.signals.get("reference")
+            truth = log.signals.get("stiffness")
+            out.truth = truth if truth is not None and np.isfinite(truth).all() else None
+            out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in result.episodes]
+            out.notes = list(log.notes)
+            out.config = result.config.tables()
+        truth = log.signals.get("stiffness")
+        if truth is not None and not np.isfinite(truth).all():
+            truth = None
+        episodes = contact_episodes(log.t, log.signals["force"])
+        out.metrics[name] = estimator_metrics(
+            log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=episodes
+        )
+    return out
+
+
+def compare_logs(
+    paths: Sequence[Path],
+    *,
+    estimators: Sequence[str],
+    baseline: str | None,
+    options: dict[str, Any] | None = None,
+    jobs: int = 1,
+    skip_bad: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> Comparison:
+    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes.
+
+    An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
+    read stops the comparison, or with ``skip_bad`` is left out and reported.
+
+    Raises:
+        StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
+    """
+    from stiffcli.pipeline import ESTIMATORS
+
+    names = tuple(dict.fromkeys([*estimators, *([baseline] if baseline else [])]))
+    for name in names:
+        if name not in ESTIMATORS:
+            raise ConfigError(f"unknown estimator {name!r}; available: {', '.join(ESTIMATORS)}")
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    logs = find_logs(paths)
+    tasks = [(p, label, names, dict(options or {})) for p, label in zip(logs, _labels(logs), strict=True)]
+    results: list[LogComparison] = []
+    skipped: dict[str, str] = {}
+
+    def take(task: tuple[Path, str, tuple[str, ...], dict[str, Any]], run: Callable[[], LogComparison]) -> None:
+        try:
+            results.append(run())
+        except StiffcliError as err:
+            if not skip_bad:
+                raise
+            skipped[str(task[0])] = str(err)
+        if progress:
+            progress(task[1])
+
+    if jobs == 1 or len(tasks) == 1:
+        for task in tasks:
+            take(task, lambda task=task: _compare_one(task))  # type: ignore[misc]
+    else:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            futures = [pool.submit(_compare_one, task) for task in tasks]
+            for task, future in zip(tasks, futures, strict=True):
+                take(task, future.result)
+    order = {str(t[0]): i for i, t in enumerate(tasks)}
+    results.sort(key=lambda r: order[str(r.path)])
+    if not results:
+        raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
+    return Comparison(logs=results, estimators=list(names), baseline=baseline, skipped=skipped)
+
+
+def _metric_rows(comp: Comparison) -> list[dict[str, Any]]:
+    rows = []
+    for lc in comp.logs:
+        for name in comp.estimators:
+            row: dict[str, Any] = {
+                "log": lc.label,
+                "path": str(lc.path),
+                "estimator": name,
+                "role": "baseline" if name == comp.baseline else "estimator",
+            }
+            if name in lc.unavailable:
+                row["available"] = False
+                row["reason"] = lc.unavailable[name]
+            else:
+                row["available"] = True
+                row["reason"] = ""
+                for key, value in lc.metrics[name].items():
+                    row[key] = (
+                        ";".join("" if v is None else f"{v:.6g}" for v in value) if isinstance(value, list) else value
+                    )
+            rows.append(row)
+    return rows
+
+
+def _metrics_csv(rows: list[dict[str, Any]]) -> str:
+    import pandas as pd
+
+    return pd.DataFrame(rows).to_csv(index=False, lineterminator="\n")
+
+
+def _versions() -> dict[str, str]:
+    out = {"stiffcli": __version__, "python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "pandas", "matplotlib", "mcap", "rosbags"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+_COLOURS = {"coba": "#1f77b4", "asba": "#d62728", "anne": "#2ca02c", "rls": "#9467bd", "rls-joint": "#8c564b"}
+
+
+def _plot_log(path: Path, lc: LogComparison) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = 3 if lc.truth is not None else 2
+    fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(9, 2.4 * rows + 0.8), constrained_layout=True)
+    ax_f, ax_k = axes[0], axes[1]
+    for a, b in lc.episodes:
+        for ax in axes:
+            ax.axvspan(a, b, color="0.93", lw=0, zorder=0)
+    if lc.force_t is not None and lc.force is not None:
+        if lc.reference is not None:
+            ax_f.plot(lc.force_t, lc.reference, color="0.45", ls="--", lw=1.1, label="input force $f_k$")
+        ax_f.plot(lc.force_t, lc.force, color="#ff7f0e", lw=0.9, label="measured force $y_k$")
+    ax_f.set_ylabel("force [N]")
+    ax_f.legend(fontsize=8, frameon=False, loc="best")
+    ax_f.set_title(f"{lc.label}: estimates", fontsize=10, loc="left")
+    shown = []
+    for name, k in lc.estimates.items():
+        ax_k.plot(lc.t[name], k, lw=1.1, color=_COLOURS.get(name), label=name)
+        shown.append(k[np.isfinite(k)])
+    if lc.truth is not None and lc.force_t is not None:
+        ax_k.plot(lc.force_t, lc.truth, color="k", ls="--", lw=1.2, label="true $K_s$")
+        shown.append(lc.truth)
+    values = np.concatenate(shown) if shown else np.array([0.0, 1.0])
+    lo, hi = np.percentile(values, [1, 99]) if values.size else (0.0, 1.0)
+    span = max(hi - lo, 0.1 * max(abs(hi), 1.0))
+    ax_k.set_ylim(min(0.0, lo - 0.1 * span), hi + 0.15 * span)
+    ax_k.set_ylabel("stiffness [N/m]")
+    ax_k.legend(fontsize=8, frameon=False, loc="best")
+    if rows == 3 and lc.truth is not None and lc.force_t is not None:
+        ax_e = axes[2]
+        for name, k in lc.estimates.items():
+            truth = np.interp(lc.t[name], lc.force_t, lc.truth)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rel = np.where(truth > 0, 100 * (k - truth) / truth, np.nan)
+            ax_e.plot(lc.t[name], rel, lw=1.0, color=_COLOURS.get(name), label=name)
+        ax_e.axhspan(-5, 5, color="#2ca02c", alpha=0.08, lw=0)
+        ax_e.set_ylim(-50, 50)
+        ax_e.set_ylabel("error [%]")
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_scatter(path: Path, comp: Comparison) -> bool:
+    """Episode medians against the true stiffness (thesis Figs. 7.11/7.15); False if no truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    points: dict[str, list[tuple[float, float]]] = {}
+    for lc in comp.logs:
+        if lc.truth is None or lc.force_t is None:
+            continue
+        for name, k in lc.estimates.items():
+            for a, b in lc.episodes:
+                m = (lc.t[name] >= a) & (lc.t[name] <= b)
+                mt = (lc.force_t >= a) & (lc.force_t <= b)
+                truth = lc.truth[mt]
+                if m.any() and truth.size and np.median(truth) > 0:
+                    points.setdefault(name, []).append((float(np.median(truth)), float(np.median(k[m]))))
+    if not points:
+        return False
+    fig, ax = plt.subplots(figsize=(5.6, 5), constrained_layout=True)
+    top = max(max(max(x, y) for x, y in pts) for pts in points.values())
+    ax.plot([0, top * 1.1], [0, top * 1.1], color="0.6", lw=1, ls="--", label="estimate = truth")
+    ax.fill_between(
+        [0, top * 1.1], [0, top * 1.1 * 0.95], [0, top * 1.1 * 1.05], color="#2ca02c", alpha=0.1, lw=0, label="±5 %"
+    )
+    markers = "osD^v<>"
+    for i, (name, pts) in enumerate(points.items()):
+        x, y = zip(*pts, strict=True)
+        ax.scatter(x, y, s=28, marker=markers[i % len(markers)], color=_COLOURS.get(name), label=name, zorder=3)
+    ax.set_xlabel("true stiffness [N/m] (episode median)")
+    ax.set_ylabel("estimated stiffness [N/m] (episode median)")
+    ax.set_xlim(0, top * 1.1)
+    ax.set_ylim(0, top * 1.1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, frameon=False, loc="upper left")
+    ax.set_title("estimated against true stiffness, per contact episode", fontsize=10, loc="left")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _plot_consistency(path: Path, comp: Comparison) -> bool:
+    """Per-episode medians of every estimator on logs with several episodes; False if none."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [
+        (lc, name)
+        for lc in comp.logs
+        for name in comp.estimators
+        if name in lc.metrics and len(lc.metrics[name].get("episode_medians") or []) >= 2
+    ]
+    if not groups:
+        return False
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(groups) + 2), 4), constrained_layout=True)
+    x = 0.0
+    ticks, labels = [], []
+    for lc, name in groups:
+        medians = lc.metrics[name]["episode_medians"]
+        width = 0.8 / len(medians)
+        for j, m in enumerate(medians):
+            if m is None:
+                continue
+            ax.bar(x + j * width, m, width=width * 0.9, color=_COLOURS.get(name), alpha=0.55 + 0.45 * (j % 2))
+        ticks.append(x + 0.4 - width / 2)
+        labels.append(f"{lc.label}\n{name}")
+        x += 1.2
+    ax.set_xticks(ticks, labels, fontsize=7)
+    ax.set_ylabel("episode median estimate [N/m]")
+    ax.set_title("consistency across contact episodes (one bar per episode)", fontsize=10, loc="left")
+    ax.grid(alpha=0.3, axis="y")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list):
+        return ", ".join("–" if v is None else f"{v:.4g}" for v in value)
+    return str(value)
+
+
+_TABLE_KEYS = (
+    "time_to_band_s",
+    "steady_state_error",
+    "rmse",
+    "median_relative_error",
+    "episodes",
+    "consistency_ratio",
+    "spurious_free_space",
+    "episode_medians",
+)
+
+
+def _table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    head = ["log", "estimator", *_TABLE_KEYS]
+    body = []
+    for r in rows:
+        if not r["available"]:
+            body.append([r["log"], r["estimator"], f"not run: {r['reason']}", *[""] * (len(_TABLE_KEYS) - 1)])
+        else:
+            body.append(
+                [
+                    r["log"],
+                    r["estimator"] + (" (baseline)" if r["role"] == "baseline" else ""),
+                    *[_fmt(r.get(k)) if not isinstance(r.get(k), str) else r.get(k, "") for k in _TABLE_KEYS],
+                ]
+            )
+    return head, body
+
+
+def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plots: bool = True) -> list[str]:
+    """Write metrics.csv, summary.json, report.html (images embedded) and report.md with its images.
+
+    Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
+    """
+    rows = _metric_rows(comp)
+    versions = _versions()
+    summary = {
+        "stiffcli_version": __version__,
+        "versions": versions,
+        "estimators": comp.estimators,
+        "baseline": comp.baseline,
+        "logs": [
+            {
+                "log": lc.label,
+                "path": str(lc.path),
+                "metrics": lc.metrics,
+                "unavailable": lc.unavailable,
+                "notes": lc.notes,
+                "config": lc.config,
+            }
+            for lc in comp.logs
+        ],
+        "skipped": comp.skipped,
+    }
+    written: list[str] = []
+    owned = COMPARE_FILES + ("estimated_vs_true.png", "consistency.png") + tuple(f"{lc.label}.png" for lc in comp.logs)
+    with staged_dir(outdir, force=force, owned=owned) as tmp:
+        (tmp / "metrics.csv").write_text(_metrics_csv(rows))
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
+        images: list[tuple[str, str]] = []
+        if plots:
+            if _plot_scatter(tmp / "estimated_vs_true.png", comp):
+                images.append(("estimated_vs_true.png", "Estimated against true stiffness"))
+            if _plot_consistency(tmp / "consistency.png", comp):
+                images.append(("consistency.png", "Consistency across contact episodes"))
+            for lc in comp.logs:
+                _plot_log(tmp / f"{lc.label}.png", lc)
+                images.append((f"{lc.label}.png", f"{lc.label}"))
+        (tmp / "report.md").write_text(_markdown(comp, rows, images, versions))
+        (tmp / "report.html").write_text(_html(comp, rows, images, versions, tmp))
+        written = sorted(p.name for p in tmp.iterdir())
+    return written
+
+
+def _json(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def _config_text(comp: Comparison) -> str:
+    first = comp.logs[0].config if comp.logs else {}
+    return dump_toml(first) if first else ""
+
+
+def _markdown(
+    comp: Comparison, rows: list[dict[str, Any]], images: list[tuple[str, str]], versions: dict[str, str]
+) -> str:
+    head, body = _table(rows)
+    lines = [
+        "# stiffcli comparison",
+        "",
+        f"{len(comp.logs)} log(s); estimators: {', '.join(comp.estimators)}"
+        + (f"; baseline: {comp.baseline}" if comp.baseline else ""),
+        "",
+        "## Metrics",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in body),
+        "",
+        "Definitions: docs/baselines.md (metrics). The numbers behind every picture are in metrics.csv.",
+        "",
+    ]
+    if comp.skipped:
+        lines += ["## Logs left out", "", *(f"- {p}: {why}" for p, why in comp.skipped.items()), ""]
+    for name, title in images:
+        lines += [f"## {title}", "", f"![{title}]({name})", ""]
+    lines += [
+        "## Configuration (first log)",
+        "",
+        "```toml",
+        _config_text(comp).rstrip(),
+        "```",
+        "",
+        "## Versions",
+        "",
+        *(f"- {k} {v}" for k, v in versions.items()),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _html(
+    comp: Comparison, rows: list[dict[str, Any]], images: list[tuple[str, str]], versions: dict[str, str], folder: Path
+) -> str:
+    head, body = _table(rows)
+    esc = html.escape
+    table = "<table><thead><tr>" + "".join(f"<th>{esc(h)}</th>" for h in head) + "</tr></thead><tbody>"
+    for row in body:
+        table += "<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>"
+    table += "</tbody></table>"
+    figures = ""
+    for name, title in images:
+        data = base64.b64encode((folder / name).read_bytes()).decode()
+        figures += (
+            f'<figure><img alt="{esc(title)}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{esc(title)}</figcaption></figure>\n"
+        )
+    skipped = ""
+    if comp.skipped:
+        skipped = (
+            "<h2>Logs left out</h2><ul>"
+            + "".join(f"<li>{esc(p)}: {esc(why)}</li>" for p, why in comp.skipped.items())
+            + "</ul>"
+        )
+    notes = "".join(f"<li><b>{esc(lc.label)}</b>: {esc('; '.join(lc.notes))}</li>" for lc in comp.logs if lc.notes)
+    vers = ", ".join(f"{esc(k)} {esc(v)}" for k, v in versions.items())
+    baseline_text = f"; baseline: {esc(comp.baseline)}" if comp.baseline else ""
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>stiffcli comparison</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }}
+table {{ border-collapse: collapse; font-size: 13px; }} th, td {{ border: 1px solid #ccc; padding: 3px 6px; }}
+th {{ background: #f3f3f3; }} td {{ text-align: right; }} td:first-child, td:nth-child(2) {{ text-align: left; }}
+figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; }} pre {{ background: #f7f7f7; padding: 1em; }}
+</style></head><body>
+<h1>stiffcli comparison</h1>
+<p>{len(comp.logs)} log(s); estimators: {esc(", ".join(comp.estimators))}{baseline_text}.
+Metric definitions are in docs/baselines.md; the numbers behind every picture are in metrics.csv.</p>
+<h2>Metrics</h2>
+{table}
+{skipped}
+<h2>Pictures</h2>
+{figures}
+<h2>Notes</h2><ul>{notes or "<li>none</li>"}</ul>
+<h2>Configuration (first log)</h2><pre>{esc(_config_text(comp))}</pre>
+<h2>Versions</h2><p>{vers}</p>
+</body></html>
+"""
