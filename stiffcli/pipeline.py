@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli import __version__
-from stiffcli.config import Config, config_from_tables, dump_toml, load_toml, merge_tables
+from stiffcli.config import CANONICAL_SIGNALS, Config, config_from_tables, dump_toml, load_toml, merge_tables
 from stiffcli.errors import (
     BadSamplesError,
     ConfigError,
@@ -426,19 +426,7 @@ def inspect_log(
                 "time_source": f"column {log.sources['t']!r}",
                 "columns": columns,
                 "signal_map": dict(log.sources),
-                "missing": [
-                    s
-                    for s in (
-                        "force",
-                        "command",
-                        "reference",
-                        "active_state",
-                        "position",
-                        "nominal_stiffness",
-                        "stiffness",
-                    )
-                    if s not in log.signals
-                ],
+                "missing": [s for s in CANONICAL_SIGNALS[1:] if s not in log.signals],
             }
         )
         return info

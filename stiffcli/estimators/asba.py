@@ -17,6 +17,7 @@ import hashlib
 import json
 import math
 import os
+import zipfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -164,8 +165,8 @@ class CurveBank:
                 with np.load(self.path) as data:
                     for k_sn, row in zip(data["k_sn"], data["curves"], strict=True):
                         self.rows[float(k_sn)] = row
-            except (OSError, ValueError, KeyError):
-                self.rows = {}  # a damaged cache is recomputed
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+                self.rows = {}  # a damaged cache (also truncated, empty or failing its CRC) is recomputed
 
     def row(self, K_sn: float) -> np.ndarray:
         """Curves for nominal stiffness K_sn, shape (len(candidates), n)."""
@@ -305,9 +306,11 @@ class Asba:
             for c in range(C):
                 full = oaconvolve(dr[:stop], taps[c])[:stop]
                 err[start:stop, c] = (a[start:stop] - full[start:stop]) ** 2
-        # least squares over the last t_lse samples
-        cerr = np.cumsum(np.concatenate([np.zeros((1, C)), err]), axis=0)
-        lse = cerr[p.t_lse :] - cerr[: -p.t_lse]  # rows: samples t_lse-1 .. N-1
+        # least squares over the last t_lse samples, newest first as in step(); differences of a
+        # cumulative sum would cancel catastrophically once a diverging candidate's errors were large
+        lse = err[p.t_lse - 1 :].copy()  # rows: samples t_lse-1 .. N-1
+        for lag in range(1, p.t_lse):
+            lse += err[p.t_lse - 1 - lag : N - lag]
         run_len = _run_lengths(valid)
         proposal = np.full(N, np.nan)
         ok = run_len >= p.t_lse

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from stiffcli.config import LogOptions
+from stiffcli.config import CANONICAL_SIGNALS, LogOptions
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError, TimeStampError
 from stiffcli.io.log import Log
 from stiffcli.io.paths import SignalPath, parse_path
@@ -27,7 +27,7 @@ from stiffcli.io.topics import TopicData, TopicInfo, extract
 
 __all__ = ["LogOptions", "MessageLog", "SignalMap", "assemble", "resolve_signal_map", "NUMERIC_TYPES"]
 
-SIGNAL_NAMES = ("force", "command", "reference", "position", "active_state", "nominal_stiffness", "stiffness")
+SIGNAL_NAMES = CANONICAL_SIGNALS[1:]
 
 NUMERIC_TYPES = frozenset(
     f"std_msgs/msg/{t}"

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stiffcli.config import CANONICAL_SIGNALS
 from stiffcli.errors import ConfigError
 from stiffcli.model.aob import ForceController
 from stiffcli.model.params import ModelParams
@@ -27,15 +28,7 @@ from stiffcli.sim.inputs import InputForce, StepInput
 
 __all__ = ["Disturbance", "SimConfig", "SimResult", "simulate", "time_base", "SIGNALS"]
 
-SIGNALS = (
-    "force",
-    "command",
-    "reference",
-    "position",
-    "active_state",
-    "nominal_stiffness",
-    "stiffness",
-)
+SIGNALS = CANONICAL_SIGNALS[1:]  # what a simulated run records besides t
 
 
 @dataclass(frozen=True)
