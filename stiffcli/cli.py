@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -59,6 +60,37 @@ def _setup_logging(quiet: bool, verbose: int) -> None:
     logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
 
 
+def _reading_options(command: Callable[..., None]) -> Callable[..., None]:
+    """--signal, --axis, --time and --resample: how a log is read (estimate, compare)."""
+    options = [
+        click.option(
+            "--signal",
+            "signals",
+            multiple=True,
+            metavar="NAME=PATH",
+            help="Map a signal to a topic field or CSV column, e.g. force=/ft_sensor/wrench.wrench.force.z or "
+            "force=Fz (repeatable, wins over the config).",
+        ),
+        click.option(
+            "--axis", type=click.Choice(["x", "y", "z"]), help="Wrench/pose axis for automatic mapping (default z)."
+        ),
+        click.option(
+            "--time",
+            "time_source",
+            type=click.Choice(["auto", "header", "log"]),
+            help="Time stamps of message logs: header stamps, log times, or header when present (default).",
+        ),
+        click.option(
+            "--resample/--no-resample",
+            default=None,
+            help="Interpolate a log with gaps or irregular stamps onto a uniform grid at the model's ts.",
+        ),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="stiffcli")
 def main() -> None:
@@ -95,26 +127,7 @@ def main() -> None:
     type=click.Path(path_type=Path),
     help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).",
 )
-@click.option(
-    "--signal",
-    "signals",
-    multiple=True,
-    metavar="NAME=PATH",
-    help="Map a signal to a topic field or CSV column, e.g. force=/ft_sensor/wrench.wrench.force.z or "
-    "force=Fz (repeatable, wins over the config).",
-)
-@click.option("--axis", type=click.Choice(["x", "y", "z"]), help="Wrench/pose axis for automatic mapping (default z).")
-@click.option(
-    "--time",
-    "time_source",
-    type=click.Choice(["auto", "header", "log"]),
-    help="Time stamps of message logs: header stamps, log times, or header when present (default).",
-)
-@click.option(
-    "--resample/--no-resample",
-    default=None,
-    help="Interpolate a log with gaps or irregular stamps onto a uniform grid at the model's ts.",
-)
+@_reading_options
 @click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
@@ -358,10 +371,7 @@ def simulate(
     help="Output folder.",
 )
 @click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel.")
-@click.option("--signal", "signals", multiple=True, metavar="NAME=PATH", help="Signal map entry (repeatable).")
-@click.option("--axis", type=click.Choice(["x", "y", "z"]), help="Axis for automatic mapping (default z).")
-@click.option("--time", "time_source", type=click.Choice(["auto", "header", "log"]), help="Time stamps to use.")
-@click.option("--resample/--no-resample", default=None, help="Interpolate irregular logs onto a uniform grid.")
+@_reading_options
 @click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
 @click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
