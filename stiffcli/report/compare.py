@@ -371,10 +371,37 @@ _TABLE_KEYS = (
     "spurious_free_space",
     "episode_medians",
 )
+_HEADERS = {
+    "time_to_band_s": "time to ±5 % [s]",
+    "steady_state_error": "steady-state error",
+    "rmse": "RMSE [N/m]",
+    "median_relative_error": "median rel. error",
+    "episodes": "contact episodes",
+    "consistency_ratio": "consistency (max/min)",
+    "spurious_free_space": "free space > 50 N/m",
+    "episode_medians": "episode medians [N/m]",
+}
+_DEFINITIONS = (
+    ("time to ±5 %", "from the start of the first contact until the estimate enters ±5 % of the truth and stays"),
+    ("steady-state error", "|median estimate − truth| / truth over the last 20 % of each contact, averaged"),
+    ("RMSE, median rel. error", "over contact samples where the truth is known"),
+    ("consistency (max/min)", "largest over smallest episode median: 1 means every contact with the object agrees"),
+    (
+        "free space > 50 N/m",
+        "share of samples outside contact whose estimate exceeds 50 N/m in magnitude (a held value counts)",
+    ),
+    ("episode medians", "median estimate in each contact episode (contact: |force| above 0.5 N, with hysteresis)"),
+)
+
+
+def _intro(comp: Comparison) -> str:
+    compared = [e for e in comp.estimators if e != comp.baseline]
+    text = f"{len(comp.logs)} log(s); estimators: {', '.join(compared)}"
+    return text + (f"; position-based baseline: {comp.baseline}." if comp.baseline else ".")
 
 
 def _table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
-    head = ["log", "estimator", *_TABLE_KEYS]
+    head = ["log", "estimator", *(_HEADERS[k] for k in _TABLE_KEYS)]
     body = []
     for r in rows:
         if not r["available"]:
@@ -453,8 +480,7 @@ def _markdown(
     lines = [
         "# stiffcli comparison",
         "",
-        f"{len(comp.logs)} log(s); estimators: {', '.join(comp.estimators)}"
-        + (f"; baseline: {comp.baseline}" if comp.baseline else ""),
+        _intro(comp),
         "",
         "## Metrics",
         "",
@@ -462,7 +488,9 @@ def _markdown(
         "|" + "---|" * len(head),
         *("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in body),
         "",
-        "Definitions: docs/baselines.md (metrics). The numbers behind every picture are in metrics.csv.",
+        *(f"- **{name}**: {text}" for name, text in _DEFINITIONS),
+        "",
+        "The numbers behind every picture are in metrics.csv (definitions: docs/baselines.md).",
         "",
     ]
     if comp.skipped:
@@ -509,7 +537,7 @@ def _html(
         )
     notes = "".join(f"<li><b>{esc(lc.label)}</b>: {esc('; '.join(lc.notes))}</li>" for lc in comp.logs if lc.notes)
     vers = ", ".join(f"{esc(k)} {esc(v)}" for k, v in versions.items())
-    baseline_text = f"; baseline: {esc(comp.baseline)}" if comp.baseline else ""
+    definitions = "".join(f"<li><b>{esc(name)}</b>: {esc(text)}</li>" for name, text in _DEFINITIONS)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>stiffcli comparison</title>
 <style>
@@ -519,10 +547,11 @@ th {{ background: #f3f3f3; }} td {{ text-align: right; }} td:first-child, td:nth
 figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; }} pre {{ background: #f7f7f7; padding: 1em; }}
 </style></head><body>
 <h1>stiffcli comparison</h1>
-<p>{len(comp.logs)} log(s); estimators: {esc(", ".join(comp.estimators))}{baseline_text}.
-Metric definitions are in docs/baselines.md; the numbers behind every picture are in metrics.csv.</p>
+<p>{esc(_intro(comp))}</p>
 <h2>Metrics</h2>
 {table}
+<ul>{definitions}</ul>
+<p>The numbers behind every picture are in metrics.csv (definitions: docs/baselines.md).</p>
 {skipped}
 <h2>Pictures</h2>
 {figures}
