@@ -14,6 +14,7 @@ __all__ = [
     "LogNotFoundError",
     "LogFormatError",
     "MissingSignalError",
+    "UnavailableSignalError",
     "BadSamplesError",
     "TimeStampError",
     "OutputError",
@@ -41,7 +42,11 @@ class LogFormatError(StiffcliError, ValueError):
 
 
 class MissingSignalError(LogFormatError):
-    """A signal needed by an estimator is not in the log."""
+    """A signal, column or topic that was asked for is not in the log."""
+
+
+class UnavailableSignalError(MissingSignalError):
+    """The log is readable, but a signal that an estimator needs is not in it."""
 
 
 class BadSamplesError(LogFormatError):

@@ -20,6 +20,7 @@ from stiffcli.errors import (
     OutputError,
     StiffcliError,
     TimeStampError,
+    UnavailableSignalError,
 )
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
@@ -219,7 +220,7 @@ def estimate_log(
     for est in built:
         for name in est.required_signals:
             if name not in log.signals and name in log.unresolved:
-                raise MissingSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
+                raise UnavailableSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
         require_signals(log.signals, est.required_signals, est.name)
     needed = sorted({name for est in built for name in est.required_signals})
     log = _trim_leading(log, needed)

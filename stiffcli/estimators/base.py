@@ -8,7 +8,7 @@ from typing import Protocol
 
 import numpy as np
 
-from stiffcli.errors import MissingSignalError
+from stiffcli.errors import UnavailableSignalError
 
 __all__ = ["Estimator", "EstimatorTrace", "require_signals"]
 
@@ -45,11 +45,12 @@ class Estimator(Protocol):
 
 
 def require_signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str) -> None:
-    """Raise MissingSignalError naming the first signal of ``names`` that ``signals`` lacks."""
+    """Raise UnavailableSignalError (a MissingSignalError) naming the first signal of ``names`` that
+    ``signals`` lacks."""
     for name in names:
         if name not in signals:
             have = ", ".join(sorted(signals)) or "none"
-            raise MissingSignalError(
+            raise UnavailableSignalError(
                 f"{who} needs the signal {name!r}, which the log does not have (it has: {have}); "
                 f'map it with [signals] {name} = "COLUMN" in the config or --signal {name}=COLUMN'
             )

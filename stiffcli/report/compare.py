@@ -17,7 +17,7 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.config import dump_toml
-from stiffcli.errors import ConfigError, LogNotFoundError, MissingSignalError, StiffcliError
+from stiffcli.errors import ConfigError, LogNotFoundError, StiffcliError, UnavailableSignalError
 from stiffcli.io.atomic import staged_dir
 
 __all__ = ["LogComparison", "Comparison", "find_logs", "compare_logs", "write_comparison"]
@@ -81,12 +81,29 @@ class Comparison:
     skipped: dict[str, str] = field(default_factory=dict)
 
 
+_RESERVED = {"estimated_vs_true", "consistency", "report", "metrics", "summary"}
+
+
 def _labels(paths: Sequence[Path]) -> list[str]:
+    """Short unique names for the logs: the stem; with the format where stems repeat; with the
+    folder where that still repeats; never the name of a summary file."""
+
+    def fmt(p: Path) -> str:
+        return p.suffix.lstrip(".").lower() if p.suffix else "rosbag2"
+
     stems = [p.stem if p.suffix else p.name for p in paths]
-    return [
-        (f"{s}-{p.suffix.lstrip('.')}" if p.suffix else f"{s}-rosbag2") if stems.count(s) > 1 else s
-        for s, p in zip(stems, paths, strict=True)
+    labels = [f"{s}-log" if s in _RESERVED else s for s in stems]
+    labels = [f"{lab}-{fmt(p)}" if labels.count(lab) > 1 else lab for lab, p in zip(labels, paths, strict=True)]
+    labels = [
+        f"{p.resolve().parent.name}-{lab}" if labels.count(lab) > 1 else lab
+        for lab, p in zip(labels, paths, strict=True)
     ]
+    seen: dict[str, int] = {}
+    out = []
+    for lab in labels:
+        seen[lab] = seen.get(lab, 0) + 1
+        out.append(lab if labels.count(lab) == 1 else f"{lab}-{seen[lab]}")
+    return out
 
 
 def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> LogComparison:
@@ -99,7 +116,7 @@ def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> Log
     for name in names:
         try:
             result = estimate_log(path, estimators=(name,), **options)
-        except MissingSignalError as err:
+        except UnavailableSignalError as err:  # the log is fine, this estimator cannot run on it
             out.unavailable[name] = str(err)
             continue
         log = result.log
@@ -443,7 +460,8 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
         "skipped": comp.skipped,
     }
     written: list[str] = []
-    owned = COMPARE_FILES + ("estimated_vs_true.png", "consistency.png") + tuple(f"{lc.label}.png" for lc in comp.logs)
+    pictures = tuple(f"{lc.label}.png" for lc in comp.logs)
+    owned = COMPARE_FILES + ("estimated_vs_true.png", "consistency.png") + pictures + _previous_pictures(outdir)
     with staged_dir(outdir, force=force, owned=owned) as tmp:
         (tmp / "metrics.csv").write_text(_metrics_csv(rows))
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
@@ -460,6 +478,16 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
         (tmp / "report.html").write_text(_html(comp, rows, images, versions, tmp))
         written = sorted(p.name for p in tmp.iterdir())
     return written
+
+
+def _previous_pictures(outdir: Path) -> tuple[str, ...]:
+    """Per-log pictures of an earlier comparison in ``outdir`` (from its summary.json), so that a
+    forced rerun does not leave them beside the new ones."""
+    try:
+        old = json.loads((outdir / "summary.json").read_text())
+        return tuple(f"{entry['log']}.png" for entry in old.get("logs", []))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return ()
 
 
 def _json(value: Any) -> Any:
