@@ -589,3 +589,72 @@ def test_help_does_not_import_heavy_libraries():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "[]"
+
+
+# --- compare --------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def xdg_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg-cache"))
+
+
+@pytest.fixture(scope="module")
+def compare_logs_dir(tmp_path_factory):
+    """Two logs made by the real `simulate` command, and a file that is no log."""
+    root = tmp_path_factory.mktemp("compare-logs")
+    ok(invoke("simulate", root / "step.csv", "--ks", "2000", "--ksn", "1000", "--duration", "0.6", "--steps", "0.1:-5"))
+    ok(
+        invoke(
+            "simulate", root / "contact.csv", "--scenario", "contact", "--ks", "500", "--ksn", "800", "--duration", "1"
+        )
+    )
+    (root / "README.md").write_text("not a log\n")
+    return root
+
+
+def test_compare_writes_the_report(compare_logs_dir, tmp_path, xdg_cache):
+    out = tmp_path / "cmp"
+    result = ok(invoke("compare", compare_logs_dir, "-e", "coba", "--baseline", "rls", "-o", out))
+    lines = result.stdout.splitlines()
+    assert len(lines) == 3, result.stdout  # one line per log, then where the report is
+    rows = pd.read_csv(out / "metrics.csv")
+    assert sorted(zip(rows["log"], rows["estimator"], strict=True)) == [
+        ("contact", "coba"),
+        ("contact", "rls"),
+        ("step", "coba"),
+        ("step", "rls"),
+    ]
+    for line, label in zip(lines[:2], ["contact", "step"], strict=True):
+        assert line.startswith(f"{label}: coba ") and " · rls " in line
+        for name in ("coba", "rls"):
+            (median,) = rows[(rows["log"] == label) & (rows["estimator"] == name)]["episode_medians"]
+            assert f"{name} {float(median):.0f} N/m" in line
+    assert lines[2].startswith(f"wrote {out}/ (") and "metrics.csv" in lines[2]
+    assert {"metrics.csv", "summary.json", "report.html", "report.md", "contact.png", "step.png"} <= {
+        p.name for p in out.iterdir()
+    }
+
+
+def test_compare_missing_path(tmp_path, xdg_cache):
+    out = tmp_path / "cmp"
+    one_line_error(invoke("compare", tmp_path / "nope", "-o", out), "not found", "nope")
+    assert not out.exists()
+
+
+def test_compare_refuses_a_non_empty_output_folder(compare_logs_dir, tmp_path, xdg_cache):
+    out = tmp_path / "cmp"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    before = tree(tmp_path)
+    one_line_error(invoke("compare", compare_logs_dir, "--baseline", "rls", "-o", out), "not empty", "--force")
+    assert tree(tmp_path) == before
+    ok(invoke("compare", compare_logs_dir, "--no-plots", "-o", out, "--force"))
+    assert (out / "keep.txt").read_text() == "mine" and (out / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("jobs", ["0", "-2"])
+def test_compare_jobs_must_be_positive(compare_logs_dir, tmp_path, xdg_cache, jobs):
+    out = tmp_path / "cmp"
+    one_line_error(invoke("compare", compare_logs_dir, "--jobs", jobs, "-o", out), "--jobs")
+    assert not out.exists()
