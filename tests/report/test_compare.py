@@ -525,3 +525,14 @@ def test_consistency_ratio_is_not_defined_for_one_episode(comparison):
         for m in lc.metrics.values():
             assert len(m["episode_medians"]) == 1 and m["episode_medians"][0] > 0
             assert m["consistency_ratio"] is None
+
+
+def test_a_forced_rerun_removes_the_previous_per_log_pictures(tmp_path, xdg_cache):
+    first, second = _step(tmp_path / "first.csv"), _step(tmp_path / "second.csv", ks=1500.0)
+    out = tmp_path / "out"
+    write_comparison(compare_logs([first], estimators=["coba"], baseline=None), out)
+    assert (out / "first.png").is_file()
+    (out / "notes.txt").write_text("the user's")
+    write_comparison(compare_logs([second], estimators=["coba"], baseline=None), out, force=True)
+    assert (out / "second.png").is_file() and not (out / "first.png").exists()
+    assert (out / "notes.txt").read_text() == "the user's"
