@@ -83,6 +83,12 @@ class AsbaParams:
             raise ConfigError(f"[asba] w must be a whole number of samples >= 1, got {self.w!r}")
         if not (math.isfinite(self.t_l) and self.t_l > 0):
             raise ConfigError(f"[asba] t_l must be positive, got {self.t_l!r}")
+        if self.initial_estimate is not None and not (
+            math.isfinite(self.initial_estimate) and self.initial_estimate >= 0
+        ):
+            raise ConfigError(
+                f"[asba] initial_estimate must be a non-negative stiffness, got {self.initial_estimate!r}"
+            )
 
 
 def _steady_gain(design, params: ModelParams) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -114,9 +120,9 @@ def active_state_step_response(params: ModelParams, K_sn: float, K_sc: np.ndarra
     Phi_sn, Gamma, L_r = design.plant.Phi, design.plant.Gamma, design.L_r
     K_sc = np.atleast_1d(np.asarray(K_sc, dtype=float))
     m = K_sc.shape[0]
-    unit = discretize(1.0, K_D=params.kd, T_s=params.ts, d=params.delay).Phi
-    zero = discretize(0.0, K_D=params.kd, T_s=params.ts, d=params.delay).Phi
-    Phi_true = zero[None, :, :] + K_sc[:, None, None] * (unit - zero)[None, :, :]  # (m, nx, nx)
+    # the plant of each candidate, discretised as the observer's own model is (so I^{K_sn,K_sn} = 0)
+    Phi_true = np.stack([discretize(float(k), K_D=params.kd, T_s=params.ts, d=params.delay).Phi for k in K_sc])
+    Phi_nominal = np.broadcast_to(Phi_sn, Phi_true.shape)
     x = np.zeros((m, nx))  # true plant states
     xh = np.zeros((m, nx + 1))  # AOB states
     u_prev = np.zeros(m)
@@ -124,7 +130,8 @@ def active_state_step_response(params: ModelParams, K_sn: float, K_sc: np.ndarra
     for k in range(n):
         if k > 0:
             x = np.einsum("mij,mj->mi", Phi_true, x) + Gamma[None, :] * u_prev[:, None]
-        pred = xh[:, :nx] @ Phi_sn.T + Gamma[None, :] * (u_prev + xh[:, nx])[:, None]  # eq. 3.28
+        # eq. 3.28, with the same kernel as the plant so that a candidate equal to K_sn gives exactly 0
+        pred = np.einsum("mij,mj->mi", Phi_nominal, xh[:, :nx]) + Gamma[None, :] * (u_prev + xh[:, nx])[:, None]
         innovation = x[:, 0] - pred[:, 0]
         xh = np.concatenate([pred, xh[:, nx:]], axis=1) + innovation[:, None] * gain[None, :]
         u_prev = 1.0 - xh[:, :nx] @ L_r - xh[:, nx]  # u_k = r_k - L_r x_k - p_k with r = 1
@@ -155,7 +162,7 @@ class CurveBank:
     ) -> None:
         self.model, self.candidates, self.n = model, np.asarray(candidates, dtype=float), n
         key = {k: v for k, v in asdict(model).items() if k != "nominal_stiffness"}
-        key.update(candidates=list(candidates), n=n, version=1)
+        key.update(candidates=list(candidates), n=n, version=2)
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
         self.path = (cache_dir or default_cache_dir()) / f"asba-bank-{digest}.npz" if cache else None
         self.rows: dict[float, np.ndarray] = {}
@@ -308,9 +315,10 @@ class Asba:
                 err[start:stop, c] = (a[start:stop] - full[start:stop]) ** 2
         # least squares over the last t_lse samples, newest first as in step(); differences of a
         # cumulative sum would cancel catastrophically once a diverging candidate's errors were large
+        rows = max(N - p.t_lse + 1, 0)
         lse = err[p.t_lse - 1 :].copy()  # rows: samples t_lse-1 .. N-1
         for lag in range(1, p.t_lse):
-            lse += err[p.t_lse - 1 - lag : N - lag]
+            lse += err[p.t_lse - 1 - lag : p.t_lse - 1 - lag + rows]
         run_len = _run_lengths(valid)
         proposal = np.full(N, np.nan)
         ok = run_len >= p.t_lse
