@@ -118,7 +118,7 @@ def resolve_config(
     sources: tuple[str, ...],
 ) -> Config:
     """Defaults, then the log's sidecar ([model], [coba]), then the user's config, then --signal."""
-    side = {k: v for k, v in log_meta.items() if k in ("model", "coba")}
+    side = {k: v for k, v in log_meta.items() if k in ("model", "coba", "asba", "rls")}
     tables = merge_tables(side, user, {"signals": dict(signal_overrides)})
     return config_from_tables(tables, sources)
 
@@ -210,10 +210,13 @@ def estimate_log(
     sources = log.meta_sources + ((str(config_path),) if config_path else ())
     config = resolve_config(log.meta, user, overrides, sources)
     config = replace(config, signals=reading.signals, log=reading.log)
-    if config.coba.initial_estimate is None and "nominal_stiffness" in log.signals:
+    if "nominal_stiffness" in log.signals:  # the controller's own K_sn is what an estimate starts from
         k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
         if math.isfinite(k0) and k0 > 0:
-            config = replace(config, coba=replace(config.coba, initial_estimate=k0))
+            if config.coba.initial_estimate is None:
+                config = replace(config, coba=replace(config.coba, initial_estimate=k0))
+            if config.asba.initial_estimate is None:
+                config = replace(config, asba=replace(config.asba, initial_estimate=k0))
     built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
     if any("active_state" in est.required_signals for est in built):
         log = _with_active_state(log, config)
