@@ -1,0 +1,647 @@
+"""ASBA, the active-state based algorithm (thesis sec. 4.2, Algorithms 1-2, Theorem 1, sec. 6.4)."""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.linalg
+import scipy.signal
+from click.testing import CliRunner
+from reference_models import place_by_charpoly, reference_plant, rel_diff
+
+from stiffcli.cli import main
+from stiffcli.config import config_from_tables
+from stiffcli.errors import ConfigError
+from stiffcli.estimators.asba import Asba, AsbaParams, CurveBank, active_state_step_response, default_cache_dir
+from stiffcli.model.aob import ForceController, replay_active_state
+from stiffcli.model.controller import design_force_loop
+from stiffcli.model.params import ModelParams
+from stiffcli.model.plant import discretize
+from stiffcli.sim import SimConfig, StepInput, TeleopInput, simulate
+
+# Table 6.1, ASBA column: T_s = T_d = 0.002 s, K_D = 15, tau_f = 0.045 s, R = 1
+ASBA_MODEL = ModelParams(ts=0.002, kd=15.0, tau_f=0.045, q_noise=(1e-5, 1e-12, 1e-12, 1e-5))
+CANDIDATES = tuple(float(k) for k in range(100, 6001, 100))  # S of sec. 6.4
+N_CURVE = 1001  # T_I = 2 s at T_s = 0.002 s
+K_STEP = 500  # the -5 N step at t = 1 s of sec. 6.4 is sample 500
+
+
+@pytest.fixture(scope="module")
+def cache_home(tmp_path_factory):
+    return tmp_path_factory.mktemp("xdg-cache")
+
+
+@pytest.fixture(autouse=True)
+def _private_cache(cache_home, monkeypatch):
+    """Every bank built here without an explicit cache_dir lives in a temporary cache, not the user's."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(cache_home))
+
+
+def _model(K_sn: float) -> ModelParams:
+    return replace(ASBA_MODEL, nominal_stiffness=float(K_sn))
+
+
+def _sim(K_sn, K_s, *, duration=1.4, steps=((1.0, -5.0),), noise_std=0.0, seed=0, input_force=None):
+    config = SimConfig(
+        model=_model(K_sn),
+        duration=duration,
+        stiffness=((0.0, float(K_s)),),
+        input_force=input_force if input_force is not None else StepInput(steps=steps),
+        noise_std=noise_std,
+        seed=seed,
+    )
+    return simulate(config).signals
+
+
+def _step_loop(est: Asba, signals) -> np.ndarray:
+    est.reset()
+    names = [n for n in ("reference", "active_state", "nominal_stiffness") if n in signals]
+    return np.array([est.step({n: float(signals[n][k]) for n in names}) for k in range(len(signals["reference"]))])
+
+
+# --- Theorem 1: p_hat = I^{K_sn,K_s} * dr ------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("K_sn", "K_s"), [(5000, 500), (3000, 6000), (1000, 2000), (1000, 300), (500, 700), (200, 1300)]
+)
+def test_theorem_1_active_state_is_the_step_response_convolved_with_the_reference_differences(K_sn, K_s):
+    # Two steps late enough for the time-varying Kalman gains to be steady to 1e-12 (K_sn = 200 is the
+    # slowest: 2168 samples); the log ends 1.8 s after the first step, inside T_I = 2 s.
+    s = _sim(K_sn, K_s, duration=6.2, steps=((4.4, -5.0), (4.8, -10.0)))
+    curve = CurveBank(_model(K_sn), CANDIDATES, N_CURVE).row(K_sn)[CANDIDATES.index(float(K_s))]
+    r = design_force_loop(_model(K_sn)).L_1 * s["reference"]  # r_k = L_1 f_k
+    dr = np.diff(r, prepend=0.0)
+    expected = np.convolve(dr, curve)[: dr.shape[0]]
+    p_hat = s["active_state"]
+    assert np.max(np.abs(p_hat)) > 0.05  # the mismatch drives the active state
+    # measured: max |p_hat - I * dr| <= 1.9e-11 max |p_hat| over these pairs
+    assert np.max(np.abs(p_hat - expected)) <= 1e-10 * np.max(np.abs(p_hat))
+
+
+def test_theorem_1_assumes_steady_gains():
+    """At t = 1 s (the sec. 6.4 step) the gains for K_sn = 200 are still 1.5 % off steady, and the bank
+    curve, computed with steady gains, is 0.7 % off the logged active state."""
+    s = _sim(200, 1300)
+    curve = CurveBank(_model(200), CANDIDATES, N_CURVE).row(200)[CANDIDATES.index(1300.0)]
+    dr = np.diff(design_force_loop(_model(200)).L_1 * s["reference"], prepend=0.0)
+    rel = rel_diff(s["active_state"], np.convolve(dr, curve)[: dr.shape[0]])
+    assert 1e-3 < rel < 2e-2  # measured 6.7e-3
+
+
+@pytest.mark.parametrize("K_sn", [200.0, 1000.0, 3900.0, 6000.0])
+def test_matched_candidate_curve_is_zero_to_round_off(K_sn):
+    curves = active_state_step_response(ASBA_MODEL, K_sn, np.array([K_sn, K_sn + 100.0]), N_CURVE)
+    # measured over all of S: max |I^{K,K}| = 3.0e-15, the neighbour K + 100 reaches at least 3.9e-3
+    assert np.max(np.abs(curves[0])) <= 1e-14
+    assert np.max(np.abs(curves[1])) > 1e-3
+
+
+def test_matched_candidate_curve_is_exactly_zero():
+    curves = active_state_step_response(ASBA_MODEL, 1000.0, np.array([1000.0]), N_CURVE)
+    assert np.all(curves == 0.0)
+
+
+def _reference_step_response(model: ModelParams, K_sn: float, K_sc: float, n: int) -> np.ndarray:
+    """p_hat after a unit step of r from the 7-state closed loop, built from the theory.
+
+    State [x (true plant with K_sc), z = (x_hat, p_hat) (AOB)]; with u_{k-1} = r_{k-1} - [L_r, 1] z_{k-1}:
+    x_k = Phi_t x_{k-1} + Gamma u_{k-1},  z_k = (I - K C_a)(Phi_a z_{k-1} + Gamma_a u_{k-1}) + K C x_k,
+    K the steady gain of the filtering DARE of the augmented model, L_r placed by the characteristic polynomial.
+    """
+    Phi_sn, Gamma = reference_plant(K_sn, model.kd, model.ts, model.delay)
+    Phi_t, _ = reference_plant(K_sc, model.kd, model.ts, model.delay)
+    pole = math.exp(-model.ts / model.tau_f)
+    L_r = place_by_charpoly(Phi_sn, Gamma, np.array([pole, pole] + [0.0] * model.delay))
+    n_x = Phi_sn.shape[0]
+    Phi_a = np.zeros((n_x + 1, n_x + 1))
+    Phi_a[:n_x, :n_x] = Phi_sn
+    Phi_a[:n_x, n_x] = Gamma
+    Phi_a[n_x, n_x] = 1.0
+    Gamma_a = np.append(Gamma, 0.0)
+    C = np.eye(n_x)[0]
+    C_a = np.eye(n_x + 1)[0]
+    P = scipy.linalg.solve_discrete_are(Phi_a.T, C_a[:, None], np.diag(model.q_noise), np.array([[model.r_noise]]))
+    K = P @ C_a / (C_a @ P @ C_a + model.r_noise)
+    M = np.append(L_r, 1.0)
+    IKC = np.eye(n_x + 1) - np.outer(K, C_a)
+    A = np.block(
+        [
+            [Phi_t, -np.outer(Gamma, M)],
+            [np.outer(K, C @ Phi_t), IKC @ (Phi_a - np.outer(Gamma_a, M)) - (C @ Gamma) * np.outer(K, M)],
+        ]
+    )
+    B = np.concatenate([Gamma, IKC @ Gamma_a + (C @ Gamma) * K])
+    out = np.eye(2 * n_x + 1)[-1][None, :]
+    _, y, _ = scipy.signal.dlsim((A, B[:, None], out, np.zeros((1, 1)), model.ts), np.ones(n))
+    return y[:, 0]
+
+
+@pytest.mark.parametrize("K_sn", [200.0, 1000.0, 5000.0])
+def test_step_response_equals_the_independent_closed_loop(K_sn):
+    K_sc = np.array([100.0, K_sn + 100.0, 1300.0, 6000.0])
+    got = active_state_step_response(ASBA_MODEL, K_sn, K_sc, N_CURVE)
+    assert got.shape == (4, N_CURVE)
+    assert np.all(got[:, 0] == 0.0)  # at rest at the step's own sample: I_0 = 0
+    for curve, K in zip(got, K_sc, strict=True):
+        # measured <= 6.4e-10 (K_sn = 1000 against the growing K_sc = 6000 curve), most ~1e-12
+        assert rel_diff(curve, _reference_step_response(ASBA_MODEL, K_sn, K, N_CURVE)) <= 5e-9
+
+
+# --- the curve bank and its disk cache ---------------------------------------------------------------
+
+
+def test_a_second_asba_loads_the_bank_and_computes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    s = _sim(5000, 500)
+    first = Asba(AsbaParams(), _model(5000))
+    trace = first.run(s)
+    assert first.bank.computed == 1
+    assert first.bank.path is not None and first.bank.path.parent == tmp_path / "stiffcli"
+    second = Asba(AsbaParams(), _model(5000))
+    assert set(second.bank.rows) == {5000.0}
+    second.bank.ensure(np.array([5000.0]))
+    assert second.bank.computed == 0
+    np.testing.assert_array_equal(second.bank.row(5000.0), first.bank.row(5000.0))
+    np.testing.assert_array_equal(second.run(s).estimate, trace.estimate)
+    assert second.bank.computed == 0
+
+
+def test_the_cache_holds_one_row_per_nominal_stiffness(tmp_path):
+    cand = CANDIDATES[:5]
+    first = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)
+    first.ensure(np.array([1000.0, 1000.0, 2000.0]))
+    assert first.computed == 2
+    # K_sn is not part of the key: a model designed for another K_sn shares the file and adds its row
+    other = CurveBank(_model(3000), cand, 101, cache_dir=tmp_path)
+    assert other.path == first.path
+    other.ensure(np.array([1000.0, 2000.0, 3000.0]))
+    assert other.computed == 1
+    third = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)
+    assert sorted(third.rows) == [1000.0, 2000.0, 3000.0]
+    assert third.row(3000.0).shape == (5, 101)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"kd": 10.0},
+        {"ts": 0.0012},
+        {"tau_f": 0.03},
+        {"r_noise": 2.0},
+        {"q_noise": (1e-6, 1e-12, 1e-12, 1e-5)},
+        {"delay": 2, "q_noise": (1e-5, 1e-12, 1e-12, 1e-12, 1e-5)},
+        {"candidates": CANDIDATES[:4]},
+        {"n": 51},
+    ],
+)
+def test_another_model_or_bank_shape_gets_another_cache_file(tmp_path, change):
+    base = CurveBank(_model(1000), CANDIDATES[:5], 101, cache_dir=tmp_path)
+    model = replace(_model(1000), **{k: v for k, v in change.items() if k not in ("candidates", "n")})
+    bank = CurveBank(model, change.get("candidates", CANDIDATES[:5]), change.get("n", 101), cache_dir=tmp_path)
+    assert bank.path != base.path
+    assert bank.path.parent == base.path.parent == tmp_path
+
+
+def _corrupt(data: bytes, how: str) -> bytes:
+    if how == "garbage":
+        return b"not a cache"
+    if how == "empty":
+        return b""
+    if how == "truncated":
+        return data[: len(data) // 2]
+    mid = len(data) // 2  # inside the curves' data: the zip member's CRC no longer matches
+    return data[:mid] + bytes([data[mid] ^ 0x55]) + data[mid + 1 :]
+
+
+@pytest.mark.parametrize("how", ["garbage", "empty", "truncated", "flipped byte"])
+def test_a_damaged_cache_file_is_recomputed(tmp_path, how):
+    cand = CANDIDATES[:5]
+    good = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)
+    good.ensure(np.array([1000.0]))
+    assert good.path is not None
+    good.path.write_bytes(_corrupt(good.path.read_bytes(), how))
+    bank = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)
+    bank.ensure(np.array([1000.0]))
+    assert bank.computed == 1
+    np.testing.assert_array_equal(bank.row(1000.0), good.row(1000.0))
+    again = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)  # the file was rewritten whole
+    again.ensure(np.array([1000.0]))
+    assert again.computed == 0
+
+
+def test_cache_false_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    est = Asba(AsbaParams(cache=False), _model(5000))
+    est.run(_sim(5000, 500))
+    assert est.bank.path is None
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_default_cache_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert default_cache_dir() == tmp_path / "xdg" / "stiffcli"
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setenv("XDG_CACHE_HOME", "")
+    assert default_cache_dir() == tmp_path / ".cache" / "stiffcli"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert default_cache_dir() == tmp_path / ".cache" / "stiffcli"
+
+
+# --- run() equals a loop over step() -------------------------------------------------------------
+
+
+def _edited_nominal(signals):
+    """A piecewise K_sn column: ASBA switches curve rows where it changes (one K_sn outside S)."""
+    out = dict(signals)
+    K_sn = signals["nominal_stiffness"].copy()
+    K_sn[560:] = 1500.0
+    K_sn[620:] = 1234.5
+    out["nominal_stiffness"] = K_sn
+    return out
+
+
+_LOGS = {
+    "noise-free step": lambda: (_model(5000), _sim(5000, 500), AsbaParams()),
+    "noisy step": lambda: (_model(5000), _sim(5000, 500, noise_std=0.04, seed=1), AsbaParams()),
+    "teleop": lambda: (
+        _model(800),
+        _sim(800, 1500, duration=3.0, input_force=TeleopInput(), noise_std=0.04, seed=4),
+        AsbaParams(),
+    ),
+    "piecewise K_sn": lambda: (
+        _model(1000),
+        _edited_nominal(_sim(1000, 2000, noise_std=0.04, seed=2)),
+        AsbaParams(),
+    ),
+    "non-default params": lambda: (
+        _model(1000),
+        _sim(1000, 400, duration=1.4, steps=((0.2, -5.0), (0.5, -8.0), (0.9, -3.0)), noise_std=0.04, seed=3),
+        AsbaParams(t_i=1.0, w=120, w2=60, t_l=0.3, t_lse=5, t_u=1, t_o=3),
+    ),
+    "several steps, small K_sn": lambda: (
+        _model(200),
+        _sim(
+            200, 600, duration=8.0, steps=((1.0, -5.0), (3.0, -10.0), (5.0, -5.0), (7.0, -8.0)), noise_std=0.04, seed=1
+        ),
+        AsbaParams(),
+    ),
+    "shorter than t_lse": lambda: (_model(1000), _sim(1000, 2000, duration=0.014, steps=((0.0, -5.0),)), AsbaParams()),
+}
+
+
+@pytest.mark.parametrize("name", list(_LOGS))
+def test_run_equals_a_loop_over_step(name):
+    model, signals, params = _LOGS[name]()
+    before = {k: v.copy() for k, v in signals.items()}
+    est = Asba(params, model)
+    trace = est.run(signals)
+    assert trace.estimate.shape == trace.extra["proposal"].shape == signals["reference"].shape
+    np.testing.assert_array_equal(trace.estimate, _step_loop(est, signals))
+    for k, v in before.items():  # run() leaves its inputs alone
+        np.testing.assert_array_equal(signals[k], v)
+
+
+def test_a_piecewise_nominal_stiffness_uses_each_row():
+    model, signals, params = _LOGS["piecewise K_sn"]()
+    est = Asba(replace(params, cache=False), model)
+    edited = est.run(signals).extra["proposal"]
+    assert sorted(est.bank.rows) == [1000.0, 1234.5, 1500.0]
+    constant = est.run({k: v for k, v in signals.items() if k != "nominal_stiffness"}).extra["proposal"]
+    np.testing.assert_array_equal(edited[:560], constant[:560])
+    assert not np.array_equal(edited[560:], constant[560:], equal_nan=True)
+
+
+@pytest.mark.parametrize("K_sn", [100.0, 200.0])
+def test_matched_noise_free_log_proposes_only_the_nominal_stiffness(K_sn):
+    """With K_s = K_sn and no noise p_hat is ~0, and so is only the K_sn curve: every proposal is K_sn.
+
+    Regression: the windowed least squares once came from differences of a cumulative sum, which
+    cancelled once a diverging candidate (K_sc >> K_sn) had piled up large errors, and proposed 6000.
+    """
+    s = _sim(K_sn, K_sn, duration=6.0, steps=((1.0, -5.0), (3.0, -10.0), (5.0, -5.0)))
+    proposal = Asba(AsbaParams(), _model(K_sn)).run(s).extra["proposal"]
+    valid = np.isfinite(proposal)
+    assert valid.sum() > 2000
+    assert np.all(proposal[valid] == K_sn)
+
+
+# --- Algorithm 1, step 3: acceptance; Algorithm 2, step 1: the trigger ---------------------------------
+
+SYN_CANDIDATES = (100.0, 200.0, 300.0, 400.0, 500.0)
+SYN_K_SN = 300.0
+
+
+def _synthetic(*, t_u=2, t_o=3, t_lse=1, w=60, w2=60, t_l=0.1, initial=None) -> Asba:
+    """ASBA with a made-up bank: candidate c's curve is the constant c / 100, so after a single
+    reference step dr its expected active state is (c / 100) dr for the next w samples."""
+    params = AsbaParams(
+        candidates=SYN_CANDIDATES,
+        t_i=0.2,
+        w=w,
+        w2=w2,
+        t_l=t_l,
+        t_lse=t_lse,
+        t_u=t_u,
+        t_o=t_o,
+        cache=False,
+        initial_estimate=initial,
+    )
+    est = Asba(params, _model(SYN_K_SN))
+    est.bank.rows[SYN_K_SN] = np.repeat(np.asarray(SYN_CANDIDATES)[:, None] / 100.0, est.n_curve, axis=1)
+    return est
+
+
+def _proposing(est: Asba, proposals, *, restep_at=None):
+    """Signals whose least-squares proposal (t_lse = 1) is ``proposals[k]`` at every sample: f steps
+    from rest to 1 N at k = 0 (and to 2 N at ``restep_at``); p_hat_k = (K / 100) dr of the latest step."""
+    N = len(proposals)
+    f = np.ones(N)
+    if restep_at is not None:
+        f[restep_at:] = 2.0
+    dr = design_force_loop(_model(SYN_K_SN)).L_1 * 1.0  # r_k = L_1 f_k
+    p_hat = np.array([(K if K is not None else SYN_K_SN) / 100.0 * dr for K in proposals])
+    return {"reference": f, "active_state": p_hat}
+
+
+def _both(est: Asba, signals) -> tuple[np.ndarray, np.ndarray]:
+    trace = est.run(signals)
+    loop = _step_loop(est, signals)
+    np.testing.assert_array_equal(trace.estimate, loop)
+    return trace.estimate, trace.extra["proposal"]
+
+
+@pytest.mark.parametrize(("K", "need"), [(400.0, 2), (500.0, 2), (200.0, 3), (100.0, 3)])
+def test_a_proposal_is_accepted_after_need_plus_one_equal_proposals(K, need):
+    """Above K_sn after t_u + 1 equal proposals (k - t_u .. k), below after t_o + 1."""
+    est = _synthetic(t_u=2, t_o=3)
+    estimate, proposal = _both(est, _proposing(est, [K] * 8))
+    np.testing.assert_array_equal(proposal, np.full(8, K))
+    np.testing.assert_array_equal(estimate[:need], SYN_K_SN)
+    np.testing.assert_array_equal(estimate[need:], K)
+
+
+def test_an_interrupted_run_starts_again():
+    est = _synthetic(t_u=2, t_o=3)
+    estimate, _ = _both(est, _proposing(est, [400, 400, 200, 400, 400, 400, 200, 200, 200, 300, 200, 200, 200, 200]))
+    assert list(estimate) == [300] * 5 + [400] * 8 + [200]
+
+
+def test_a_proposal_equal_to_the_nominal_stiffness_is_never_accepted():
+    est = _synthetic(t_u=2, t_o=3, initial=1000.0)
+    estimate, proposal = _both(est, _proposing(est, [SYN_K_SN] * 20))
+    np.testing.assert_array_equal(proposal, SYN_K_SN)
+    np.testing.assert_array_equal(estimate, 1000.0)  # the initial estimate holds
+    estimate, _ = _both(est, _proposing(est, [400.0] * 3 + [SYN_K_SN] * 20))
+    np.testing.assert_array_equal(estimate[2:], 400.0)
+
+
+def test_t_u_and_t_o_zero_accept_the_first_proposal():
+    est = _synthetic(t_u=0, t_o=0)
+    estimate, _ = _both(est, _proposing(est, [400, 200, 500, 300, 100]))
+    assert list(estimate) == [400, 200, 500, 500, 100]
+
+
+def test_an_invalid_sample_resets_the_run():
+    """w = 60: the step at k = 0 validates k = 0 .. 59; k = 60 is invalid; a new step at 61 validates
+    again. Two 400s before the gap and one after it are not three in a row."""
+    est = _synthetic(t_u=2, t_o=3, w=60)
+    proposals = [None] * 58 + [400.0, 400.0, None] + [400.0] * 5
+    estimate, proposal = _both(est, _proposing(est, proposals, restep_at=61))
+    assert np.isnan(proposal[60]) and np.all(np.isfinite(proposal[:60])) and np.all(np.isfinite(proposal[61:]))
+    np.testing.assert_array_equal(estimate[:63], SYN_K_SN)
+    np.testing.assert_array_equal(estimate[63:], 400.0)
+
+
+def test_t_lse_warm_up_after_a_trigger():
+    """The first proposal comes when t_lse valid samples are in the least-squares window."""
+    est = _synthetic(t_lse=4)
+    _, proposal = _both(est, _proposing(est, [400.0] * 10))
+    assert np.all(np.isnan(proposal[:3])) and np.all(proposal[3:] == 400.0)
+
+
+def _proposals_after(est: Asba, f: np.ndarray) -> np.ndarray:
+    p_hat = np.zeros_like(f)
+    _, proposal = _both(est, {"reference": f, "active_state": p_hat})
+    return np.isfinite(proposal)
+
+
+def test_a_step_from_rest_triggers_and_a_small_variation_does_not():
+    est = _synthetic(w=60, w2=60, t_l=0.1)
+    f = np.zeros(400)
+    f[10:] = -5.0  # from rest: the mean |r| before it is 0
+    f[100:] = -5.4  # |dr| = 0.4 L_1 < T_L * 5 L_1 = 0.5 L_1
+    f[200:] = -6.0  # |dr| = 0.6 L_1 > T_L * 5.4 L_1 = 0.54 L_1
+    f[300:] = -6.5  # |dr| = 0.5 L_1 < 0.6 L_1
+    valid = _proposals_after(est, f)
+    expected = np.zeros(400, dtype=bool)
+    expected[10:70] = True  # valid for w samples from the large variation
+    expected[200:260] = True
+    np.testing.assert_array_equal(valid, expected)
+
+
+def test_the_trigger_compares_with_the_mean_of_the_previous_w2_samples():
+    """-50 N for 30 samples, then -1 N: a 0.2 N variation 60 samples later exceeds T_L times the mean
+    |r| of the last 20 samples (1 N) but not of the last 100 (15.6 N)."""
+    f = np.zeros(200)
+    f[10:40] = -50.0
+    f[40:] = -1.0
+    f[100:] = -1.2
+    short = _proposals_after(_synthetic(w=30, w2=20, t_l=0.1), f)
+    long = _proposals_after(_synthetic(w=30, w2=100, t_l=0.1), f)
+    assert short[100:130].all() and not long[100:].any()
+    np.testing.assert_array_equal(short[:100], long[:100])
+
+
+def test_no_reference_variation_no_proposal():
+    est = _synthetic()
+    assert not _proposals_after(est, np.full(100, 0.0)).any()
+    # a constant reference from the first sample is a step from rest at k = 0
+    assert _proposals_after(est, np.full(100, -5.0))[:60].all()
+
+
+# --- thesis sec. 6.4 ----------------------------------------------------------------------------------
+
+SCENARIOS = {  # (K_sn, K_s): the acceptance parameter varied by the thesis
+    "over 5000 -> 500": (5000.0, 500.0, "t_o", (5, 20)),
+    "under 200 -> 1300": (200.0, 1300.0, "t_u", (2, 5)),
+    "under 3000 -> 6000": (3000.0, 6000.0, "t_u", (2, 5)),
+}
+SEEDS = range(10)
+
+
+@functools.cache
+def _scenario_log(K_sn: float, K_s: float, seed: int | None):
+    """The sec. 6.4 log: a -5 N step at t = 1 s, 1.4 s; seed None is noise-free, else noise std 0.04 N
+    (variance 1.6e-3 N^2). ASBA does not feed back into the loop here, so one log serves every parameter."""
+    if seed is None:
+        return _sim(K_sn, K_s)
+    return _sim(K_sn, K_s, noise_std=0.04, seed=seed)
+
+
+def scenario_figures(K_sn: float, K_s: float, params: AsbaParams, seed: int | None) -> dict[str, float | None]:
+    """Samples after the step (k - K_STEP) to the first accepted estimate and to the exact value,
+    the first accepted estimate's error and the final estimate."""
+    estimate = Asba(params, _model(K_sn)).run(_scenario_log(K_sn, K_s, seed)).estimate
+    changed = np.flatnonzero(estimate != estimate[0])
+    exact = np.flatnonzero(estimate == K_s)
+    return {
+        "first": int(changed[0]) - K_STEP if changed.size else None,
+        "first_error": abs(float(estimate[changed[0]]) - K_s) if changed.size else None,
+        "exact": int(exact[0]) - K_STEP if exact.size else None,
+        "final": float(estimate[-1]),
+    }
+
+
+def _cases():
+    for name, (K_sn, K_s, key, values) in SCENARIOS.items():
+        for value in values:
+            for t_lse in (12, 4):
+                yield pytest.param(K_sn, K_s, key, value, t_lse, id=f"{name}, {key}={value}, T_LSE={t_lse}")
+
+
+@pytest.mark.parametrize(("K_sn", "K_s", "key", "value", "t_lse"), list(_cases()))
+def test_sec_6_4_noise_free_estimate_is_exact_at_a_known_sample(K_sn, K_s, key, value, t_lse):
+    """The step at k0 triggers; the least-squares window holds t_lse valid samples at k0 + t_lse - 1,
+    the first proposal, which is already K_s; need + 1 equal proposals end at k0 + t_lse - 1 + need."""
+    params = AsbaParams(t_lse=t_lse, **{key: value})
+    trace = Asba(params, _model(K_sn)).run(_scenario_log(K_sn, K_s, None))
+    proposal, estimate = trace.extra["proposal"], trace.estimate
+    first_proposal = K_STEP + t_lse - 1
+    assert np.all(np.isnan(proposal[:first_proposal])) and np.all(proposal[first_proposal:] == K_s)
+    accepted = first_proposal + value
+    np.testing.assert_array_equal(estimate[:accepted], K_sn)
+    np.testing.assert_array_equal(estimate[accepted:], K_s)
+
+
+# Measured over seeds 0-9, median samples to the first accepted estimate (noise-free value in brackets):
+#   5000 -> 500,  t_o = 5:  T_LSE 12: 21.5 (16), T_LSE 4: 16 (8);   t_o = 20: 45.5 (31), 48.5 (23)
+#   200 -> 1300,  t_u = 2:  13 (13), 10 (5);                        t_u = 5:  16 (16), 13.5 (8)
+#   3000 -> 6000, t_u = 2:  13 (13), 5 (5);                         t_u = 5:  16 (16), 8 (8)
+# The noise-free value is a hard lower bound (noise only delays acceptance); the median is bounded
+# loosely, by the noise-free value plus 2 (T_LSE + need).
+@pytest.mark.parametrize(("K_sn", "K_s", "key", "value", "t_lse"), list(_cases()))
+def test_sec_6_4_with_force_noise(K_sn, K_s, key, value, t_lse):
+    params = AsbaParams(t_lse=t_lse, **{key: value})
+    runs = [scenario_figures(K_sn, K_s, params, seed) for seed in SEEDS]
+    first = np.array([r["first"] for r in runs], dtype=float)
+    noise_free = t_lse - 1 + value
+    assert np.all(np.isfinite(first)), "every seed accepts an estimate within 0.4 s"
+    assert first.min() >= noise_free  # need + 1 equal proposals can come no sooner
+    assert np.median(first) <= noise_free + 2 * (t_lse + value)
+    assert abs(np.median([r["final"] for r in runs]) - K_s) <= 100.0
+    assert max(r["first_error"] for r in runs) <= 500.0  # measured at most 400 N/m (5000 -> 500, t_o = 5)
+
+
+# --- the active state replayed from force and command --------------------------------------------------
+
+
+def test_replay_equals_the_simulators_active_state_with_noise():
+    s = _sim(5000, 500, noise_std=0.04, seed=2)
+    replayed = replay_active_state(_model(5000), s["force"], s["command"], s["nominal_stiffness"])
+    np.testing.assert_array_equal(replayed, s["active_state"])
+
+
+def test_replay_follows_a_nominal_stiffness_change():
+    """The simulator's controller retuned from K_sn = 3000 to 1000 at k = 400 (sec. 3.2.3)."""
+    m = _model(3000)
+    plant = discretize(1000.0, K_D=m.kd, T_s=m.ts, d=m.delay)
+    controller = ForceController(m)
+    rng = np.random.default_rng(7)
+    N = 900
+    f = np.where(np.arange(N) >= 100, -5.0, 0.0)
+    f[600:] = -8.0
+    y, u, p_hat, K_sn = (np.empty(N) for _ in range(4))
+    x = np.zeros(plant.n)
+    u_prev = 0.0
+    for k in range(N):
+        if k > 0:
+            x = plant.Phi @ x + plant.Gamma * u_prev
+        if k == 400:
+            controller.retune(1000.0)
+        y[k] = x[0] + 0.04 * rng.standard_normal()
+        u[k] = u_prev = controller.step(y[k], f[k])
+        p_hat[k], K_sn[k] = controller.aob.p_hat, controller.K_sn
+    np.testing.assert_array_equal(replay_active_state(m, y, u, K_sn), p_hat)
+    assert not np.array_equal(replay_active_state(m, y, u), p_hat)  # the change matters
+
+
+def test_estimate_asba_without_active_state_matches_with_it(tmp_path, cache_home):
+    (tmp_path / "model.toml").write_text(
+        "[model]\nts = 0.002\nkd = 15.0\ntau_f = 0.045\nq_noise = [1e-5, 1e-12, 1e-12, 1e-5]\n"
+    )
+    logged = tmp_path / "logged.csv"
+    runner = CliRunner()
+    args = ["--ks", "500", "--ksn", "5000", "--duration", "1.4", "--noise-std", "0.04", "--seed", "3"]
+    result = runner.invoke(main, ["simulate", str(logged), *args, "-c", str(tmp_path / "model.toml")])
+    assert result.exit_code == 0, result.output
+    replayed = tmp_path / "replayed.csv"
+    pd.read_csv(logged).drop(columns="active_state").to_csv(replayed, index=False)
+    replayed.with_suffix(".toml").write_bytes(logged.with_suffix(".toml").read_bytes())
+    out = {}
+    for path in (logged, replayed):
+        result = runner.invoke(
+            main, ["estimate", str(path), "-e", "asba", "-o", str(tmp_path / path.stem), "--no-plots"]
+        )
+        assert result.exit_code == 0, (result.output, result.exception)
+        out[path.stem] = (result.output, pd.read_csv(tmp_path / path.stem / "estimates.csv"))
+    assert "recomputed by replaying the AOB" in out["replayed"][0]
+    assert "recomputed" not in out["logged"][0]
+    with_it, without_it = out["logged"][1], out["replayed"][1]
+    np.testing.assert_array_equal(without_it["asba"].to_numpy(), with_it["asba"].to_numpy())
+    np.testing.assert_array_equal(without_it["asba.proposal"].to_numpy(), with_it["asba.proposal"].to_numpy())
+    assert with_it["asba"].iloc[0] == 5000.0 and with_it["asba"].iloc[-1] == 500.0
+    assert any((cache_home / "stiffcli").glob("asba-bank-*.npz"))  # the bank went to the test's cache
+
+
+# --- [asba] parameters -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"candidates": (100.0,)}, "candidates"),
+        ({"candidates": (200.0, 100.0)}, "candidates"),
+        ({"candidates": (100.0, 100.0, 200.0)}, "candidates"),
+        ({"candidates": (0.0, 100.0)}, "candidates"),
+        ({"candidates": (100.0, math.nan)}, "candidates"),
+        ({"t_i": 0.0}, "t_i"),
+        ({"t_i": math.inf}, "t_i"),
+        ({"w": 0}, "w"),
+        ({"w": 2.5}, "w"),
+        ({"w": True}, "w"),
+        ({"w2": 0}, "w2"),
+        ({"t_lse": 0}, "t_lse"),
+        ({"t_lse": 4.0}, "t_lse"),
+        ({"t_u": -1}, "t_u"),
+        ({"t_o": -1}, "t_o"),
+        ({"t_o": True}, "t_o"),
+        ({"t_l": 0.0}, "t_l"),
+        ({"t_l": math.nan}, "t_l"),
+    ],
+)
+def test_bad_parameters_name_the_key(kwargs, key):
+    with pytest.raises(ConfigError, match=rf"^\[asba\] {key} must"):
+        AsbaParams(**kwargs)
+
+
+def test_asba_table_of_a_config():
+    config = config_from_tables({"asba": {"candidates": [100, 200, 300], "t_lse": 4, "t_u": 2, "t_l": 0.2}})
+    assert config.asba == AsbaParams(candidates=(100.0, 200.0, 300.0), t_lse=4, t_u=2, t_l=0.2)
+    with pytest.raises(ConfigError, match=r"^\[asba\] w must be a whole number"):
+        config_from_tables({"asba": {"w": 8.5}})
+    with pytest.raises(ConfigError, match=r"^\[asba\] t_lse must"):
+        config_from_tables({"asba": {"t_lse": 0}})
+    with pytest.raises(ConfigError, match=r"unknown key 'tlse' in \[asba\] \(did you mean 't_lse'\?\)"):
+        config_from_tables({"asba": {"tlse": 4}})
+
+
+@pytest.mark.parametrize("value", [-1.0, math.nan])
+def test_a_bad_initial_estimate_names_the_key(value):
+    with pytest.raises(ConfigError, match=r"^\[asba\] initial_estimate"):
+        AsbaParams(initial_estimate=value)
