@@ -301,12 +301,13 @@ def _plot_scatter(path: Path, comp: Comparison) -> bool:
         if lc.truth is None or lc.force_t is None:
             continue
         for name, k in lc.estimates.items():
+            truth_here = np.interp(lc.t[name], lc.force_t, lc.truth)
             for a, b in lc.episodes:
-                m = (lc.t[name] >= a) & (lc.t[name] <= b)
-                mt = (lc.force_t >= a) & (lc.force_t <= b)
-                truth = lc.truth[mt]
-                if m.any() and truth.size and np.median(truth) > 0:
-                    points.setdefault(name, []).append((float(np.median(truth)), float(np.median(k[m]))))
+                inside = np.flatnonzero((lc.t[name] >= a) & (lc.t[name] <= b))
+                # one point per stretch of constant true stiffness (a heterogeneous object gives several)
+                for part in np.split(inside, np.flatnonzero(np.diff(truth_here[inside]) != 0) + 1):
+                    if part.size >= 10 and truth_here[part[0]] > 0:
+                        points.setdefault(name, []).append((float(truth_here[part[0]]), float(np.median(k[part]))))
     if not points:
         return False
     fig, ax = plt.subplots(figsize=(5.6, 5), constrained_layout=True)
@@ -319,13 +320,13 @@ def _plot_scatter(path: Path, comp: Comparison) -> bool:
     for i, (name, pts) in enumerate(points.items()):
         x, y = zip(*pts, strict=True)
         ax.scatter(x, y, s=28, marker=markers[i % len(markers)], color=_COLOURS.get(name), label=name, zorder=3)
-    ax.set_xlabel("true stiffness [N/m] (episode median)")
-    ax.set_ylabel("estimated stiffness [N/m] (episode median)")
+    ax.set_xlabel("true stiffness [N/m]")
+    ax.set_ylabel("estimated stiffness [N/m] (median over the stretch)")
     ax.set_xlim(0, top * 1.1)
     ax.set_ylim(0, top * 1.1)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, frameon=False, loc="upper left")
-    ax.set_title("estimated against true stiffness, per contact episode", fontsize=10, loc="left")
+    ax.set_title("estimated against true stiffness", fontsize=10, loc="left")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
