@@ -181,13 +181,7 @@ def _write_rosbag1(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarra
     bag = Writer(path)
     bag.set_compression(Writer.CompressionFormat.LZ4)  # as `rosbag record --lz4`
     with bag as writer:
-        conns = {
-            topic: writer.add_connection(topic, msgtype, typestore=ts)
-            for name, (topic, msgtype) in TOPICS.items()
-            if name in signals
-        }
-        for topic, msgtype, log_ns, msg in _messages(ts, True, t_ns, signals, axis):
-            writer.write(conns[topic], log_ns, bytes(ts.serialize_ros1(msg, msgtype)))
+        _fill_bag(writer, ts, True, t_ns, signals, axis)
 
 
 def _write_rosbag2(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str, storage: str) -> None:
@@ -197,10 +191,16 @@ def _write_rosbag2(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarra
     ts = get_typestore(Stores.ROS2_HUMBLE)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as writer:
-        conns = {
-            topic: writer.add_connection(topic, msgtype, typestore=ts)
-            for name, (topic, msgtype) in TOPICS.items()
-            if name in signals
-        }
-        for topic, msgtype, log_ns, msg in _messages(ts, False, t_ns, signals, axis):
-            writer.write(conns[topic], log_ns, bytes(ts.serialize_cdr(msg, msgtype)))
+        _fill_bag(writer, ts, False, t_ns, signals, axis)
+
+
+def _fill_bag(writer: Any, ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str) -> None:
+    """Add the connections and every message to an open rosbags writer (ROS 1 or ROS 2)."""
+    conns = {
+        topic: writer.add_connection(topic, msgtype, typestore=ts)
+        for name, (topic, msgtype) in TOPICS.items()
+        if name in signals
+    }
+    serialize = ts.serialize_ros1 if ros1 else ts.serialize_cdr
+    for topic, msgtype, log_ns, msg in _messages(ts, ros1, t_ns, signals, axis):
+        writer.write(conns[topic], log_ns, bytes(serialize(msg, msgtype)))
