@@ -113,6 +113,7 @@ def main() -> None:
     show_default=True,
     help="Estimator to run (repeatable).",
 )
+@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne).")
 @click.option(
     "-c",
     "--config",
@@ -135,6 +136,7 @@ def main() -> None:
 def estimate(
     logs: tuple[Path, ...],
     estimators: tuple[str, ...],
+    anne_model: Path | None,
     config_path: Path | None,
     outdir: Path | None,
     signals: tuple[str, ...],
@@ -180,6 +182,7 @@ def estimate(
                         axis=axis,
                         time_source=time_source,
                         resample=resample,
+                        anne_model=anne_model,
                     )
                 )
                 bar.update(1)
@@ -360,6 +363,7 @@ def simulate(
     help="Estimator to compare (repeatable).",
 )
 @click.option("--baseline", help="Position-based baseline to compare with: rls or rls-joint (needs position).")
+@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne).")
 @click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML config for every log.")
 @click.option(
     "-o",
@@ -380,6 +384,7 @@ def compare(
     logs: tuple[Path, ...],
     estimators: tuple[str, ...],
     baseline: str | None,
+    anne_model: Path | None,
     config_path: Path | None,
     outdir: Path,
     jobs: int,
@@ -404,6 +409,7 @@ def compare(
         "axis": axis,
         "time_source": time_source,
         "resample": resample,
+        "anne_model": anne_model,
     }
     try:
         check_output_dir(outdir, force=force)
@@ -441,6 +447,84 @@ def compare(
         f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith('.png'))} and "
         f"{sum(w.endswith('.png') for w in written)} picture(s))"
     )
+
+
+@main.command("train-anne")
+@click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="RUN_OR_DIR...")
+@click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Model file to write.")
+@click.option(
+    "--labels",
+    type=click.Choice(["truth", "coba"]),
+    default="truth",
+    show_default=True,
+    help="Train on the runs' stiffness signal, or on COBA's estimate where the truth is unknown.",
+)
+@click.option("--hidden", type=int, default=10, show_default=True, help="Hidden neurons per network.")
+@click.option("--samples-per-run", type=int, default=400, show_default=True, help="Random instants taken per run.")
+@click.option(
+    "--representation",
+    type=click.Choice(["diff", "thesis"]),
+    default="diff",
+    show_default=True,
+    help="Network input: force differences, or the raw window of thesis eq. 5.4.",
+)
+@click.option("--lags", type=int, default=9, show_default=True, help="Force and command lags in the window.")
+@click.option("--max-epochs", type=int, default=300, show_default=True, help="L-BFGS epochs at most per network.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed (training is deterministic).")
+@click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML config for the runs.")
+@click.option("--force", is_flag=True, help="Overwrite the model file.")
+@click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
+def train_anne_command(
+    runs: tuple[Path, ...],
+    out: Path,
+    labels: str,
+    hidden: int,
+    samples_per_run: int,
+    representation: str,
+    lags: int,
+    max_epochs: int,
+    seed: int,
+    config_path: Path | None,
+    force: bool,
+    quiet: bool,
+) -> None:
+    """Train ANNE's network bank from labelled runs (one network per nominal stiffness) and write MODEL."""
+    from stiffcli.anne import TrainOptions, train_anne
+
+    def progress(k_t: float, epoch: int, val_rmse: float) -> None:
+        if not quiet and sys.stderr.isatty():
+            click.echo(
+                f"\r  K_T = {k_t:6g} N/m  epoch {epoch:4d}  validation RMSE {val_rmse:8.1f} N/m", nl=False, err=True
+            )
+
+    try:
+        options = TrainOptions(
+            labels=labels,
+            hidden=hidden,
+            samples_per_run=samples_per_run,
+            seed=seed,
+            lags_y=lags,
+            lags_u=lags,
+            representation=representation,
+            max_epochs=max_epochs,
+        )
+        model, report = train_anne(runs, out, options, config_path=config_path, force=force, progress=progress)
+    except StiffcliError as err:
+        _fail(err)
+    if not quiet and sys.stderr.isatty():
+        click.echo("", err=True)
+    if quiet:
+        return
+    for net in model.networks:
+        k = net.k_t
+        click.echo(
+            f"ANN{k:g}: {report.runs.get(k, 0)} runs, {report.samples.get(k, 0)} samples, "
+            f"{report.epochs.get(k, 0)} epochs, RMSE {net.train_rmse:.1f} N/m training, "
+            f"{net.val_rmse:.1f} N/m validation"
+        )
+    for note in report.notes:
+        click.echo(f"note: {note}")
+    click.echo(f"wrote {out} (K_s seen in training {model.k_s_range[0]:g} to {model.k_s_range[1]:g} N/m)")
 
 
 @main.command()

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from stiffcli.errors import ConfigError
+from stiffcli.estimators.anne import AnneParams
 from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
 from stiffcli.estimators.rls import RlsParams
@@ -45,7 +46,7 @@ CANONICAL_SIGNALS = (
 )
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", "coba", "asba", "rls", "signals", "log", "simulate")
+_TABLES = ("model", "coba", "asba", "rls", "anne", "signals", "log", "simulate")
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,7 @@ class Config:
     coba: CobaParams = field(default_factory=CobaParams)
     asba: AsbaParams = field(default_factory=AsbaParams)
     rls: RlsParams = field(default_factory=RlsParams)
+    anne: AnneParams = field(default_factory=AnneParams)
     signals: Mapping[str, str] = field(default_factory=dict)
     log: LogOptions = field(default_factory=LogOptions)
     sources: tuple[str, ...] = ()
@@ -97,6 +99,7 @@ class Config:
             "coba": _as_table(self.coba),
             "asba": _as_table(self.asba),
             "rls": _as_table(self.rls),
+            "anne": _as_table(self.anne),
         }
         if self.signals:
             out["signals"] = dict(self.signals)
@@ -221,6 +224,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
     coba = _build(CobaParams, "coba", tables.get("coba", {}), _COBA_KINDS)
     asba = _build(AsbaParams, "asba", tables.get("asba", {}), _ASBA_KINDS)
     rls = _build(RlsParams, "rls", tables.get("rls", {}), {})
+    anne = _build(AnneParams, "anne", tables.get("anne", {}), {"model": "string", "order": "int", "neighbours": "int"})
     signals: dict[str, str] = {}
     for key, value in tables.get("signals", {}).items():
         if key not in CANONICAL_SIGNALS:
@@ -232,7 +236,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
             raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
         signals[key] = value
     log = _build(LogOptions, "log", tables.get("log", {}), _LOG_KINDS)
-    return Config(model=model, coba=coba, asba=asba, rls=rls, signals=signals, log=log, sources=sources)
+    return Config(model=model, coba=coba, asba=asba, rls=rls, anne=anne, signals=signals, log=log, sources=sources)
 
 
 def with_signals(config: Config, overrides: Mapping[str, str]) -> Config:

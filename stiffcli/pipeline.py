@@ -63,11 +63,20 @@ def _rls_joint(config: Config) -> Estimator:
     return RlsJoint(config.rls)
 
 
+def _anne(config: Config) -> Estimator:
+    from stiffcli.estimators.anne import Anne, AnneModel
+
+    if not config.anne.model:
+        raise ConfigError("anne needs a trained model: give --model FILE (stiffcli train-anne makes one)")
+    return Anne(config.anne, AnneModel.load(Path(config.anne.model)), config.model.nominal_stiffness)
+
+
 ESTIMATORS: dict[str, Callable[[Config], Estimator]] = {
     "coba": _coba,
     "asba": _asba,
     "rls": _rls,
     "rls-joint": _rls_joint,
+    "anne": _anne,
 }
 
 
@@ -193,10 +202,12 @@ def estimate_log(
     axis: str | None = None,
     time_source: str | None = None,
     resample: bool | None = None,
+    anne_model: Path | None = None,
 ) -> EstimateResult:
     """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
 
-    ``axis``, ``time_source`` and ``resample`` override the config's [log] table (resampling puts
+    ``anne_model`` overrides [anne] model. ``axis``, ``time_source`` and ``resample`` override the
+    config's [log] table (resampling puts
     a log with gaps or irregular, repeated or out-of-order stamps on a uniform grid at the model's ts).
 
     Raises:
@@ -210,6 +221,8 @@ def estimate_log(
     sources = log.meta_sources + ((str(config_path),) if config_path else ())
     config = resolve_config(log.meta, user, overrides, sources)
     config = replace(config, signals=reading.signals, log=reading.log)
+    if anne_model is not None:
+        config = replace(config, anne=replace(config.anne, model=str(anne_model)))
     if "nominal_stiffness" in log.signals:  # the controller's own K_sn is what an estimate starts from
         k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
         if math.isfinite(k0) and k0 > 0:
@@ -217,6 +230,8 @@ def estimate_log(
                 config = replace(config, coba=replace(config.coba, initial_estimate=k0))
             if config.asba.initial_estimate is None:
                 config = replace(config, asba=replace(config.asba, initial_estimate=k0))
+            if config.anne.initial_estimate is None:
+                config = replace(config, anne=replace(config.anne, initial_estimate=k0))
     built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
     if any("active_state" in est.required_signals for est in built):
         log = _with_active_state(log, config)
@@ -236,6 +251,17 @@ def estimate_log(
         raise TimeStampError(f"{path}: {err}") from None
     _check_finite(log, needed)
     traces = [est.run(log.signals) for est in built]
+    for tr in traces:
+        if "extrapolated" in tr.extra and tr.extra["extrapolated"].any():
+            log = replace(
+                log,
+                notes=log.notes
+                + (
+                    f"{tr.name}: the nominal stiffness lies outside the trained K_T range on "
+                    f"{int(tr.extra['extrapolated'].sum())} sample(s); "
+                    "the fusion extrapolates from the nearest networks",
+                ),
+            )
     force = log.signals.get("force")
     episodes = contact_episodes(log.t, force) if force is not None and np.isfinite(force).all() else []
     summary = _summary(log, config, time, traces, episodes)

@@ -167,6 +167,7 @@ def compare_logs(
             raise ConfigError(f"unknown estimator {name!r}; available: {', '.join(ESTIMATORS)}")
     if jobs < 1:
         raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    _check_estimators(names, dict(options or {}))
     logs = find_logs(paths)
     tasks = [(p, label, names, dict(options or {})) for p, label in zip(logs, _labels(logs), strict=True)]
     results: list[LogComparison] = []
@@ -195,6 +196,22 @@ def compare_logs(
     if not results:
         raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
     return Comparison(logs=results, estimators=list(names), baseline=baseline, skipped=skipped)
+
+
+def _check_estimators(names: Sequence[str], options: dict[str, Any]) -> None:
+    """Build every estimator once from the config alone, so a bad parameter or a missing ANNE model
+    stops the comparison before any log is read (instead of failing on every log)."""
+    from dataclasses import replace
+
+    from stiffcli.config import config_from_tables, load_toml
+    from stiffcli.pipeline import make_estimator
+
+    path = options.get("config_path")
+    config = config_from_tables(load_toml(path) if path else {})
+    if options.get("anne_model") is not None:
+        config = replace(config, anne=replace(config.anne, model=str(options["anne_model"])))
+    for name in names:
+        make_estimator(name, config)
 
 
 def _metric_rows(comp: Comparison) -> list[dict[str, Any]]:

@@ -258,7 +258,7 @@ def test_baseline_without_position_is_unavailable(tmp_path):
     assert not any(w.endswith(".png") for w in written)
 
 
-@pytest.mark.parametrize("bad", [{"estimators": ["coba", "anne"]}, {"estimators": ["coba"], "baseline": "kalman"}])
+@pytest.mark.parametrize("bad", [{"estimators": ["coba", "kalman"]}, {"estimators": ["coba"], "baseline": "kalman"}])
 def test_unknown_estimator_lists_the_available_ones(three_logs, bad):
     with pytest.raises(ConfigError) as info:
         compare_logs([three_logs], **({"baseline": None} | bad))

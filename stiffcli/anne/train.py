@@ -1,0 +1,254 @@
+"""Build ANNE's training sets from runs and fit one network per training nominal stiffness.
+
+Each run's nominal stiffness (its ``nominal_stiffness`` signal, else its model parameters) decides
+which network it trains. Labels are the run's ``stiffness`` signal, or with ``labels="coba"`` COBA's
+estimate where the truth is unknown (the thesis's bootstrap, sec. 7.4.2). Random instants per run
+give the samples; 75 % train, 25 % validate. The thesis trained with Levenberg-Marquardt; here each
+network is fitted full-batch with L-BFGS (a quasi-Newton method) in float64, stopping after
+``patience`` epochs without a better validation error.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stiffcli import __version__
+from stiffcli.errors import ConfigError, StiffcliError
+from stiffcli.estimators.anne import AnneModel, AnneNetwork, input_windows
+
+__all__ = ["TrainOptions", "TrainReport", "build_datasets", "train_bank", "train_anne"]
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """How to train (``stiffcli train-anne`` options)."""
+
+    labels: str = "truth"
+    hidden: int = 10
+    samples_per_run: int = 400
+    seed: int = 0
+    lags_y: int = 9
+    lags_u: int = 9
+    representation: str = "diff"
+    max_epochs: int = 300
+    patience: int = 5
+    validation: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.labels not in ("truth", "coba"):
+            raise ConfigError(f"--labels must be truth or coba, got {self.labels!r}")
+        if self.representation not in ("diff", "thesis"):
+            raise ConfigError(f"--representation must be diff or thesis, got {self.representation!r}")
+        for name in ("hidden", "samples_per_run", "lags_y", "lags_u", "max_epochs", "patience"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be a whole number >= 1, got {value!r}")
+        if not 0.0 < self.validation < 1.0:
+            raise ConfigError(f"the validation share must be between 0 and 1, got {self.validation!r}")
+
+
+@dataclass
+class TrainReport:
+    """What training did, per network."""
+
+    runs: dict[float, int] = field(default_factory=dict)  # K_T -> runs
+    samples: dict[float, int] = field(default_factory=dict)
+    epochs: dict[float, int] = field(default_factory=dict)
+    train_rmse: dict[float, float] = field(default_factory=dict)
+    val_rmse: dict[float, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+
+def build_datasets(
+    paths: Sequence[Path], options: TrainOptions, *, config_path: Path | None = None
+) -> tuple[dict[float, tuple[np.ndarray, np.ndarray]], TrainReport]:
+    """Input windows and labels per training nominal stiffness K_T.
+
+    Raises:
+        StiffcliError: unreadable runs, runs without labels, no usable samples.
+    """
+    from stiffcli.pipeline import estimate_log
+    from stiffcli.report.compare import find_logs
+
+    rng = np.random.default_rng(options.seed)
+    report = TrainReport()
+    parts: dict[float, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for path in find_logs(paths):
+        names = ("coba",)
+        result = estimate_log(path, estimators=names, config_path=config_path)
+        log = result.log
+        k_sn_signal = log.signals.get("nominal_stiffness")
+        k_sn = float(k_sn_signal[0]) if k_sn_signal is not None else result.config.model.nominal_stiffness
+        if k_sn_signal is not None and not np.all(k_sn_signal == k_sn):
+            raise StiffcliError(f"{path}: the nominal stiffness changes during the run; a run must train one network")
+        if options.labels == "truth":
+            if "stiffness" not in log.signals:
+                raise StiffcliError(f"{path} has no stiffness signal to train on; use --labels coba")
+            labels = log.signals["stiffness"]
+            usable = np.isfinite(labels) & (labels > 0)
+        else:
+            trace = result.traces[0]
+            labels = trace.estimate
+            accepted = np.cumsum(trace.extra["quality"] >= result.config.coba.g_min) > 0
+            usable = accepted & np.isfinite(labels) & (labels > 0)
+        X, first = input_windows(
+            log.signals["force"],
+            log.signals["command"],
+            lags_y=options.lags_y,
+            lags_u=options.lags_u,
+            representation=options.representation,
+        )
+        rows = np.flatnonzero(usable[first:])
+        if rows.size == 0:
+            report.notes.append(f"{path}: no usable samples")
+            continue
+        pick = rng.choice(rows, size=min(options.samples_per_run, rows.size), replace=False)
+        parts.setdefault(k_sn, []).append((X[pick], labels[first + pick]))
+        report.runs[k_sn] = report.runs.get(k_sn, 0) + 1
+    if not parts:
+        raise StiffcliError("no training samples in the runs given")
+    datasets = {k: (np.concatenate([p[0] for p in v]), np.concatenate([p[1] for p in v])) for k, v in parts.items()}
+    for k, (_, y) in datasets.items():
+        report.samples[k] = int(y.shape[0])
+    return datasets, report
+
+
+def _fit_network(
+    k_t: float,
+    X: np.ndarray,
+    y: np.ndarray,
+    options: TrainOptions,
+    j: int,
+    progress: Callable[[float, int, float], None] | None,
+) -> tuple[AnneNetwork, int]:
+    """One network: 75/25 split, scaling, full-batch L-BFGS epochs until validation stops improving."""
+    import torch
+
+    rng = np.random.default_rng([options.seed, j])
+    order = rng.permutation(y.shape[0])
+    n_val = max(1, int(round(options.validation * y.shape[0])))
+    val, tr = order[:n_val], order[n_val:]
+    if tr.size < 2:
+        raise StiffcliError(f"too few samples to train the network for K_T = {k_t:g} N/m ({y.shape[0]})")
+    x_mean, x_std = X[tr].mean(axis=0), X[tr].std(axis=0)
+    x_std = np.where(x_std > 0, x_std, 1.0)
+    y_mean, y_std = float(y[tr].mean()), float(y[tr].std()) or 1.0
+    Z = torch.from_numpy((X - x_mean) / x_std)
+    T = torch.from_numpy((y - y_mean) / y_std)
+    torch.manual_seed(options.seed * 1000 + j)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(X.shape[1], options.hidden), torch.nn.Tanh(), torch.nn.Linear(options.hidden, 1)
+    ).double()
+    opt = torch.optim.LBFGS(net.parameters(), lr=1.0, max_iter=20, history_size=50, line_search_fn="strong_wolfe")
+    tr_idx, val_idx = torch.from_numpy(tr), torch.from_numpy(val)
+
+    def loss_on(idx: torch.Tensor) -> torch.Tensor:
+        return torch.mean((net(Z[idx]).squeeze(1) - T[idx]) ** 2)
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad()
+        loss = loss_on(tr_idx)
+        loss.backward()
+        return loss
+
+    best, best_state, since, epoch = math.inf, None, 0, 0
+    for epoch in range(1, options.max_epochs + 1):  # noqa: B007 - the last epoch is reported
+        opt.step(closure)
+        with torch.no_grad():
+            v = float(loss_on(val_idx))
+        if progress:
+            progress(k_t, epoch, math.sqrt(v) * y_std)
+        if not math.isfinite(best) or v < best * (1 - 1e-9):
+            best, since = v, 0
+            best_state = {k: t.clone() for k, t in net.state_dict().items()}
+        else:
+            since += 1
+            if since >= options.patience:
+                break
+    if best_state is not None:
+        net.load_state_dict(best_state)
+    state = {k: t.detach().numpy().copy() for k, t in net.state_dict().items()}  # "0.*" hidden, "2.*" output
+    W1, b1 = state["0.weight"], state["0.bias"]
+    W2, b2 = state["2.weight"][0], float(state["2.bias"][0])
+    network = AnneNetwork(
+        k_t=float(k_t), W1=W1, b1=b1, W2=W2, b2=b2, x_mean=x_mean, x_std=x_std, y_mean=y_mean, y_std=y_std
+    )
+    pred = network.predict(X)
+    train_rmse = float(np.sqrt(np.mean((pred[tr] - y[tr]) ** 2)))
+    val_rmse = float(np.sqrt(np.mean((pred[val] - y[val]) ** 2)))
+    return AnneNetwork(**{**network.__dict__, "train_rmse": train_rmse, "val_rmse": val_rmse}), epoch
+
+
+def train_bank(
+    datasets: dict[float, tuple[np.ndarray, np.ndarray]],
+    options: TrainOptions,
+    report: TrainReport | None = None,
+    progress: Callable[[float, int, float], None] | None = None,
+) -> AnneModel:
+    """Fit one network per K_T; deterministic on the CPU for a given seed."""
+    report = report or TrainReport()
+    networks = []
+    k_all = np.concatenate([y for _, y in datasets.values()])
+    for j, k_t in enumerate(sorted(datasets)):
+        X, y = datasets[k_t]
+        network, epochs = _fit_network(float(k_t), X, y, options, j, progress)
+        networks.append(network)
+        report.epochs[float(k_t)] = epochs
+        report.train_rmse[float(k_t)] = network.train_rmse
+        report.val_rmse[float(k_t)] = network.val_rmse
+    return AnneModel(
+        networks=tuple(networks),
+        lags_y=options.lags_y,
+        lags_u=options.lags_u,
+        representation=options.representation,
+        k_s_range=(float(k_all.min()), float(k_all.max())),
+        stiffcli_version=__version__,
+        info={
+            "labels": options.labels,
+            "hidden": options.hidden,
+            "samples_per_run": options.samples_per_run,
+            "seed": options.seed,
+            "optimizer": "L-BFGS (full batch, float64)",
+            "patience": options.patience,
+        },
+    )
+
+
+def train_anne(
+    paths: Sequence[Path],
+    out: Path,
+    options: TrainOptions,
+    *,
+    config_path: Path | None = None,
+    force: bool = False,
+    progress: Callable[[float, int, float], None] | None = None,
+) -> tuple[AnneModel, TrainReport]:
+    """Build the data sets, train the bank and write the model file (whole or not at all).
+
+    Raises:
+        StiffcliError: see build_datasets; OutputError if ``out`` exists and ``force`` is False.
+    """
+    import os
+    import tempfile
+
+    from stiffcli.errors import OutputError
+
+    if out.exists() and not force:
+        raise OutputError(f"{out} exists; pass --force to overwrite it")
+    datasets, report = build_datasets(paths, options, config_path=config_path)
+    model = train_bank(datasets, options, report, progress)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.close(fd)
+    try:
+        model.save(Path(tmp))
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return model, report
