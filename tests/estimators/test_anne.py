@@ -1,0 +1,185 @@
+"""ANNE: input windows, fusion, the model file, step() against run(), and thesis sec. 6.6.2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stiffcli.anne.train import TrainOptions, TrainReport, train_bank
+from stiffcli.errors import ConfigError, StiffcliError
+from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams, fuse, input_windows
+from stiffcli.model import ModelParams
+from stiffcli.sim import SimConfig, TeleopInput, simulate
+
+TS = 0.0012
+
+
+def test_input_windows_follow_eq_5_4():
+    y = np.arange(30.0) ** 2
+    u = 100 + np.arange(30.0)
+    X, first = input_windows(y, u, lags_y=9, lags_u=9, representation="thesis")
+    assert first == 9 and X.shape == (21, 18)
+    k = 15
+    row = X[k - first]
+    assert np.array_equal(row[:9], y[k - np.arange(9)])  # y_k ... y_{k-8}
+    assert np.array_equal(row[9:], u[k - 1 - np.arange(9)])  # u_{k-1} ... u_{k-9}
+
+
+def test_diff_windows_are_force_differences():
+    rng = np.random.default_rng(0)
+    y, u = rng.normal(size=40), rng.normal(size=40)
+    X, first = input_windows(y, u, lags_y=9, lags_u=9, representation="diff")
+    assert first == 9
+    for k in (first, 20, 39):
+        row = X[k - first]
+        assert np.allclose(row[:9], [y[k - i] - y[k - i - 1] for i in range(9)], rtol=0, atol=1e-15)
+        assert np.array_equal(row[9:], u[k - 1 - np.arange(9)])
+
+
+def test_fusion_interpolates_linearly_between_the_two_nearest_networks():
+    k_t = np.array([400.0, 800.0, 1200.0])
+    est = np.array([[300.0, 500.0, 900.0]] * 4)
+    k_sn = np.array([500.0, 700.0, 1000.0, 400.0])
+    out = fuse(k_t, est, k_sn, order=1, neighbours=2)
+    assert out == pytest.approx([350.0, 450.0, 700.0, 300.0], rel=1e-12)
+    # outside the trained range: the line through the nearest two, extrapolated
+    assert fuse(k_t, est[:1], np.array([1600.0]))[0] == pytest.approx(1300.0, rel=1e-12)
+
+
+def test_fusion_of_order_two_through_three_networks_is_exact_for_a_parabola():
+    k_t = np.array([400.0, 800.0, 1200.0])
+    f = lambda k: 2e-4 * k**2 - 0.1 * k + 50  # noqa: E731
+    out = fuse(k_t, f(k_t)[None, :], np.array([650.0]), order=2, neighbours=3)
+    assert out[0] == pytest.approx(f(650.0), rel=1e-10)
+
+
+def _tiny_model(seed=0, k_t=(400.0, 800.0)):
+    rng = np.random.default_rng(seed)
+    nets = tuple(
+        AnneNetwork(
+            k_t=k,
+            W1=rng.normal(size=(4, 18)),
+            b1=rng.normal(size=4),
+            W2=rng.normal(size=4),
+            b2=float(rng.normal()),
+            x_mean=rng.normal(size=18),
+            x_std=1 + rng.random(18),
+            y_mean=700.0,
+            y_std=200.0,
+        )
+        for k in k_t
+    )
+    return AnneModel(networks=nets, representation="diff", k_s_range=(100.0, 1600.0))
+
+
+def test_model_file_round_trip(tmp_path):
+    model = _tiny_model()
+    path = tmp_path / "anne.pt"
+    model.save(path)
+    back = AnneModel.load(path)
+    assert back.representation == "diff" and back.k_s_range == (100.0, 1600.0)
+    X = np.random.default_rng(1).normal(size=(50, 18))
+    for a, b in zip(model.networks, back.networks, strict=True):
+        assert a.k_t == b.k_t and np.array_equal(a.predict(X), b.predict(X))
+
+
+@pytest.mark.parametrize("content", [b"", b"not a model", b"PK\x03\x04garbage"])
+def test_a_damaged_model_file_is_a_clear_error(tmp_path, content):
+    path = tmp_path / "bad.pt"
+    path.write_bytes(content)
+    with pytest.raises(StiffcliError, match="is not a readable stiffcli ANNE model"):
+        AnneModel.load(path)
+
+
+def test_a_missing_model_file_says_how_to_make_one(tmp_path):
+    with pytest.raises(StiffcliError, match="train one with stiffcli train-anne"):
+        AnneModel.load(tmp_path / "none.pt")
+
+
+def test_a_torch_file_that_is_not_an_anne_model(tmp_path):
+    import torch
+
+    path = tmp_path / "other.pt"
+    torch.save({"meta": '{"format": "something-else"}', "tensors": {}}, path)
+    with pytest.raises(StiffcliError, match="not a stiffcli ANNE model"):
+        AnneModel.load(path)
+
+
+def test_params_validation():
+    with pytest.raises(ConfigError, match=r"\[anne\] neighbours"):
+        AnneParams(order=2, neighbours=2)
+
+
+def _run(k_sn, k_s, seed, duration=1.0, noise=0.0):
+    return simulate(
+        SimConfig(
+            model=ModelParams(nominal_stiffness=k_sn),
+            duration=duration,
+            stiffness=((0.0, k_s),),
+            input_force=TeleopInput(),
+            noise_std=noise,
+            seed=seed,
+        )
+    )
+
+
+def test_step_equals_run():
+    model = _tiny_model(k_t=(400.0, 800.0, 1200.0))
+    r = _run(500.0, 900.0, seed=3, duration=0.3, noise=0.04)
+    anne = Anne(AnneParams(), model, 500.0)
+    batch = anne.run(r.signals).estimate
+    anne.reset()
+    loop = np.array(
+        [anne.step({"force": f, "command": u}) for f, u in zip(r.signals["force"], r.signals["command"], strict=True)]
+    )
+    assert np.allclose(loop, batch, rtol=1e-12, atol=0)
+    assert np.all(batch[:9] == 500.0)  # the initial estimate until the first full window
+
+
+def _datasets(k_s_grid, samples=300, seed=0):
+    rng = np.random.default_rng(seed)
+    out = {}
+    for k_t in (400.0, 800.0, 1200.0):
+        xs, ys = [], []
+        for i, k_s in enumerate(k_s_grid):
+            r = _run(k_t, float(k_s), seed=int(k_t) * 100 + i)
+            X, first = input_windows(
+                r.signals["force"], r.signals["command"], lags_y=9, lags_u=9, representation="diff"
+            )
+            pick = rng.choice(np.arange(int(0.2 / TS), X.shape[0]), samples, replace=False)
+            xs.append(X[pick])
+            ys.append(r.signals["stiffness"][first + pick])
+        out[k_t] = (np.concatenate(xs), np.concatenate(ys))
+    return out
+
+
+@pytest.fixture(scope="module")
+def bank():
+    data = _datasets(range(100, 1601, 100))
+    report = TrainReport()
+    return train_bank(data, TrainOptions(seed=0), report), report, data
+
+
+def test_training_is_deterministic_under_its_seed(bank):
+    model, _, data = bank
+    small = {k: (x[:600], y[:600]) for k, (x, y) in data.items()}
+    a = train_bank(small, TrainOptions(seed=3, max_epochs=20))
+    b = train_bank(small, TrainOptions(seed=3, max_epochs=20))
+    for na, nb in zip(a.networks, b.networks, strict=True):
+        assert np.array_equal(na.W1, nb.W1) and na.b2 == nb.b2
+
+
+def test_training_reports_errors_per_network(bank):
+    model, report, _ = bank
+    assert sorted(report.val_rmse) == [400.0, 800.0, 1200.0]
+    for net in model.networks:
+        assert 0 < net.train_rmse < 250 and 0 < net.val_rmse < 250  # labels span 100..1600 N/m
+
+
+def test_thesis_6_6_2_unseen_input_without_noise(bank):
+    """K_sn = 500 (between ANN400 and ANN800), K_s = 1020, an input not used in training: within 3 %."""
+    model, _, _ = bank
+    r = _run(500.0, 1020.0, seed=987654, duration=1.5)
+    estimate = Anne(AnneParams(), model, 500.0).run(r.signals).estimate
+    settled = np.median(estimate[int(0.5 / TS) :])
+    assert abs(settled - 1020.0) / 1020.0 < 0.03
