@@ -56,8 +56,8 @@ class TeleopInput:
     """Teleoperation-like input force: band-limited Gaussian noise around a mean [N].
 
     A human operator moving a haptic device produces forces with little content above a few Hz;
-    white noise through a 4th-order Butterworth low-pass at ``bandwidth`` [Hz], scaled to ``std``,
-    ramped in over ``start`` seconds, imitates that.
+    white noise through a 4th-order Butterworth low-pass at ``bandwidth`` [Hz], centred on ``mean``
+    and scaled to ``std`` over the run's samples, ramped in over ``start`` seconds, imitates that.
     """
 
     mean: float = -4.0
@@ -82,6 +82,9 @@ class TeleopInput:
         sos = butter(4, self.bandwidth / nyquist, output="sos")
         warm = int(round(5.0 / self.bandwidth / ts))  # let the filter forget its zero start
         w = sosfilt(sos, rng.standard_normal(n + warm))[warm:]
+        # Over a short run the filtered noise drifts far from zero: centre it as well as scaling it,
+        # so that the run itself has the asked-for mean and std.
+        w = w - np.mean(w)
         spread = np.std(w)
         w = w / spread if spread > 0 else w
         ramp = np.clip(t / self.start, 0.0, 1.0) if self.start > 0 else np.ones(n)

@@ -330,3 +330,14 @@ def test_teleop_input_is_band_limited_with_given_mean_and_std():
     spectrum = np.abs(np.fft.rfft(steady - steady.mean())) ** 2
     freq = np.fft.rfftfreq(len(steady), 0.002)
     assert spectrum[freq > 10.0].sum() < 1e-3 * spectrum.sum()  # little content above a few Hz
+
+
+def test_teleop_input_has_its_mean_and_std_over_a_short_run():
+    # Over 1 s a 2 Hz band-limited noise drifts far from zero; the input is centred and scaled over
+    # the run itself, so that a short run still pushes with the asked-for mean force.
+    t = np.arange(834) * 0.0012
+    inp = TeleopInput(mean=-4.0, std=1.5, bandwidth=2.0, start=0.0)
+    for seed in range(20):
+        f = inp.sample(t, np.random.default_rng(seed))
+        assert np.mean(f) == pytest.approx(-4.0, abs=1e-12)
+        assert np.std(f) == pytest.approx(1.5, rel=1e-12)
