@@ -30,11 +30,12 @@ def check_output_dir(outdir: Path, *, force: bool) -> None:
 
 @contextlib.contextmanager
 def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Iterator[Path]:
-    """Yield a temporary folder beside ``outdir``; on success its files move into ``outdir``.
+    """Yield a temporary folder beside ``outdir``; on success its entries move into ``outdir``.
 
-    Files named in ``owned`` that the new run did not write are removed from ``outdir``, so a
-    forced rerun never leaves a stale output beside fresh ones. On any exception the temporary
-    folder, and any parent folder made for it, are removed and ``outdir`` is left as it was.
+    Entries may be files or folders; a folder replaces the old entry of its name whole. Entries
+    named in ``owned`` that the new run did not write are removed from ``outdir``, so a forced
+    rerun never leaves a stale output beside fresh ones. On any exception the temporary folder, and
+    any parent folder made for it, are removed and ``outdir`` is left as it was.
     """
     check_output_dir(outdir, force=force)
     missing_parents = [p for p in (outdir.parent, *outdir.parent.parents) if not p.exists()]
@@ -52,10 +53,7 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
         if not outdir.exists():
             os.rename(tmp, outdir)
         else:
-            for item in tmp.iterdir():
-                os.replace(item, outdir / item.name)
-            for name in set(owned) - written:
-                (outdir / name).unlink(missing_ok=True)
+            _move_entries(tmp, outdir, drop=set(owned) - written)
         done = True
     except OSError as err:
         raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
@@ -65,6 +63,52 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
             for p in missing_parents:  # deepest first
                 with contextlib.suppress(OSError):
                     p.rmdir()
+
+
+def _move_entries(src: Path, outdir: Path, *, drop: set[str]) -> None:
+    """Move every entry of ``src`` into ``outdir`` and remove the entries named in ``drop``.
+
+    A file replaces a file in one step (os.replace). An old entry that is a folder, or that a
+    folder replaces, is first set aside inside ``outdir`` (same file system) and deleted once all
+    new entries are in place; if a move fails, the folders set aside are put back.
+    """
+    aside: Path | None = None
+    moved: list[str] = []
+
+    def set_aside(target: Path) -> None:
+        nonlocal aside
+        if aside is None:
+            aside = Path(tempfile.mkdtemp(prefix=".old.", dir=outdir))
+        os.rename(target, aside / target.name)
+        moved.append(target.name)
+
+    try:
+        for item in sorted(src.iterdir()):
+            target = outdir / item.name
+            if target.is_dir() or (item.is_dir() and target.exists()):
+                set_aside(target)
+            os.replace(item, target)
+        for name in sorted(drop):
+            target = outdir / name
+            if target.is_dir() and not target.is_symlink():
+                set_aside(target)
+            else:
+                target.unlink(missing_ok=True)
+    except OSError:
+        if aside is not None:
+            for name in moved:  # the new entry, if it got in, makes way for the old one
+                target = outdir / name
+                with contextlib.suppress(OSError):
+                    if target.is_dir() and not target.is_symlink():
+                        shutil.rmtree(target)
+                    else:
+                        target.unlink(missing_ok=True)
+                    os.rename(aside / name, target)
+            if not any(aside.iterdir()):  # everything put back
+                aside.rmdir()
+        raise
+    if aside is not None:
+        shutil.rmtree(aside, ignore_errors=True)
 
 
 def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:

@@ -180,3 +180,43 @@ def test_staged_dir_with_force_drops_owned_outputs_it_did_not_write(tmp_path):
     with staged_dir(out, force=True, owned=("estimates.csv", "stiffness.png")) as tmp:
         (tmp / "estimates.csv").write_text("new")
     assert _tree(out) == {"estimates.csv": b"new", "notes.txt": b"the user's"}
+
+
+def test_staged_dir_with_force_replaces_folders_whole(tmp_path):
+    out = tmp_path / "out"
+    (out / "train").mkdir(parents=True)
+    (out / "train" / "stale.csv").write_text("old run")
+    (out / "test").write_text("a file where a folder goes")
+    (out / "gone").mkdir()
+    (out / "gone" / "x.csv").write_text("old")
+    (out / "notes.txt").write_text("the user's")
+    with staged_dir(out, force=True, owned=("train", "test", "gone")) as tmp:
+        (tmp / "train").mkdir()
+        (tmp / "train" / "new.csv").write_text("new run")
+        (tmp / "test").mkdir()
+    assert _tree(out) == {"notes.txt": b"the user's", "test": None, "train": None, "train/new.csv": b"new run"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_staged_dir_puts_folders_back_when_a_move_fails(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    (out / "a").mkdir(parents=True)
+    (out / "a" / "old.csv").write_text("old a")
+    (out / "b").mkdir()
+    (out / "b" / "old.csv").write_text("old b")
+    before = _tree(tmp_path)
+    real_replace = os.replace
+
+    def failing_replace(src, dst):
+        if os.path.basename(dst) == "b":
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OutputError, match="No space left"):
+        with staged_dir(out, force=True) as tmp:
+            for name in ("a", "b"):
+                (tmp / name).mkdir()
+                (tmp / name / "new.csv").write_text("new")
+    monkeypatch.undo()
+    assert _tree(tmp_path) == before
