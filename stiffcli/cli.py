@@ -231,6 +231,12 @@ def _nm(value: float | None) -> str:
     show_default=True,
     help="What to simulate (thesis ch. 6).",
 )
+@click.option(
+    "--suite",
+    type=click.Choice(["anne-train"]),
+    help="Write a suite of runs into the folder OUT instead: anne-train = the ANNE training set of Table 6.4 "
+    "and a test set. Only --noise-std, --seed, --force and -c apply.",
+)
 @click.option("--ks", type=float, help="True stiffness K_s [N/m].")
 @click.option("--ksn", type=float, help="Nominal stiffness K_sn of the controller [N/m].")
 @click.option("--duration", type=float, help="Length of the run [s].")
@@ -277,10 +283,11 @@ def _nm(value: float | None) -> str:
     show_default=True,
     help="Axis of the wrench and pose that carries the simulated axis.",
 )
-@click.option("--force", is_flag=True, help="Overwrite OUT and its sidecar.")
+@click.option("--force", is_flag=True, help="Overwrite OUT and its sidecar (with --suite: replace the suite in OUT).")
 def simulate(
     out: Path,
     scenario: str,
+    suite: str | None,
     ks: float | None,
     ksn: float | None,
     duration: float | None,
@@ -301,7 +308,11 @@ def simulate(
     force: bool,
 ) -> None:
     """Simulate the thesis force-control loop and write the log OUT with its model parameters
-    (a sidecar OUT.toml, or a metadata record in an MCAP file)."""
+    (a sidecar OUT.toml, or a metadata record in an MCAP file); with --suite, write a suite of
+    logs into the folder OUT."""
+    if suite is not None:
+        _simulate_suite(suite, out, noise_std=noise_std, seed=seed, config_path=config_path, force=force)
+        return
     from stiffcli.config import config_from_tables, load_toml
     from stiffcli.pipeline import simulate_to_file
     from stiffcli.sim import Disturbance, ScenarioOptions, build_scenario
@@ -348,6 +359,43 @@ def simulate(
     click.echo(
         f"wrote {out} ({n} samples, {result.t[-1]:.3g} s, K_sn = {sim_config.model.nominal_stiffness:g} N/m) "
         f"and its model parameters {where}"
+    )
+
+
+_SUITE_OPTIONS = ("out", "suite", "noise_std", "seed", "config_path", "force")  # what --suite takes
+
+
+def _simulate_suite(
+    suite: str, out: Path, *, noise_std: float, seed: int, config_path: Path | None, force: bool
+) -> None:
+    """simulate --suite: refuse the single-run options, then write the suite into the folder OUT."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    given = [
+        max(param.opts, key=len)
+        for param in ctx.command.params
+        if param.name not in _SUITE_OPTIONS
+        and ctx.get_parameter_source(param.name or "") not in (None, ParameterSource.DEFAULT)
+    ]
+    if given:
+        raise click.UsageError(
+            f"{', '.join(given)} {'does' if len(given) == 1 else 'do'} not apply to --suite, which makes its own "
+            "runs; only --noise-std, --seed, --force and -c do"
+        )
+    from stiffcli.config import config_from_tables, load_toml
+    from stiffcli.sim import write_anne_suite
+
+    try:
+        model = None
+        if config_path is not None:
+            model = config_from_tables({"model": load_toml(config_path).get("model", {})}).model
+        result = write_anne_suite(out, noise_std=noise_std, seed=seed, model=model, force=force)
+    except StiffcliError as err:
+        _fail(err)
+    click.echo(
+        f"wrote {len(result.train)} training and {len(result.test)} test runs of {suite} "
+        f"({result.samples_per_run} samples each) into {out}/ (train/, test/, suite.json)"
     )
 
 

@@ -157,9 +157,17 @@ def test_a_missing_active_state_is_replayed_from_force_and_command(tmp_path):
     signals = {k: v for k, v in result.signals.items() if k != "active_state"}
     path.write_text(csv_text(result.t, signals))
     cfg = tmp_path / "c.toml"
-    cfg.write_text(dump_toml({"model": {"nominal_stiffness": result.config.model.nominal_stiffness,
-                                        "q_noise": list(result.config.model.q_noise)},
-                              "coba": {"compensate": True}}))
+    cfg.write_text(
+        dump_toml(
+            {
+                "model": {
+                    "nominal_stiffness": result.config.model.nominal_stiffness,
+                    "q_noise": list(result.config.model.q_noise),
+                },
+                "coba": {"compensate": True},
+            }
+        )
+    )
     out = estimate_log(path, config_path=cfg)
     assert any("recomputed by replaying the AOB" in n for n in out.log.notes)
     # the replayed active state is the controller's own

@@ -3,6 +3,7 @@
 from stiffcli.sim.inputs import InputForce, SineInput, StepInput, TeleopInput
 from stiffcli.sim.scenarios import SCENARIOS, ScenarioOptions, build_scenario
 from stiffcli.sim.simulate import SIGNALS, Disturbance, SimConfig, SimResult, simulate
+from stiffcli.sim.suites import SUITES, SuiteResult, SuiteRun, write_anne_suite
 
 __all__ = [
     "Disturbance",
@@ -11,10 +12,14 @@ __all__ = [
     "build_scenario",
     "InputForce",
     "SIGNALS",
+    "SUITES",
     "SimConfig",
     "SimResult",
     "SineInput",
     "StepInput",
+    "SuiteResult",
+    "SuiteRun",
     "TeleopInput",
     "simulate",
+    "write_anne_suite",
 ]
