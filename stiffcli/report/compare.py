@@ -109,35 +109,36 @@ def _labels(paths: Sequence[Path]) -> list[str]:
 def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> LogComparison:
     from stiffcli.pipeline import estimate_log
     from stiffcli.report.metrics import estimator_metrics
-    from stiffcli.report.summary import contact_episodes
 
     path, label, names, options = args
     out = LogComparison(path=path, label=label)
-    for name in names:
-        try:
-            result = estimate_log(path, estimators=(name,), **options)
-        except UnavailableSignalError as err:  # the log is fine, this estimator cannot run on it
-            out.unavailable[name] = str(err)
-            continue
+    try:  # one reading of the log serves every estimator ...
+        results = [estimate_log(path, estimators=names, **options)]
+    except UnavailableSignalError:  # ... unless one of them lacks a signal: then each on its own
+        results = []
+        for name in names:
+            try:
+                results.append(estimate_log(path, estimators=(name,), **options))
+            except UnavailableSignalError as err:  # the log is fine, this estimator cannot run on it
+                out.unavailable[name] = str(err)
+    for result in results:
         log = result.log
-        trace = result.traces[0]
-        out.t[name] = log.t
-        out.estimates[name] = trace.estimate
-        if out.force is None:
-            out.force_t, out.force = log.t, log.signals["force"]
-            out.reference = log.signals.get("reference")
-            truth = log.signals.get("stiffness")
-            out.truth = truth if truth is not None and np.isfinite(truth).all() else None
-            out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in result.episodes]
-            out.notes = list(log.notes)
-            out.config = result.config.tables()
         truth = log.signals.get("stiffness")
         if truth is not None and not np.isfinite(truth).all():
             truth = None
-        episodes = contact_episodes(log.t, log.signals["force"])
-        out.metrics[name] = estimator_metrics(
-            log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=episodes
-        )
+        if out.force is None:
+            out.force_t, out.force = log.t, log.signals["force"]
+            out.reference = log.signals.get("reference")
+            out.truth = truth
+            out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in result.episodes]
+            out.notes = list(log.notes)
+            out.config = result.config.tables()
+        for trace in result.traces:
+            out.t[trace.name] = log.t
+            out.estimates[trace.name] = trace.estimate
+            out.metrics[trace.name] = estimator_metrics(
+                log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=result.episodes
+            )
     return out
 
 
