@@ -83,24 +83,24 @@ def _float64(first: bytes, cdr: bool) -> _Layout:
     return _Layout({"data": (c.take(8), "<f8")}, (0, 0), None)
 
 
-def _wrench_stamped(first: bytes, cdr: bool) -> _Layout:
+def _stamped(first: bytes, cdr: bool, groups: tuple[tuple[str, str], ...]) -> _Layout:
+    """A Header, then groups of float64 fields (``prefix``, component names). Messages share the
+    layout when their frame_id length does (checked as the invariant)."""
     c = _Cursor(first, cdr=cdr)
     fields: dict[str, tuple[int, str]] = {}
     stamp = _header(c, fields)
     frame_len_at = stamp[1] + 4
-    _doubles(c, fields, "wrench.force", "xyz")
-    _doubles(c, fields, "wrench.torque", "xyz")
+    for prefix, names in groups:
+        _doubles(c, fields, prefix, names)
     return _Layout(fields, (frame_len_at, frame_len_at + 4), stamp)
+
+
+def _wrench_stamped(first: bytes, cdr: bool) -> _Layout:
+    return _stamped(first, cdr, (("wrench.force", "xyz"), ("wrench.torque", "xyz")))
 
 
 def _pose_stamped(first: bytes, cdr: bool) -> _Layout:
-    c = _Cursor(first, cdr=cdr)
-    fields: dict[str, tuple[int, str]] = {}
-    stamp = _header(c, fields)
-    frame_len_at = stamp[1] + 4
-    _doubles(c, fields, "pose.position", "xyz")
-    _doubles(c, fields, "pose.orientation", "xyzw")
-    return _Layout(fields, (frame_len_at, frame_len_at + 4), stamp)
+    return _stamped(first, cdr, (("pose.position", "xyz"), ("pose.orientation", "xyzw")))
 
 
 def _float64_multiarray(first: bytes, cdr: bool) -> _Layout:
