@@ -516,7 +516,14 @@ def compare(
     show_default=True,
     help="Network input: force differences, or the raw window of thesis eq. 5.4.",
 )
-@click.option("--lags", type=int, default=9, show_default=True, help="Force and command lags in the window.")
+@click.option("--lags", type=int, default=9, show_default=True, help="Force and command terms in the window.")
+@click.option(
+    "--stride",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Samples per force change and command average (diff); 30 with --lags 8 copes with sensor noise.",
+)
 @click.option("--max-epochs", type=int, default=300, show_default=True, help="L-BFGS epochs at most per network.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed (training is deterministic).")
 @click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help="TOML config for the runs.")
@@ -530,6 +537,7 @@ def train_anne_command(
     samples_per_run: int,
     representation: str,
     lags: int,
+    stride: int,
     max_epochs: int,
     seed: int,
     config_path: Path | None,
@@ -554,6 +562,7 @@ def train_anne_command(
             lags_y=lags,
             lags_u=lags,
             representation=representation,
+            stride=stride,
             max_epochs=max_epochs,
         )
         model, report = train_anne(runs, out, options, config_path=config_path, force=force, progress=progress)

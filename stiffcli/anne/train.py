@@ -35,6 +35,7 @@ class TrainOptions:
     lags_y: int = 9
     lags_u: int = 9
     representation: str = "diff"
+    stride: int = 1
     max_epochs: int = 300
     patience: int = 5
     validation: float = 0.25
@@ -44,7 +45,9 @@ class TrainOptions:
             raise ConfigError(f"--labels must be truth or coba, got {self.labels!r}")
         if self.representation not in ("diff", "thesis"):
             raise ConfigError(f"--representation must be diff or thesis, got {self.representation!r}")
-        for name in ("hidden", "samples_per_run", "lags_y", "lags_u", "max_epochs", "patience"):
+        if self.representation == "thesis" and self.stride != 1:
+            raise ConfigError("the thesis representation (eq. 5.4) takes consecutive samples: use --stride 1")
+        for name in ("hidden", "samples_per_run", "lags_y", "lags_u", "max_epochs", "patience", "stride"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be a whole number >= 1, got {value!r}")
@@ -102,6 +105,7 @@ def build_datasets(
             lags_y=options.lags_y,
             lags_u=options.lags_u,
             representation=options.representation,
+            stride=options.stride,
         )
         rows = np.flatnonzero(usable[first:])
         if rows.size == 0:
@@ -206,6 +210,7 @@ def train_bank(
         lags_y=options.lags_y,
         lags_u=options.lags_u,
         representation=options.representation,
+        stride=options.stride,
         k_s_range=(float(k_all.min()), float(k_all.max())),
         stiffcli_version=__version__,
         info={

@@ -72,6 +72,7 @@ class AnneModel:
     lags_y: int = 9
     lags_u: int = 9
     representation: str = "diff"
+    stride: int = 1
     k_s_range: tuple[float, float] = (0.0, 0.0)
     stiffcli_version: str = ""
     info: dict[str, Any] = field(default_factory=dict)
@@ -90,6 +91,7 @@ class AnneModel:
             "lags_y": self.lags_y,
             "lags_u": self.lags_u,
             "representation": self.representation,
+            "stride": self.stride,
             "k_s_range": list(self.k_s_range),
             "stiffcli_version": self.stiffcli_version,
             "info": self.info,
@@ -149,6 +151,7 @@ class AnneModel:
                 lags_y=int(meta["lags_y"]),
                 lags_u=int(meta["lags_u"]),
                 representation=str(meta["representation"]),
+                stride=int(meta.get("stride", 1)),
                 k_s_range=tuple(meta["k_s_range"]),
                 stiffcli_version=str(meta.get("stiffcli_version", "")),
                 info=dict(meta.get("info", {})),
@@ -191,26 +194,35 @@ def input_size(lags_y: int, lags_u: int, representation: str) -> int:
 
 
 def input_windows(
-    force: np.ndarray, command: np.ndarray, *, lags_y: int, lags_u: int, representation: str
+    force: np.ndarray, command: np.ndarray, *, lags_y: int, lags_u: int, representation: str, stride: int = 1
 ) -> tuple[np.ndarray, int]:
     """The network input at every sample that has a full window, and the index of the first one.
 
-    Row i belongs to sample k = first + i. "thesis": [y_k ... y_{k-lags_y+1}, u_{k-1} ... u_{k-lags_u}];
-    "diff": [y_k - y_{k-1}, ..., y_{k-lags_y+1} - y_{k-lags_y}, u_{k-1} ... u_{k-lags_u}] (one force
-    sample more than "thesis").
+    Row i belongs to sample k = first + i. With S = ``stride``:
+
+    - "thesis" (eq. 5.4, S = 1): [y_k ... y_{k-lags_y+1}, u_{k-1} ... u_{k-lags_u}];
+    - "diff": force changes over S samples, [y_k - y_{k-S}, ..., y_{k-(lags_y-1)S} - y_{k-lags_y S}], and
+      the commands averaged over the same S-sample blocks, [mean(u_{k-1} .. u_{k-S}), ...]. With S = 1
+      these are the force differences and the command lags of eq. 5.4.
     """
     y = np.asarray(force, dtype=float)
     u = np.asarray(command, dtype=float)
-    first = max(lags_y - 1 + (1 if representation == "diff" else 0), lags_u)
     n = y.shape[0]
-    if n <= first:
-        return np.empty((0, input_size(lags_y, lags_u, representation))), first
-    if representation == "diff":
-        d = np.diff(y)  # d[k-1] = y_k - y_{k-1}
-        Y = sliding_window_view(d, lags_y)[first - lags_y :, ::-1]
+    S = int(stride)
+    if representation == "thesis":
+        first = max(lags_y - 1, lags_u)
     else:
+        first = S * max(lags_y, lags_u)
+    if n <= first:
+        return np.empty((0, lags_y + lags_u)), first
+    if representation == "thesis":
         Y = sliding_window_view(y, lags_y)[first - lags_y + 1 :, ::-1]
-    U = sliding_window_view(u, lags_u)[first - lags_u : n - lags_u, ::-1]
+        U = sliding_window_view(u, lags_u)[first - lags_u : n - lags_u, ::-1]
+        return np.concatenate([Y, U], axis=1), first
+    k = np.arange(first, n)[:, None]
+    Y = y[k - S * np.arange(lags_y)] - y[k - S * np.arange(1, lags_y + 1)]
+    means = sliding_window_view(u, S).mean(axis=1)  # means[j] = mean(u_j .. u_{j+S-1})
+    U = means[k - S * np.arange(1, lags_u + 1)]
     return np.concatenate([Y, U], axis=1), first
 
 
@@ -280,7 +292,8 @@ class Anne:
         self.reset()
 
     def reset(self) -> None:
-        size = max(self.model.lags_y + 1, self.model.lags_u + 1)
+        m = self.model
+        size = max(m.lags_y, m.lags_u) * (m.stride if m.representation == "diff" else 1) + 1
         self._y: list[float] = []
         self._u: list[float] = []
         self._size = size
@@ -292,14 +305,15 @@ class Anne:
     def step(self, sample: Mapping[str, float]) -> float:
         self._y.append(float(sample["force"]))
         self._u.append(float(sample["command"]))
-        del self._y[: -self._size - 1]
-        del self._u[: -self._size - 1]
+        del self._y[: -self._size]
+        del self._u[: -self._size]
         X, first = input_windows(
             np.array(self._y),
             np.array(self._u),
             lags_y=self.model.lags_y,
             lags_u=self.model.lags_u,
             representation=self.model.representation,
+            stride=self.model.stride,
         )
         if X.shape[0] == 0:
             return self._initial
@@ -313,7 +327,12 @@ class Anne:
         N = y.shape[0]
         k_sn = np.asarray(signals.get("nominal_stiffness", np.full(N, self.nominal)), dtype=float)
         X, first = input_windows(
-            y, u, lags_y=self.model.lags_y, lags_u=self.model.lags_u, representation=self.model.representation
+            y,
+            u,
+            lags_y=self.model.lags_y,
+            lags_u=self.model.lags_u,
+            representation=self.model.representation,
+            stride=self.model.stride,
         )
         out = np.full(N, self._initial)
         if X.shape[0]:
