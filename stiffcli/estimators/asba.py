@@ -189,16 +189,15 @@ class CurveBank:
         for k in np.unique(nominals):
             self.row(float(k))
         if self.computed > before and self.path is not None:
-            self._save()
+            self._save(self.path)
 
-    def _save(self) -> None:
-        assert self.path is not None
+    def _save(self, path: Path) -> None:
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            path.parent.mkdir(parents=True, exist_ok=True)
             keys = sorted(self.rows)
-            tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp.npz")
+            tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
             np.savez(tmp, k_sn=np.array(keys), curves=np.stack([self.rows[k] for k in keys]))
-            os.replace(tmp, self.path)
+            os.replace(tmp, path)
         except OSError:
             pass  # a cache that cannot be written only costs time
 

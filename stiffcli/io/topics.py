@@ -149,8 +149,7 @@ def _walk(msg: Any, path: SignalPath) -> float:
                 raise _NoFieldError(step.name) from None
         elif isinstance(step, Index):
             obj = obj[step.index]
-        else:
-            assert isinstance(step, NameIndex)
+        else:  # NameIndex: the entry whose name the message's ``name`` array holds
             names = list(_get(parent, "name"))
             obj = obj[names.index(step.name)]
     if not _is_number(obj):
