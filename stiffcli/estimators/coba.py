@@ -189,8 +189,8 @@ class Coba:
         M = np.array([[1 - k1, (1 - k1) * a_], [-k2, c_ - k2 * a_]])
         b = np.array([(1 - k1) * g_unit[0], g_unit[1] - k2 * g_unit[0]])
         z0 = np.array([y[0] if (self.params.initial_state == "first_sample" and N) else 0.0, 0.0])
-        h1 = _linear_recursion(M, np.outer(y, [k1, k2]), z0)
-        g1 = _linear_recursion(M, np.outer(v, b), np.zeros(2))
+        h1 = _linear_recursion(M, y, np.array([k1, k2]), z0)
+        g1 = _linear_recursion(M, v, b, np.zeros(2))
         K1, K2 = self.params.candidates
         y_c1 = h1 + K1 * g1
         y_c2 = h1 + K2 * g1
@@ -203,23 +203,34 @@ class Coba:
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": np.abs(G)})
 
 
-def _linear_recursion(M: np.ndarray, e: np.ndarray, z0: np.ndarray) -> np.ndarray:
-    """First state of z_k = M z_{k-1} + e_k (k = 0..N-1, z_{-1} = z0), M of shape (2, 2).
+def _linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarray) -> np.ndarray:
+    """First state of z_k = M z_{k-1} + b x_k (k = 0..N-1, z_{-1} = z0), M of shape (2, 2).
 
-    M is brought to upper-triangular (complex Schur) form, so the recursion becomes two cascaded
-    first-order ``lfilter`` passes: far better conditioned than one second-order section when
-    both poles are close to 1, and valid for repeated poles.
+    With M upper-triangular (the FOB gain on the force derivative is 0, as in the thesis) the
+    recursion is one or two cascaded first-order ``lfilter`` passes as it stands; otherwise M is
+    brought to triangular (real or complex Schur) form first. First-order passes are far better
+    conditioned than one second-order section when both poles are close to 1, and stay valid for
+    repeated poles.
     """
-    T, U = schur(M, output="real")
-    if T[1, 0] != 0.0:  # complex pair: triangular only in complex arithmetic
-        T, U = schur(M.astype(complex), output="complex")
-    w_in = e @ U.conj()  # rows: U^H e_k
-    w0 = U.conj().T @ z0
+    if M[1, 0] == 0.0:
+        T, U = M, None
+        bw, w0 = b, z0
+    else:
+        T, U = schur(M, output="real")
+        if T[1, 0] != 0.0:  # complex pair: triangular only in complex arithmetic
+            T, U = schur(M.astype(complex), output="complex")
+        bw, w0 = U.conj().T @ b, U.conj().T @ z0
     t11, t12, t22 = T[0, 0], T[0, 1], T[1, 1]
-    w2, _ = lfilter([1.0], [1.0, -t22], w_in[:, 1], zi=[t22 * w0[1]])
-    w2_prev = np.concatenate([[w0[1]], w2[:-1]])
-    w1, _ = lfilter([1.0], [1.0, -t11], w_in[:, 0] + t12 * w2_prev, zi=[t11 * w0[0]])
-    return np.real(U[0, 0] * w1 + U[0, 1] * w2)
+    if bw[1] == 0.0 and w0[1] == 0.0:
+        w2 = None
+        w1, _ = lfilter([bw[0]], [1.0, -t11], x, zi=[t11 * w0[0]])
+    else:
+        w2, _ = lfilter([bw[1]], [1.0, -t22], x, zi=[t22 * w0[1]])
+        w2_prev = np.concatenate([[w0[1]], w2[:-1]])
+        w1, _ = lfilter([1.0], [1.0, -t11], bw[0] * x + t12 * w2_prev, zi=[t11 * w0[0]])
+    if U is None:
+        return w1
+    return np.real(U[0, 0] * w1 + (U[0, 1] * w2 if w2 is not None else 0.0))
 
 
 def _hold_last(values: np.ndarray, accept: np.ndarray, initial: float) -> np.ndarray:
