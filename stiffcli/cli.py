@@ -544,7 +544,7 @@ def train_anne_command(
     force: bool,
     quiet: bool,
 ) -> None:
-    """Train ANNE's network bank from labelled runs (one network per nominal stiffness) and write MODEL."""
+    """Train ANNE's network bank from labelled runs (one network per nominal stiffness) into the -o file."""
     from stiffcli.anne import TrainOptions, train_anne
 
     def progress(k_t: float, epoch: int, val_rmse: float) -> None:
