@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import LogFormatError, MissingSignalError
-from stiffcli.io.paths import Field, Index, NameIndex, SignalPath
+from stiffcli.io.paths import Field, Index, SignalPath
 from stiffcli.io.rosfast import FixedTopic, fixed_topic
 
 __all__ = ["TopicInfo", "TopicData", "normalize_msgtype", "numeric_fields", "extract"]
