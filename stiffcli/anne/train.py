@@ -54,6 +54,17 @@ class TrainOptions:
         if not 0.0 < self.validation < 1.0:
             raise ConfigError(f"the validation share must be between 0 and 1, got {self.validation!r}")
 
+    def windows(self, force: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, int]:
+        """The network inputs these options describe, over a run (see ``input_windows``)."""
+        return input_windows(
+            force,
+            command,
+            lags_y=self.lags_y,
+            lags_u=self.lags_u,
+            representation=self.representation,
+            stride=self.stride,
+        )
+
 
 @dataclass
 class TrainReport:
@@ -99,14 +110,7 @@ def build_datasets(
             labels = trace.estimate
             accepted = np.cumsum(trace.extra["quality"] >= result.config.coba.g_min) > 0
             usable = accepted & np.isfinite(labels) & (labels > 0)
-        X, first = input_windows(
-            log.signals["force"],
-            log.signals["command"],
-            lags_y=options.lags_y,
-            lags_u=options.lags_u,
-            representation=options.representation,
-            stride=options.stride,
-        )
+        X, first = options.windows(log.signals["force"], log.signals["command"])
         rows = np.flatnonzero(usable[first:])
         if rows.size == 0:
             report.notes.append(f"{path}: no usable samples")

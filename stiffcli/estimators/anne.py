@@ -81,6 +81,17 @@ class AnneModel:
     def k_t(self) -> np.ndarray:
         return np.array([n.k_t for n in self.networks])
 
+    def windows(self, force: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, int]:
+        """The networks' inputs over a log (see ``input_windows``) and the index of the first."""
+        return input_windows(
+            force,
+            command,
+            lags_y=self.lags_y,
+            lags_u=self.lags_u,
+            representation=self.representation,
+            stride=self.stride,
+        )
+
     def save(self, path: Path) -> None:
         """Write the model: arrays and JSON metadata in one torch file, loadable with weights_only."""
         import torch
@@ -307,14 +318,7 @@ class Anne:
         self._u.append(float(sample["command"]))
         del self._y[: -self._size]
         del self._u[: -self._size]
-        X, first = input_windows(
-            np.array(self._y),
-            np.array(self._u),
-            lags_y=self.model.lags_y,
-            lags_u=self.model.lags_u,
-            representation=self.model.representation,
-            stride=self.model.stride,
-        )
+        X, _ = self.model.windows(np.array(self._y), np.array(self._u))
         if X.shape[0] == 0:
             return self._initial
         k_sn = float(sample.get("nominal_stiffness", self.nominal))
@@ -326,14 +330,7 @@ class Anne:
         u = np.asarray(signals["command"], dtype=float)
         N = y.shape[0]
         k_sn = np.asarray(signals.get("nominal_stiffness", np.full(N, self.nominal)), dtype=float)
-        X, first = input_windows(
-            y,
-            u,
-            lags_y=self.model.lags_y,
-            lags_u=self.model.lags_u,
-            representation=self.model.representation,
-            stride=self.model.stride,
-        )
+        X, first = self.model.windows(y, u)
         out = np.full(N, self._initial)
         if X.shape[0]:
             out[first:] = self._estimate(X, k_sn[first:])

@@ -151,14 +151,7 @@ def _datasets(k_s_grid, samples=800, seed=0, noise=0.0, options=OPTIONS):
         xs, ys = [], []
         for i, k_s in enumerate(k_s_grid):
             r = _run(k_t, float(k_s), seed=int(k_t) * 100 + i, noise=noise)
-            X, first = input_windows(
-                r.signals["force"],
-                r.signals["command"],
-                lags_y=options.lags_y,
-                lags_u=options.lags_u,
-                representation=options.representation,
-                stride=options.stride,
-            )
+            X, first = options.windows(r.signals["force"], r.signals["command"])
             rows = np.arange(max(0, int(0.2 / TS) - first), X.shape[0])
             pick = rng.choice(rows, min(samples, rows.size), replace=False)
             xs.append(X[pick])
