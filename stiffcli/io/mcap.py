@@ -1,17 +1,23 @@
-"""MCAP files through the ``mcap`` library, with the ROS 2 and ROS 1 decoders and JSON channels."""
+"""MCAP files: the summary through the ``mcap`` library, the messages through ``mcapraw`` (whole chunks,
+numpy slicing), decoded by the ROS 2 and ROS 1 decoders of ``mcap-ros2-support``/``mcap-ros1-support``
+and as JSON where a topic has no fixed layout."""
 
 from __future__ import annotations
 
 import json
+import mmap
 import tomllib
-from collections import defaultdict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from stiffcli.errors import LogFormatError
+from stiffcli.io.mcapraw import CorruptMcapError, McapScan, scan_mcap
 from stiffcli.io.messages import MessageLog
+from stiffcli.io.payloads import Payloads
 from stiffcli.io.topics import TopicData, TopicInfo, normalize_msgtype
 
 __all__ = ["read_mcap", "METADATA_NAME", "METADATA_KEY"]
@@ -24,6 +30,12 @@ _ENCODINGS = {"cdr": "cdr", "ros1": "ros1", "json": "json"}
 
 def _fail(path: Path, err: Exception) -> LogFormatError:
     text = str(err) or type(err).__name__
+    if isinstance(err, CorruptMcapError):
+        if err.truncated:
+            return _fail(path, EOFError())
+        return LogFormatError(
+            f"{path} is a corrupt MCAP file: {text}; check it with 'mcap doctor', repair it with 'mcap recover'"
+        )
     if "EndOfFile" in type(err).__name__ or "end of file" in text.lower() or isinstance(err, EOFError):
         return LogFormatError(
             f"{path} is a truncated MCAP file (it ends inside a record); re-export it, or repair it with 'mcap recover'"
@@ -77,44 +89,54 @@ def read_mcap(path: Path) -> MessageLog:
         raise _fail(path, err) from err
 
     def load(names: set[str]) -> dict[str, TopicData]:
-        payloads: dict[str, list[bytes]] = defaultdict(list)
-        times: dict[str, list[int]] = defaultdict(list)
-        decoders: dict[str, Any] = {}
-        try:
-            with open(path, "rb") as fh:
-                reader = make_reader(fh, validate_crcs=True)
-                # file order, sorted by log time below with numpy (the library's heap is slow)
-                for schema, channel, message in reader.iter_messages(topics=sorted(names), log_time_order=False):
-                    payloads[channel.topic].append(message.data)
-                    times[channel.topic].append(message.log_time)
-                    if channel.topic not in decoders:
-                        decoders[channel.topic] = _decoder_for(channel, schema)
-        except Exception as err:
-            raise _fail(path, err) from err
-        return _topic_data(topics, names, payloads, times, decoders)
+        return _topic_data(topics, names, _scan(path, names))
 
     return MessageLog(path=path, kind="mcap", topics=topics, meta=meta, loader=load)
 
 
-def _in_time_order(payloads: list[bytes], times: list[int]) -> tuple[list[bytes], np.ndarray]:
-    log_ns = np.asarray(times, dtype=np.int64)
-    if log_ns.size > 1 and (np.diff(log_ns) < 0).any():
-        order = np.argsort(log_ns, kind="stable")
-        return [payloads[i] for i in order], log_ns[order]
+@contextmanager
+def _mapped(path: Path) -> Iterator[bytes | mmap.mmap]:
+    """The file's bytes, memory-mapped (a long log is not copied into memory)."""
+    with open(path, "rb") as fh:
+        try:
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except (ValueError, OSError):  # empty files, file systems without mmap
+            yield fh.read()
+            return
+        try:
+            yield mm
+        finally:
+            try:
+                mm.close()
+            except BufferError:  # a numpy view still refers to it; it closes when that goes
+                pass
+
+
+def _scan(path: Path, names: set[str] | None) -> McapScan:
+    try:
+        with _mapped(path) as buf:
+            return scan_mcap(buf, names)
+    except (CorruptMcapError, OSError) as err:
+        raise _fail(path, err) from err
+
+
+def _in_time_order(log_ns: np.ndarray, order: np.ndarray, payloads: Payloads) -> tuple[Payloads, np.ndarray]:
+    """Sort by log time, ties in file order (the library's heap is slow)."""
+    if log_ns.size > 1 and ((np.diff(log_ns) < 0).any() or (np.diff(order) < 0).any()):
+        perm = np.lexsort((order, log_ns))
+        return payloads.take(perm), log_ns[perm]
     return payloads, log_ns
 
 
-def _topic_data(
-    topics: dict[str, TopicInfo],
-    names: set[str],
-    payloads: dict[str, list[bytes]],
-    times: dict[str, list[int]],
-    decoders: dict[str, Any],
-) -> dict[str, TopicData]:
+def _topic_data(topics: dict[str, TopicInfo], names: set[str], scan: McapScan) -> dict[str, TopicData]:
     out = {}
     for name in names:
         info = topics[name]
-        decode = decoders.get(name)
+        cids = sorted(c for c, ch in scan.channels.items() if ch.topic == name)
+        decode = None
+        if cids:
+            ch = scan.channels[cids[0]]
+            decode = _decoder_for(ch, scan.schemas.get(ch.schema_id))
         if decode is None:
 
             def decode(_data: bytes, info: TopicInfo = info) -> Any:
@@ -122,8 +144,12 @@ def _topic_data(
                     f"{info.name}: no decoder for {info.encoding!r} messages of {info.msgtype or 'unknown type'}"
                 )
 
-        ordered, log_ns = _in_time_order(payloads.get(name, []), times.get(name, []))
-        out[name] = TopicData(info=info, log_ns=log_ns, payloads=ordered, decode=decode)
+        empty = np.zeros(0, dtype=np.int64)
+        log_ns = np.concatenate([scan.log_ns.get(c, empty) for c in cids]) if cids else empty
+        order = np.concatenate([scan.order.get(c, empty) for c in cids]) if cids else empty
+        payloads = Payloads.concat([scan.payloads[c] for c in cids if c in scan.payloads])
+        payloads, log_ns = _in_time_order(log_ns, order, payloads)
+        out[name] = TopicData(info=info, log_ns=log_ns, payloads=payloads, decode=decode)
     return out
 
 
@@ -139,43 +165,24 @@ def _metadata(path: Path, records: Any) -> dict[str, dict[str, Any]]:
 
 def _read_streaming(path: Path) -> MessageLog:
     """Files without a summary section: one pass over every record."""
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
-
-    schemas: dict[int, Any] = {}
-    channels: dict[int, Any] = {}
-    payloads: dict[str, list[bytes]] = defaultdict(list)
-    times: dict[str, list[int]] = defaultdict(list)
-    metadata: list[Any] = []
-    try:
-        with open(path, "rb") as fh:
-            for record in StreamReader(fh, skip_magic=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    topic = channels[record.channel_id].topic
-                    payloads[topic].append(record.data)
-                    times[topic].append(record.log_time)
-                elif isinstance(record, Metadata):
-                    metadata.append(record)
-    except Exception as err:
-        raise _fail(path, err) from err
+    scan = _scan(path, None)
     topics = {}
-    decoders = {}
-    for ch in channels.values():
-        schema = schemas.get(ch.schema_id)
+    for cid, ch in scan.channels.items():
+        schema = scan.schemas.get(ch.schema_id)
         topics[ch.topic] = TopicInfo(
             ch.topic,
             normalize_msgtype(schema.name) if schema else "",
             _ENCODINGS.get(ch.message_encoding, ch.message_encoding),
-            len(payloads[ch.topic]),
+            scan.counts.get(cid, 0),
         )
-        decoders[ch.topic] = _decoder_for(ch, schema)
-    meta = _metadata(path, metadata)
+    meta = _metadata(path, [_Meta(name, values) for name, values in scan.metadata])
 
     def load(names: set[str]) -> dict[str, TopicData]:
-        return _topic_data(topics, names, payloads, times, decoders)
+        return _topic_data(topics, names, scan)
 
     return MessageLog(path=path, kind="mcap", topics=topics, meta=meta, loader=load)
+
+
+class _Meta:
+    def __init__(self, name: str, metadata: dict[str, str]) -> None:
+        self.name, self.metadata = name, metadata

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stiffcli.io.payloads import Payloads
+
 __all__ = ["FixedTopic", "fixed_topic", "FAST_TYPES"]
 
 _CDR_LE = b"\x00\x01\x00\x00"
@@ -125,61 +127,135 @@ _BUILDERS: dict[str, Callable[[bytes, bool], _Layout]] = {
 FAST_TYPES = tuple(_BUILDERS)
 
 
+_MAX_GROUPS = 32  # more distinct layouts than this: decode message by message
+
+
+@dataclass(frozen=True)
+class _Group:
+    """Messages of one byte layout: their rows in the topic and their (n, L) byte matrix."""
+
+    rows: np.ndarray | None  # None: every message of the topic, in order
+    matrix: np.ndarray
+    layout: _Layout
+
+    def view(self, offset: int, dtype: str) -> np.ndarray:
+        n, length = self.matrix.shape
+        return np.ndarray((n,), dtype=dtype, buffer=self.matrix, offset=offset, strides=(length,))
+
+
 @dataclass(frozen=True)
 class FixedTopic:
-    """A topic whose messages share one byte layout."""
+    """A topic whose messages fall into a few byte layouts (usually one: the same frame_id, the same
+    array length); each field is a strided view of each layout's byte matrix."""
 
-    raw: bytes
     count: int
-    length: int
-    layout: _Layout
+    groups: tuple[_Group, ...]
+
+    @property
+    def layout(self) -> _Layout:
+        return self.groups[0].layout
 
     def fields(self) -> list[str]:
         return list(self.layout.fields)
 
+    def _gather(self, spec: Callable[[_Group], np.ndarray], dtype: type) -> np.ndarray:
+        if len(self.groups) == 1 and self.groups[0].rows is None:
+            return spec(self.groups[0]).astype(dtype)
+        out: np.ndarray = np.empty(self.count, dtype=dtype)
+        for g in self.groups:
+            out[g.rows] = spec(g)
+        return out
+
     def column(self, field_path: str) -> np.ndarray | None:
         """The field as float64, shape (count,); None if the layout has no such field."""
-        spec = self.layout.fields.get(field_path)
-        if spec is None:
+        if field_path not in self.layout.fields:
             return None
-        offset, dtype = spec
-        view = np.ndarray((self.count,), dtype=dtype, buffer=self.raw, offset=offset, strides=(self.length,))
-        return view.astype(float)
+        return self._gather(lambda g: g.view(*g.layout.fields[field_path]), float)
 
     def stamps_ns(self) -> np.ndarray | None:
         """Header stamps [ns], int64, or None for types without a header."""
         if self.layout.stamp is None:
             return None
-        sec_at, nsec_at, sec_dtype = self.layout.stamp
-        sec = np.ndarray((self.count,), dtype=sec_dtype, buffer=self.raw, offset=sec_at, strides=(self.length,))
-        nsec = np.ndarray((self.count,), dtype="<u4", buffer=self.raw, offset=nsec_at, strides=(self.length,))
-        return sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+
+        def stamps(g: _Group) -> np.ndarray:
+            sec_at, nsec_at, sec_dtype = g.layout.stamp  # type: ignore[misc]
+            sec = g.view(sec_at, sec_dtype).astype(np.int64)
+            return sec * 1_000_000_000 + g.view(nsec_at, "<u4").astype(np.int64)
+
+        return self._gather(stamps, np.int64)
+
+
+def _build(matrix: np.ndarray, builder: Callable[[bytes, bool], _Layout], cdr: bool) -> _Layout | None:
+    try:
+        return builder(matrix[0].tobytes(), cdr)
+    except (ValueError, struct.error):
+        return None
+
+
+def _invariant_holds(matrix: np.ndarray, layout: _Layout) -> bool:
+    a, b = layout.invariant
+    return b <= a or bool((matrix[:, a:b] == matrix[0, a:b]).all())
+
+
+def _groups_of_one_length(
+    matrix: np.ndarray, rows: np.ndarray | None, builder: Callable[[bytes, bool], _Layout], cdr: bool
+) -> list[_Group] | None:
+    """The layouts among messages of one length, told apart by their invariant bytes (the frame_id
+    length, the array header): "a" and "abc" pad to one CDR length but are two layouts."""
+    layout = _build(matrix, builder, cdr)
+    if layout is None:
+        return None
+    if _invariant_holds(matrix, layout):
+        return [_Group(rows, matrix, layout)]
+    a, b = layout.invariant
+    _, first, inverse = np.unique(matrix[:, a:b], axis=0, return_index=True, return_inverse=True)
+    if first.shape[0] > _MAX_GROUPS:
+        return None
+    out = []
+    for k in range(first.shape[0]):
+        sel = np.flatnonzero(inverse.reshape(-1) == k)
+        sub = matrix[sel]
+        sub_layout = _build(sub, builder, cdr)
+        if sub_layout is None or not _invariant_holds(sub, sub_layout):
+            return None
+        out.append(_Group(sel if rows is None else rows[sel], sub, sub_layout))
+    return out
 
 
 def fixed_topic(payloads: Sequence[bytes], msgtype: str, encoding: str) -> FixedTopic | None:
-    """Stack a topic's payloads if they share one layout; else None.
+    """Stack a topic's payloads by byte layout if there are few layouts with the same fields; else None.
 
-    ``encoding`` is "cdr" (ROS 2) or "ros1".
+    ``encoding`` is "cdr" (ROS 2) or "ros1". ``payloads`` is a list of bytes or a ``Payloads``.
     """
     builder = _BUILDERS.get(msgtype)
-    if builder is None or not payloads or encoding not in ("cdr", "ros1"):
+    if builder is None or not len(payloads) or encoding not in ("cdr", "ros1"):
         return None
     cdr = encoding == "cdr"
-    first = bytes(payloads[0])
-    length = len(first)
-    if any(len(p) != length for p in payloads):
-        return None
-    if cdr and first[:4] != _CDR_LE:
-        return None
-    try:
-        layout = builder(first, cdr)
-    except (ValueError, struct.error):
-        return None
-    raw = b"".join(payloads)
-    matrix = np.frombuffer(raw, dtype=np.uint8).reshape(len(payloads), length)
-    if cdr and not (matrix[:, :4] == matrix[0, :4]).all():
-        return None
-    a, b = layout.invariant
-    if b > a and not (matrix[:, a:b] == matrix[0, a:b]).all():
-        return None
-    return FixedTopic(raw=raw, count=len(payloads), length=length, layout=layout)
+    ragged = payloads if isinstance(payloads, Payloads) else Payloads.from_list(payloads)
+    lengths = ragged.lengths()
+    whole = ragged.matrix()
+    by_length: list[tuple[np.ndarray, np.ndarray | None]]
+    if whole is not None:
+        by_length = [(whole, None)]
+    else:
+        distinct = np.unique(lengths)
+        if distinct.shape[0] > _MAX_GROUPS:
+            return None
+        by_length = []
+        for length in distinct:
+            of_length = np.flatnonzero(lengths == length)
+            sub = ragged.matrix(of_length)
+            if sub is None:
+                return None
+            by_length.append((sub, of_length))
+    groups: list[_Group] = []
+    for matrix, rows in by_length:
+        if matrix.shape[1] < 4 or (cdr and not (matrix[:, :4] == np.frombuffer(_CDR_LE, np.uint8)).all()):
+            return None
+        found = _groups_of_one_length(matrix, rows, builder, cdr)
+        if found is None:
+            return None
+        groups.extend(found)
+    if len(groups) > _MAX_GROUPS or any(list(g.layout.fields) != list(groups[0].layout.fields) for g in groups):
+        return None  # other fields in other messages (arrays of other lengths): message by message
+    return FixedTopic(count=len(ragged), groups=tuple(groups))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,7 +39,7 @@ class TopicData:
 
     info: TopicInfo
     log_ns: np.ndarray
-    payloads: list[bytes]
+    payloads: Sequence[bytes]  # a list, or a Payloads from the raw readers
     decode: Callable[[bytes], Any]
     _fixed: FixedTopic | None | bool = field(default=False, repr=False)
     _decoded: list[Any] | None = field(default=None, repr=False)

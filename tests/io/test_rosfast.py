@@ -175,26 +175,46 @@ def _wrenches(encoding, frames, rng):
     return [serialize(encoding, m, WRENCH) for m in msgs], forces
 
 
-@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
-def test_varying_frame_id_length_falls_back(encoding):
-    rng = np.random.default_rng(1)
-    frames = ["ft", "ft_sensor_link"] * 8
-    payloads, forces = _wrenches(encoding, frames, rng)
-    assert fixed_topic(payloads, WRENCH, encoding) is None
-    t = topic("/ft", WRENCH, encoding, payloads)
+def _assert_wrench_agrees(encoding, payloads, forces):
+    """The fast topic's columns and stamps equal rosbags' deserialiser, field by field."""
+    fast = topic("/ft", WRENCH, encoding, payloads)
+    generic = topic("/ft", "geometry_msgs/WrenchStamped", encoding, payloads, decode_as=WRENCH)
+    assert fast.fixed is not None and generic.fixed is None
     for i, axis in enumerate("xyz"):
-        assert np.array_equal(extract(t, parse_path(f"/ft.wrench.force.{axis}")), forces[:, i])
-    assert np.array_equal(t.header_ns(), 1_000_000_000 + np.arange(len(frames)))
+        assert np.array_equal(extract(fast, parse_path(f"/ft.wrench.force.{axis}")), forces[:, i])
+    for f in fast.fixed.fields():
+        assert np.array_equal(extract(fast, parse_path(f"/ft.{f}")), extract(generic, parse_path(f"/ft.{f}")))
+    assert np.array_equal(fast.header_ns(), generic.header_ns())
+    assert np.array_equal(fast.header_ns(), 1_000_000_000 + np.arange(len(payloads)))
 
 
-def test_frame_ids_padded_to_one_length_still_fall_back():
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_varying_frame_id_lengths_are_decoded_by_group(encoding):
+    rng = np.random.default_rng(1)
+    frames = ["ft", "ft_sensor_link", "ft", "x", "ft_sensor_link"] * 5
+    payloads, forces = _wrenches(encoding, frames, rng)
+    assert len({len(p) for p in payloads}) >= 2  # precondition: several payload lengths
+    fixed = fixed_topic(payloads, WRENCH, encoding)
+    assert fixed is not None and len(fixed.groups) == 3
+    _assert_wrench_agrees(encoding, payloads, forces)
+
+
+def test_frame_ids_padded_to_one_length_are_told_apart_by_their_length_prefix():
     """In CDR "a" and "abc" give payloads of the same length (padding before the doubles): the length
-    prefix of frame_id is what tells them apart."""
+    prefix of frame_id is what tells the layouts apart."""
     rng = np.random.default_rng(2)
     payloads, forces = _wrenches("cdr", ["a", "abc", "ab", "a"], rng)
     assert len({len(p) for p in payloads}) == 1  # precondition: one payload length
-    assert fixed_topic(payloads, WRENCH, "cdr") is None
-    t = topic("/ft", WRENCH, "cdr", payloads)
+    assert len(fixed_topic(payloads, WRENCH, "cdr").groups) == 3
+    _assert_wrench_agrees("cdr", payloads, forces)
+
+
+def test_too_many_layouts_fall_back():
+    rng = np.random.default_rng(7)
+    frames = ["f" * k for k in range(40)]  # 40 frame_id lengths
+    payloads, forces = _wrenches("ros1", frames, rng)
+    assert fixed_topic(payloads, WRENCH, "ros1") is None
+    t = topic("/ft", WRENCH, "ros1", payloads)
     assert np.array_equal(extract(t, parse_path("/ft.wrench.force.z")), forces[:, 2])
 
 
