@@ -20,6 +20,7 @@ from stiffcli.errors import ConfigError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
+from stiffcli.estimators.coba_window import CobaWindowParams
 from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
 
@@ -46,7 +47,7 @@ CANONICAL_SIGNALS = (
 )
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", "coba", "asba", "rls", "anne", "signals", "log", "simulate")
+_TABLES = ("model", "coba", "coba-window", "asba", "rls", "anne", "signals", "log", "simulate")
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,7 @@ class Config:
 
     model: ModelParams = field(default_factory=ModelParams)
     coba: CobaParams = field(default_factory=CobaParams)
+    coba_window: CobaWindowParams = field(default_factory=CobaWindowParams)
     asba: AsbaParams = field(default_factory=AsbaParams)
     rls: RlsParams = field(default_factory=RlsParams)
     anne: AnneParams = field(default_factory=AnneParams)
@@ -97,6 +99,7 @@ class Config:
         out: dict[str, dict[str, Any]] = {
             "model": _as_table(self.model),
             "coba": _as_table(self.coba),
+            "coba-window": _as_table(self.coba_window),
             "asba": _as_table(self.asba),
             "rls": _as_table(self.rls),
             "anne": _as_table(self.anne),
@@ -222,6 +225,7 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
     """
     model = _build(ModelParams, "model", tables.get("model", {}), _MODEL_KINDS)
     coba = _build(CobaParams, "coba", tables.get("coba", {}), _COBA_KINDS)
+    coba_window = _build(CobaWindowParams, "coba-window", tables.get("coba-window", {}), {})
     asba = _build(AsbaParams, "asba", tables.get("asba", {}), _ASBA_KINDS)
     rls = _build(RlsParams, "rls", tables.get("rls", {}), {})
     anne = _build(AnneParams, "anne", tables.get("anne", {}), {"model": "string", "order": "int", "neighbours": "int"})
@@ -236,7 +240,17 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
             raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
         signals[key] = value
     log = _build(LogOptions, "log", tables.get("log", {}), _LOG_KINDS)
-    return Config(model=model, coba=coba, asba=asba, rls=rls, anne=anne, signals=signals, log=log, sources=sources)
+    return Config(
+        model=model,
+        coba=coba,
+        coba_window=coba_window,
+        asba=asba,
+        rls=rls,
+        anne=anne,
+        signals=signals,
+        log=log,
+        sources=sources,
+    )
 
 
 def with_signals(config: Config, overrides: Mapping[str, str]) -> Config:

@@ -147,7 +147,7 @@ def test_make_estimator():
     assert {"coba", "asba"} <= set(ESTIMATORS)
     est = make_estimator("coba", config_from_tables({}))
     assert isinstance(est, Coba) and est.required_signals == ("force", "command")
-    with pytest.raises(ConfigError, match="unknown estimator 'foo'; available: coba, asba"):
+    with pytest.raises(ConfigError, match="unknown estimator 'foo'; available: coba, coba-window, asba"):
         make_estimator("foo", config_from_tables({}))
 
 
