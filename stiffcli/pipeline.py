@@ -45,6 +45,12 @@ def _coba(config: Config) -> Estimator:
     return Coba(config.coba, config.model)
 
 
+def _coba_window(config: Config) -> Estimator:
+    from stiffcli.estimators.coba_window import CobaWindow
+
+    return CobaWindow(config.coba_window, config.model)
+
+
 def _asba(config: Config) -> Estimator:
     from stiffcli.estimators.asba import Asba
 
@@ -73,6 +79,7 @@ def _anne(config: Config) -> Estimator:
 
 ESTIMATORS: dict[str, Callable[[Config], Estimator]] = {
     "coba": _coba,
+    "coba-window": _coba_window,
     "asba": _asba,
     "rls": _rls,
     "rls-joint": _rls_joint,
