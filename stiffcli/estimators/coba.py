@@ -9,7 +9,9 @@ G_k (eq. 4.12, in metres: force error per unit stiffness) is the quality: estima
 The vectorised path uses that a FOB state is affine in its candidate stiffness,
 x_c(K_sc) = h + K_sc g, with h and g two second-order linear filters that do not depend on K_sc
 (the third column of Phi is the only one that does, eq. 4.9, and it multiplies the known delayed
-command). Both FOB outputs then follow from a few first-order ``lfilter`` passes.
+command). Then G_k = -g_k and phi_k = y_k - h_k: the estimate is (y_k - h_k) / g_k whatever the
+candidates, and with the thesis's 2K_c = 0 it takes three first-order ``lfilter`` passes (one for
+the force error y - h, two for g), run over cache-sized blocks.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize, force_block
 
 __all__ = ["CobaParams", "Coba", "fob_eigenvalues"]
+
+_BLOCK = 1 << 16  # samples per block of run(): a few arrays of a block stay in cache between its passes
 
 
 @dataclass(frozen=True)
@@ -163,24 +167,29 @@ class Coba:
         return self._estimate
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
-        """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``."""
+        """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``.
+
+        Both FOB states are h + K_sc g (module docstring), so G_k = -g_k, phi_k = y_k - h_k and the
+        estimate is (y_k - h_k) / g_k: the candidates cancel. Only the force error e = y - h and
+        g are filtered; everything else is a few element-wise passes into preallocated arrays.
+        """
         require_signals(signals, self.required_signals, "coba")
-        y = np.asarray(signals["force"], dtype=float)
+        y = np.asarray(signals["force"], dtype=np.float64)
         N = y.shape[0]
-        u_c = np.asarray(signals["command"], dtype=float)
         for name in self.required_signals:
             if np.shape(signals[name]) != (N,):
                 raise ValueError(f"signal {name!r} has shape {np.shape(signals[name])}, force has ({N},)")
-        if self.params.compensate:
-            p = np.asarray(signals["active_state"], dtype=float)
-            a = self._alpha
-            p_lp, _ = lfilter([a], [1.0, -(1.0 - a)], p[1:], zi=[(1.0 - a) * p[0]]) if N > 1 else (p[1:], None)
-            u_c = u_c + np.concatenate([p[:1], p_lp])
         d = self.model.delay
-        # v_k: the delayed command that drives the force state between k-1 and k, u_c[k-1-d].
-        v = np.zeros(N)
-        if N > d + 1:
-            v[d + 1 :] = u_c[: N - d - 1]
+        head = min(N, d + 1)  # g_k = 0 until the first command has passed the delay
+        tail = N - head
+        # v_k = u_c[k-1-d] for k > d: the delayed command that drives the force state into sample k.
+        v = np.asarray(signals["command"], dtype=np.float64)[:tail]
+        if self.params.compensate and tail:
+            p = np.asarray(signals["active_state"], dtype=np.float64)[:tail]
+            a = self._alpha
+            # p_bar_k = p_bar_{k-1} + a (p_k - p_bar_{k-1}) from p_bar_{-1} = p_0, so p_bar_0 = p_0 (eq. 4.26)
+            p_lp, _ = lfilter([a], [1.0, -(1.0 - a)], p, zi=[(1.0 - a) * p[0]])
+            v = np.add(v, p_lp, out=p_lp)
         k1, k2 = self.params.gains
         a_, c_ = force_block(self.model.kd, self.model.ts)
         g_unit = discretize(1.0, K_D=self.model.kd, T_s=self.model.ts, d=d).Phi[:2, 2]
@@ -188,19 +197,41 @@ class Coba:
         # the force states of both FOBs are h + K_sc g with h driven by y and g by v.
         M = np.array([[1 - k1, (1 - k1) * a_], [-k2, c_ - k2 * a_]])
         b = np.array([(1 - k1) * g_unit[0], g_unit[1] - k2 * g_unit[0]])
-        z0 = np.array([y[0] if (self.params.initial_state == "first_sample" and N) else 0.0, 0.0])
-        h1 = _linear_recursion(M, y, np.array([k1, k2]), z0)
-        g1 = _linear_recursion(M, v, b, np.zeros(2))
-        K1, K2 = self.params.candidates
-        y_c1 = h1 + K1 * g1
-        y_c2 = h1 + K2 * g1
-        G = (y_c1 - y_c2) / (K2 - K1)  # eq. 4.12
-        phi = (y - y_c2) - G * K2  # eq. 4.13
-        accept = (G != 0.0) & (np.abs(G) >= self.params.g_min)  # eq. 4.15
-        with np.errstate(divide="ignore", invalid="ignore"):
-            raw = np.where(accept, -phi / np.where(accept, G, 1.0), np.nan)  # eq. 4.14
-        estimate = _hold_last(raw, accept, self._initial_estimate)
-        return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": np.abs(G)})
+        h_init = y[0] if (self.params.initial_state == "first_sample" and N) else 0.0
+        estimate = np.empty(N)
+        quality = np.empty(N)
+        quality[:head] = 0.0  # estimate[:head] is rejected below and needs no value
+        if k2 == 0.0:
+            # M is upper-triangular and h has one state: h_k = p h_{k-1} + k1 y_k with p = 1 - k1, so
+            # e_k = y_k - h_k = p (y_k - y_{k-1}) + p e_{k-1}, one pass without the cancellation y - h.
+            # g: the second state first (pole c), folded into the numerator of the first (pole p).
+            p_ = M[0, 0]
+            b_e, a_e = [p_, -p_], [1.0, -p_]
+            b_s, a_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]], [1.0, -M[1, 1]]
+            a_g = [1.0, -p_]
+            _, z_e = lfilter(b_e, a_e, y[:head], zi=[-p_ * h_init]) if N else (None, None)
+            z_s, z_g = [0.0], [0.0]
+            # Blocks that stay in cache, with the filter states carried over (the same recursion as
+            # one call): three passes over a block, and no full-length temporaries to page in.
+            for j0 in range(0, tail, _BLOCK):
+                j1 = min(j0 + _BLOCK, tail)
+                e, z_e = lfilter(b_e, a_e, y[head + j0 : head + j1], zi=z_e)
+                s, z_s = lfilter(b_s, a_s, v[j0:j1], zi=z_s)
+                g, z_g = lfilter([1.0], a_g, s, zi=z_g)
+                np.abs(g, out=quality[head + j0 : head + j1])  # |G_k| = |g_k| (eq. 4.12)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    np.divide(e, g, out=estimate[head + j0 : head + j1])  # eq. 4.14: -phi/G = e/g
+        elif tail:
+            e = y - _linear_recursion(M, y, np.array([k1, k2]), np.array([h_init, 0.0]))
+            g = _linear_recursion(M, v, b, np.zeros(2))
+            np.abs(g, out=quality[head:])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                np.divide(e[head:], g, out=estimate[head:])
+        # eq. 4.15: accept when G != 0 and |G| >= G_min (NaN is rejected, as in step()); the first
+        # d + 1 samples have G = 0 and are rejected
+        accept = quality >= self.params.g_min if self.params.g_min > 0.0 else quality > 0.0
+        _fill_held(estimate, accept, self._initial_estimate)
+        return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
 
 
 def _linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarray) -> np.ndarray:
@@ -234,8 +265,34 @@ def _linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarra
 
 
 def _hold_last(values: np.ndarray, accept: np.ndarray, initial: float) -> np.ndarray:
-    """Forward-fill ``values`` where ``accept`` is False, starting from ``initial``."""
-    idx = np.where(accept, np.arange(values.shape[0]), -1)
-    np.maximum.accumulate(idx, out=idx)
-    out = np.where(idx >= 0, values[np.maximum(idx, 0)], initial)
+    """Forward-fill ``values`` where ``accept`` is False, starting from ``initial`` (a new array)."""
+    out = np.array(values, dtype=np.float64)
+    _fill_held(out, np.asarray(accept, dtype=bool), initial)
     return out
+
+
+def _fill_held(out: np.ndarray, accept: np.ndarray, initial: float) -> None:
+    """In place: where ``accept`` is False, ``out`` takes its value at the last accepted index before,
+    or ``initial`` if there is none.
+
+    Works on runs of rejected samples, so accepted samples are not touched: a few runs (the usual
+    case: |G_k| crosses G_min slowly) are filled slice by slice, many short ones in one indexed write.
+    """
+    N = out.shape[0]
+    if N == 0:
+        return
+    reject = ~accept
+    starts = np.flatnonzero(reject[1:] & accept[:-1]) + 1
+    stops = np.flatnonzero(accept[1:] & reject[:-1]) + 1
+    if reject[0]:
+        starts = np.concatenate([[0], starts])
+    if reject[-1]:
+        stops = np.append(stops, N)
+    if starts.size <= max(64, N >> 8):
+        for start, stop in zip(starts.tolist(), stops.tolist(), strict=True):
+            out[start:stop] = out[start - 1] if start else initial
+        return
+    held = out[np.maximum(starts - 1, 0)]  # starts - 1 is accepted, or the run starts at 0
+    if starts[0] == 0:
+        held[0] = initial
+    out[reject] = np.repeat(held, stops - starts)

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from reference_models import reference_plant, rel_diff
 
+import stiffcli.estimators.coba as coba_module
 from stiffcli.errors import ConfigError, MissingSignalError, ModelError
-from stiffcli.estimators.coba import Coba, CobaParams, fob_eigenvalues
+from stiffcli.estimators.coba import Coba, CobaParams, _hold_last, fob_eigenvalues
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 from stiffcli.sim import Disturbance, SimConfig, SineInput, StepInput, TeleopInput, simulate
@@ -475,3 +476,69 @@ def test_fob_model_uses_the_plant_discretisation():
     coba = Coba(CobaParams(candidates=(200.0, 5000.0)), ModelParams())
     for K, Phi in zip((200.0, 5000.0), coba._Phi, strict=True):
         np.testing.assert_array_equal(Phi, discretize(K, K_D=K_D, T_s=T_S).Phi)
+
+
+# --- The batch path's pieces ---------------------------------------------------------------------
+
+
+def _hold_last_loop(values, accept, initial):
+    out, held = np.empty(len(values)), initial
+    for k, (v, a) in enumerate(zip(values, accept, strict=True)):
+        held = v if a else held
+        out[k] = held
+    return out
+
+
+@pytest.mark.parametrize("share", [0.0, 0.02, 0.5, 0.98, 1.0])
+@pytest.mark.parametrize("runs", [False, True])
+def test_hold_last_equals_the_forward_fill_loop(share, runs):
+    """Both ways of filling (slice per run, one indexed write for many runs) against the loop."""
+    rng = np.random.default_rng(int(share * 100) + runs)
+    values = rng.normal(size=3000)
+    accept = rng.random(3000) < share
+    if runs:
+        accept = np.repeat(rng.random(30) < share, 100)
+    before = values.copy()
+    got = _hold_last(values, accept, 7.5)
+    np.testing.assert_array_equal(got, _hold_last_loop(values, accept, 7.5))
+    np.testing.assert_array_equal(values, before)
+    assert _hold_last(np.empty(0), np.empty(0, dtype=bool), 1.0).shape == (0,)
+
+
+@pytest.mark.parametrize("case", ["noisy_step", "teleop", "compensated_two_level", "delay_2"])
+def test_run_in_short_blocks_equals_one_block(varied_logs, case, monkeypatch):
+    """The filter states carry over between blocks of run(): block boundaries change nothing."""
+    model, signals, params = varied_logs[case]
+    whole = Coba(params, model).run(signals)
+    monkeypatch.setattr(coba_module, "_BLOCK", 37)
+    blocks = Coba(params, model).run(signals)
+    np.testing.assert_array_equal(blocks.estimate, whole.estimate)
+    np.testing.assert_array_equal(blocks.extra["quality"], whole.extra["quality"])
+
+
+def test_run_equals_step_when_the_gate_flips_at_random():
+    """White-noise force and command through fast FOBs (K_D = 500 1/s, 1K_c = 0.9): |G_k| crosses
+    G_min at random, many short held runs."""
+    rng = np.random.default_rng(11)
+    model = ModelParams(nominal_stiffness=1000.0, kd=500.0)
+    signals = {"force": rng.normal(size=4000), "command": rng.normal(size=4000)}
+    coba = Coba(CobaParams(gains=(0.9, 0.0), g_min=9e-8), model)
+    trace = coba.run(signals)
+    accepted = trace.extra["quality"] >= 9e-8
+    assert 0.2 < accepted.mean() < 0.8 and np.count_nonzero(np.diff(accepted)) > 500
+    est_step, quality_step = _step_trace(coba, signals)
+    assert rel_diff(trace.estimate, est_step) < 1e-12
+    assert rel_diff(trace.extra["quality"], quality_step) < 1e-12
+
+
+@pytest.mark.parametrize("N", [0, 1, 2, 3])
+@pytest.mark.parametrize("delay", [1, 2])
+def test_run_equals_step_on_logs_shorter_than_the_delay(N, delay):
+    rng = np.random.default_rng(N + 10 * delay)
+    q = (1e-4,) + (1e-12,) * (delay + 1) + (1e-4,)
+    model = ModelParams(nominal_stiffness=800.0, delay=delay, q_noise=q)
+    signals = {name: rng.normal(size=N) for name in ("force", "command", "active_state")}
+    for params in (CobaParams(g_min=0.0), CobaParams(g_min=0.0, compensate=True), CobaParams(gains=(0.01, 0.5))):
+        coba = Coba(params, model)
+        est_step, _ = _step_trace(coba, signals)
+        np.testing.assert_allclose(coba.run(signals).estimate, est_step, rtol=1e-12)
