@@ -283,6 +283,27 @@ def _nm(value: float | None) -> str:
     show_default=True,
     help="Axis of the wrench and pose that carries the simulated axis.",
 )
+@click.option(
+    "--adapt",
+    type=click.Choice(["coba", "coba-window", "asba", "anne"]),
+    help="Adapt K_sn online from this estimator's estimate (sec. 3.2.3); see docs/simulation.md.",
+)
+@click.option("--adapt-period", type=float, default=0.012, show_default=True, help="Time between K_sn updates [s].")
+@click.option(
+    "--adapt-gain",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Fraction of the way to the estimate K_sn moves per update (first-order filter), in (0, 1].",
+)
+@click.option(
+    "--adapt-deadband",
+    type=float,
+    default=0.02,
+    show_default=True,
+    help="Relative change of K_sn below which the controller is not retuned.",
+)
+@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for --adapt anne).")
 @click.option("--force", is_flag=True, help="Overwrite OUT and its sidecar (with --suite: replace the suite in OUT).")
 def simulate(
     out: Path,
@@ -305,16 +326,25 @@ def simulate(
     fmt: str,
     storage: str,
     axis: str,
+    adapt: str | None,
+    adapt_period: float,
+    adapt_gain: float,
+    adapt_deadband: float,
+    anne_model: Path | None,
     force: bool,
 ) -> None:
     """Simulate the thesis force-control loop and write the log OUT with its model parameters
     (a sidecar OUT.toml, or a metadata record in an MCAP file); with --suite, write a suite of
     logs into the folder OUT."""
+    if anne_model is not None and adapt != "anne":
+        raise click.UsageError("--model is for --adapt anne")
     if suite is not None:
         _simulate_suite(suite, out, noise_std=noise_std, seed=seed, config_path=config_path, force=force)
         return
+    from dataclasses import replace
+
     from stiffcli.config import config_from_tables, load_toml
-    from stiffcli.pipeline import simulate_to_file
+    from stiffcli.pipeline import adapting_estimator, simulate_to_file
     from stiffcli.sim import Disturbance, ScenarioOptions, build_scenario
 
     dist = Disturbance()
@@ -328,6 +358,7 @@ def simulate(
             ) from None
     try:
         model = None
+        tables: dict = {}
         if config_path is not None:
             tables = load_toml(config_path)
             model = config_from_tables({"model": tables.get("model", {})}).model
@@ -349,15 +380,29 @@ def simulate(
             disturbance=dist,
         )
         sim_config = build_scenario(scenario, options, model)
-        result = simulate_to_file(sim_config, out, scenario=scenario, force=force, fmt=fmt, storage=storage, axis=axis)
+        estimator = None
+        if adapt is not None:
+            est_tables = {k: v for k, v in tables.items() if k not in ("signals", "log", "simulate")}
+            est_config = replace(config_from_tables(est_tables), model=sim_config.model)
+            if anne_model is not None:
+                est_config = replace(est_config, anne=replace(est_config.anne, model=str(anne_model)))
+            rule, estimator = adapting_estimator(
+                adapt, est_config, period=adapt_period, gain=adapt_gain, deadband=adapt_deadband
+            )
+            sim_config = replace(sim_config, adapt=rule)
+        result = simulate_to_file(
+            sim_config, out, scenario=scenario, force=force, fmt=fmt, storage=storage, axis=axis, estimator=estimator
+        )
     except StiffcliError as err:
         _fail(err)
     from stiffcli.io import sidecar_path
 
     n = result.t.shape[0]
     where = "in its metadata" if fmt == "mcap" else f"in {sidecar_path(out).name}"
+    ksn_run = result.signals["nominal_stiffness"]
+    adapted = f", adapted by {adapt}: K_sn {ksn_run[0]:g} -> {ksn_run[-1]:.6g} N/m" if adapt else ""
     click.echo(
-        f"wrote {out} ({n} samples, {result.t[-1]:.3g} s, K_sn = {sim_config.model.nominal_stiffness:g} N/m) "
+        f"wrote {out} ({n} samples, {result.t[-1]:.3g} s, K_sn = {sim_config.model.nominal_stiffness:g} N/m{adapted}) "
         f"and its model parameters {where}"
     )
 

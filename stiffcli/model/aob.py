@@ -9,6 +9,8 @@ model [[Phi_sn, Gamma_sn], [0, 1]] (see ForceLoopDesign.Phi_a).
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import schur
+from scipy.signal import lfilter
 
 from stiffcli.model.controller import ForceLoopDesign, design_force_loop
 from stiffcli.model.params import ModelParams
@@ -121,20 +123,119 @@ def replay_active_state(
     """The AOB active state p_hat_k recomputed from a log's force y_k and command u_k, shape (N,).
 
     The observer starts at rest with P_1 = Q_noise and is retuned wherever ``nominal_stiffness``
-    changes; it equals the controller's own p_hat when the model is the controller's.
+    changes; it equals the controller's own p_hat (to round-off) when the model is the controller's.
+
+    The AOB is linear with gains that do not depend on the data: x_hat_k = A_k x_hat_{k-1} +
+    B_k u_{k-1} + K_k y_k with A_k = (I - K_k C_a) Phi_a and B_k = (I - K_k C_a) [Gamma; 0]. While
+    the gains still change (eqs. 3.32-3.34) the observer is stepped sample by sample, exactly as
+    ``ActiveObserver.step``; once they have settled to round-off the rest of the stretch of constant
+    K_sn is a time-invariant recursion, run as first-order ``lfilter`` passes on the Schur form of A.
     """
-    y = np.asarray(force, dtype=float)
-    u = np.asarray(command, dtype=float)
+    y = np.asarray(force, dtype=np.float64)
+    u = np.asarray(command, dtype=np.float64)
     n = y.shape[0]
     K_sn = np.full(n, params.nominal_stiffness) if nominal_stiffness is None else np.asarray(nominal_stiffness, float)
-    observer = ActiveObserver(design_force_loop(params, float(K_sn[0])) if n else design_force_loop(params), params)
     out = np.empty(n)
-    u_prev = 0.0
-    current = float(K_sn[0]) if n else params.nominal_stiffness
-    for k in range(n):
-        if K_sn[k] != current:
-            current = float(K_sn[k])
-            observer.design = design_force_loop(params, current)
-        out[k] = observer.step(y[k], u_prev)[-1]
-        u_prev = u[k]
+    if n == 0:
+        return out
+    Q = np.diag(params.q_noise)
+    R = float(params.r_noise)
+    design = design_force_loop(params, float(K_sn[0]))
+    x_hat = np.zeros(design.plant.n + 1)
+    P = np.zeros_like(Q)
+    edges = np.flatnonzero(K_sn[1:] != K_sn[:-1]) + 1
+    for start, stop in zip([0, *edges.tolist()], [*edges.tolist(), n], strict=True):
+        if start > 0:
+            design = design_force_loop(params, float(K_sn[start]))
+        x_hat, P = _replay_stretch(design, Q, R, y, u, start, stop, x_hat, P, out)
     return out
+
+
+_SETTLED = 1e-15  # relative change of the Kalman gain below which it is taken as constant
+
+
+def _replay_stretch(
+    design: ForceLoopDesign,
+    Q: np.ndarray,
+    R: float,
+    y: np.ndarray,
+    u: np.ndarray,
+    start: int,
+    stop: int,
+    x_hat: np.ndarray,
+    P: np.ndarray,
+    out: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Replay samples start..stop-1 with one design into ``out``; return the final x_hat and P."""
+    nx = design.plant.n
+    Phi, Gamma, Phi_a, C_a = design.plant.Phi, design.plant.Gamma, design.Phi_a, design.C_a
+    K_prev = None
+    k = start
+    while k < stop:  # the same operations as ActiveObserver.step
+        u_prev = u[k - 1] if k > 0 else 0.0
+        x_pred = np.empty(nx + 1)
+        x_pred[:nx] = Phi @ x_hat[:nx] + Gamma * (u_prev + x_hat[nx])  # eq. 3.28
+        x_pred[nx] = x_hat[nx]
+        P1 = Phi_a @ P @ Phi_a.T + Q  # eq. 3.33
+        PC = P1 @ C_a
+        K = PC / (C_a @ PC + R)  # eq. 3.32
+        P = P1 - np.outer(K, PC)  # eq. 3.34
+        x_hat = x_pred + K * (y[k] - x_pred[0])
+        out[k] = x_hat[nx]
+        k += 1
+        if K_prev is not None and np.max(np.abs(K - K_prev)) <= _SETTLED * np.max(np.abs(K)):
+            break
+        K_prev = K
+    if k < stop:
+        x_hat = _replay_settled(design, K, y, u, k, stop, x_hat, out)
+    return x_hat, P
+
+
+def _replay_settled(
+    design: ForceLoopDesign,
+    K: np.ndarray,
+    y: np.ndarray,
+    u: np.ndarray,
+    start: int,
+    stop: int,
+    x_hat: np.ndarray,
+    out: np.ndarray,
+) -> np.ndarray:
+    """x_hat_k = A x_hat_{k-1} + B u_{k-1} + K y_k for k = start..stop-1 (start >= 1) with a constant
+    gain K; p_hat into ``out``, the last x_hat returned.
+
+    With A = U T U^H (complex Schur, T upper-triangular) the states xi = U^H x_hat follow
+    xi_i,k = T_ii xi_i,k-1 + sum_{j>i} T_ij xi_j,k-1 + beta_i u_{k-1} + kappa_i y_k: one first-order
+    pass per state, from the last up, over blocks of samples with the filter states carried over.
+    """
+    m = K.shape[0]
+    IKC = np.eye(m) - np.outer(K, design.C_a)
+    A = IKC @ design.Phi_a
+    B = IKC @ np.append(design.plant.Gamma, 0.0)
+    T, U = schur(A.astype(complex), output="complex")
+    UH = U.conj().T
+    beta, kappa = UH @ B, UH @ K
+    xi_last = UH @ x_hat  # xi_{k-1} at the start of each block
+    z = [np.array([T[i, i] * xi_last[i]]) for i in range(m)]  # lfilter states
+    for b0 in range(start, stop, _REPLAY_BLOCK):
+        b1 = min(b0 + _REPLAY_BLOCK, stop)
+        u_prev, y_blk = u[b0 - 1 : b1 - 1], y[b0:b1]
+        xi: list[np.ndarray | None] = [None] * m
+        for i in range(m - 1, -1, -1):
+            q = beta[i] * u_prev + kappa[i] * y_blk
+            for j in range(i + 1, m):
+                if T[i, j] != 0.0:
+                    prev = np.empty(b1 - b0, dtype=complex)
+                    prev[0] = xi_last[j]
+                    prev[1:] = xi[j][:-1]  # type: ignore[index]
+                    q += T[i, j] * prev
+            xi[i], z[i] = lfilter([1.0], [1.0, -T[i, i]], q, zi=z[i])
+        xi_last = np.array([row[-1] for row in xi])  # type: ignore[index]
+        p_hat = U[m - 1, 0] * xi[0]
+        for i in range(1, m):
+            p_hat += U[m - 1, i] * xi[i]
+        out[b0:b1] = p_hat.real
+    return np.real(U @ xi_last)
+
+
+_REPLAY_BLOCK = 1 << 15

@@ -23,7 +23,7 @@ from stiffcli.io.atomic import staged_dir
 __all__ = ["LogComparison", "Comparison", "find_logs", "compare_logs", "write_comparison"]
 
 LOG_SUFFIXES = (".csv", ".mcap", ".bag", ".db3")
-COMPARE_FILES = ("metrics.csv", "summary.json", "report.html", "report.md")
+COMPARE_FILES = ("metrics.csv", "tracking.csv", "summary.json", "report.html", "report.md")
 
 
 def find_logs(paths: Sequence[Path]) -> list[Path]:
@@ -71,6 +71,8 @@ class LogComparison:
     unavailable: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     config: dict[str, Any] = field(default_factory=dict)
+    designed: np.ndarray | None = None
+    tracking: dict[str, Any] | None = None
 
 
 @dataclass
@@ -81,7 +83,7 @@ class Comparison:
     skipped: dict[str, str] = field(default_factory=dict)
 
 
-_RESERVED = {"estimated_vs_true", "consistency", "report", "metrics", "summary"}
+_RESERVED = {"estimated_vs_true", "consistency", "report", "metrics", "summary", "tracking"}
 
 
 def _labels(paths: Sequence[Path]) -> list[str]:
@@ -133,6 +135,7 @@ def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> Log
             out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in result.episodes]
             out.notes = list(log.notes)
             out.config = result.config.tables()
+            out.designed, out.tracking = _tracking(log, result.config)
         for trace in result.traces:
             out.t[trace.name] = log.t
             out.estimates[trace.name] = trace.estimate
@@ -140,6 +143,26 @@ def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> Log
                 log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=result.episodes
             )
     return out
+
+
+def _tracking(log: Any, config: Any) -> tuple[np.ndarray | None, dict[str, Any] | None]:
+    """Force tracking against the designed response, for logs with the input force."""
+    from stiffcli.report.tracking import designed_response, tracking_metrics
+
+    if "reference" not in log.signals or not np.isfinite(log.signals["reference"]).all():
+        return None, None
+    metrics = tracking_metrics(log.signals, config.model)
+    ksn = log.signals.get("nominal_stiffness")
+    adapt = log.meta.get("simulate", {}).get("adapt") if isinstance(log.meta.get("simulate"), dict) else None
+    table = {
+        "adapted_by": str(adapt) if metrics.adapted and adapt else ("yes" if metrics.adapted else "no"),
+        "n_retunes": metrics.n_retunes,
+        "K_sn_start": float(ksn[0]) if ksn is not None and ksn.shape[0] else config.model.nominal_stiffness,
+        "K_sn_end": float(ksn[-1]) if ksn is not None and ksn.shape[0] else config.model.nominal_stiffness,
+        "rms_error_N": metrics.rms_error,
+        "max_error_N": metrics.max_error,
+    }
+    return designed_response(log.signals["reference"], config.model), table
 
 
 def compare_logs(
@@ -307,6 +330,43 @@ def _plot_log(path: Path, lc: LogComparison) -> None:
     plt.close(fig)
 
 
+def _plot_tracking(path: Path, logs: Sequence[LogComparison]) -> None:
+    """One panel per log: input force, designed response and measured force."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(
+        len(logs), 1, figsize=(9, 2.3 * len(logs) + 0.6), squeeze=False, constrained_layout=True, sharex=True
+    )
+    for ax, lc in zip(axes[:, 0], logs, strict=True):
+        tr = lc.tracking or {}
+        if lc.force_t is not None and lc.reference is not None:
+            ax.plot(lc.force_t, lc.reference, color="0.55", ls="--", lw=1.0, label="input force $f_k$")
+        if lc.force_t is not None and lc.designed is not None:
+            ax.plot(lc.force_t, lc.designed, color="k", lw=1.2, label="designed response")
+        if lc.force_t is not None and lc.force is not None:
+            ax.plot(lc.force_t, lc.force, color="#ff7f0e", lw=0.8, label="measured force $y_k$")
+        adapted = tr.get("adapted_by", "no")
+        ax.set_title(
+            f"{lc.label}: K_sn {'adapted by ' + adapted if adapted != 'no' else 'fixed'}, "
+            f"RMS error {tr.get('rms_error_N', float('nan')):.3g} N, max {tr.get('max_error_N', float('nan')):.3g} N",
+            fontsize=9,
+            loc="left",
+        )
+        if lc.designed is not None and lc.designed.size:
+            lo, hi = float(np.min(lc.designed)), float(np.max(lc.designed))
+            span = max(hi - lo, 1.0)
+            ax.set_ylim(lo - 0.6 * span, hi + 0.6 * span)  # a diverging run does not hide the others' scale
+        ax.set_ylabel("force [N]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, frameon=False, loc="best")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _plot_scatter(path: Path, comp: Comparison) -> bool:
     """Episode medians against the true stiffness (thesis Figs. 7.11/7.15); False if no truth."""
     import matplotlib
@@ -430,6 +490,31 @@ _DEFINITIONS = (
 )
 
 
+_TRACKING_NOTE = (
+    "RMS and largest difference between the measured force and the designed critically damped response "
+    "to the input force (the force a matched K_sn would give); tracking.csv has the numbers."
+)
+
+
+def _tracking_table(comp: Comparison) -> tuple[list[str], list[list[str]]] | None:
+    rows = [(lc.label, lc.tracking) for lc in comp.logs if lc.tracking is not None]
+    if not rows:
+        return None
+    head = ["log", "K_sn adapted by", "retunes", "K_sn start → end [N/m]", "RMS error [N]", "max error [N]"]
+    body = [
+        [
+            label,
+            str(t["adapted_by"]),
+            str(t["n_retunes"]),
+            f"{t['K_sn_start']:.4g} → {t['K_sn_end']:.4g}",
+            _fmt(t["rms_error_N"]),
+            _fmt(t["max_error_N"]),
+        ]
+        for label, t in rows
+    ]
+    return head, body
+
+
 def _intro(comp: Comparison) -> str:
     compared = [e for e in comp.estimators if e != comp.baseline]
     text = f"{len(comp.logs)} log(s); estimators: {', '.join(compared)}"
@@ -473,6 +558,7 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
                 "unavailable": lc.unavailable,
                 "notes": lc.notes,
                 "config": lc.config,
+                "tracking": lc.tracking,
             }
             for lc in comp.logs
         ],
@@ -480,9 +566,19 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
     }
     written: list[str] = []
     pictures = tuple(f"{lc.label}.png" for lc in comp.logs)
-    owned = COMPARE_FILES + ("estimated_vs_true.png", "consistency.png") + pictures + _previous_pictures(outdir)
+    owned = (
+        COMPARE_FILES
+        + ("estimated_vs_true.png", "consistency.png", "tracking.png")
+        + pictures
+        + _previous_pictures(outdir)
+    )
+    tracked = [lc for lc in comp.logs if lc.tracking is not None]
     with staged_dir(outdir, force=force, owned=owned) as tmp:
         (tmp / "metrics.csv").write_text(_metrics_csv(rows))
+        if tracked:
+            (tmp / "tracking.csv").write_text(
+                _metrics_csv([{"log": lc.label, **(lc.tracking or {})} for lc in tracked])
+            )
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
         images: list[tuple[str, str]] = []
         if plots:
@@ -490,6 +586,9 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
                 images.append(("estimated_vs_true.png", "Estimated against true stiffness"))
             if _plot_consistency(tmp / "consistency.png", comp):
                 images.append(("consistency.png", "Consistency across contact episodes"))
+            if tracked:
+                _plot_tracking(tmp / "tracking.png", tracked)
+                images.append(("tracking.png", "Force tracking against the designed response"))
             for lc in comp.logs:
                 _plot_log(tmp / f"{lc.label}.png", lc)
                 images.append((f"{lc.label}.png", f"{lc.label}"))
@@ -540,6 +639,19 @@ def _markdown(
         "The numbers behind every picture are in metrics.csv (definitions: docs/baselines.md).",
         "",
     ]
+    tracking = _tracking_table(comp)
+    if tracking:
+        head_t, body_t = tracking
+        lines += [
+            "## Force tracking against the designed response",
+            "",
+            "| " + " | ".join(head_t) + " |",
+            "|" + "---|" * len(head_t),
+            *("| " + " | ".join(row) + " |" for row in body_t),
+            "",
+            _TRACKING_NOTE,
+            "",
+        ]
     if comp.skipped:
         lines += ["## Logs left out", "", *(f"- {p}: {why}" for p, why in comp.skipped.items()), ""]
     for name, title in images:
@@ -583,6 +695,17 @@ def _html(
             + "</ul>"
         )
     notes = "".join(f"<li><b>{esc(lc.label)}</b>: {esc('; '.join(lc.notes))}</li>" for lc in comp.logs if lc.notes)
+    tracking_html = ""
+    tracking = _tracking_table(comp)
+    if tracking:
+        head_t, body_t = tracking
+        tracking_html = (
+            "<h2>Force tracking against the designed response</h2><table><thead><tr>"
+            + "".join(f"<th>{esc(h)}</th>" for h in head_t)
+            + "</tr></thead><tbody>"
+            + "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in body_t)
+            + f"</tbody></table><p>{esc(_TRACKING_NOTE)}</p>"
+        )
     vers = ", ".join(f"{esc(k)} {esc(v)}" for k, v in versions.items())
     definitions = "".join(f"<li><b>{esc(name)}</b>: {esc(text)}</li>" for name, text in _DEFINITIONS)
     return f"""<!DOCTYPE html>
@@ -599,6 +722,7 @@ figure {{ margin: 1.5em 0; }} img {{ max-width: 100%; }} pre {{ background: #f7f
 {table}
 <ul>{definitions}</ul>
 <p>The numbers behind every picture are in metrics.csv (definitions: docs/baselines.md).</p>
+{tracking_html}
 {skipped}
 <h2>Pictures</h2>
 {figures}

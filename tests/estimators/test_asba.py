@@ -544,7 +544,7 @@ def test_sec_6_4_with_force_noise(K_sn, K_s, key, value, t_lse):
 def test_replay_equals_the_simulators_active_state_with_noise():
     s = _sim(5000, 500, noise_std=0.04, seed=2)
     replayed = replay_active_state(_model(5000), s["force"], s["command"], s["nominal_stiffness"])
-    np.testing.assert_array_equal(replayed, s["active_state"])
+    np.testing.assert_allclose(replayed, s["active_state"], rtol=0, atol=1e-10 * np.max(np.abs(s["active_state"])))
 
 
 def test_replay_follows_a_nominal_stiffness_change():
@@ -567,8 +567,8 @@ def test_replay_follows_a_nominal_stiffness_change():
         y[k] = x[0] + 0.04 * rng.standard_normal()
         u[k] = u_prev = controller.step(y[k], f[k])
         p_hat[k], K_sn[k] = controller.aob.p_hat, controller.K_sn
-    np.testing.assert_array_equal(replay_active_state(m, y, u, K_sn), p_hat)
-    assert not np.array_equal(replay_active_state(m, y, u), p_hat)  # the change matters
+    np.testing.assert_allclose(replay_active_state(m, y, u, K_sn), p_hat, rtol=0, atol=1e-10 * np.max(np.abs(p_hat)))
+    assert np.max(np.abs(replay_active_state(m, y, u) - p_hat)) > 1e-3 * np.max(np.abs(p_hat))  # the change matters
 
 
 def test_estimate_asba_without_active_state_matches_with_it(tmp_path, cache_home):

@@ -7,7 +7,8 @@ import pytest
 import scipy.linalg
 from reference_models import reference_plant
 
-from stiffcli.model.aob import ActiveObserver, ForceController, kalman_gains
+import stiffcli.model.aob as aob
+from stiffcli.model.aob import ActiveObserver, ForceController, kalman_gains, replay_active_state
 from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
 
@@ -180,3 +181,55 @@ def test_reset_returns_to_rest():
     np.testing.assert_array_equal(ctrl.aob.P, np.zeros((4, 4)))
     assert ctrl.u_prev == 0.0
     assert [ctrl.step(y, -1.0) for y in (0.0, 0.1, 0.3)] == first
+
+
+# --- replay_active_state: the observer run over a log ------------------------------------------------
+
+
+def _observer_loop(params: ModelParams, y: np.ndarray, u: np.ndarray, K_sn: np.ndarray) -> np.ndarray:
+    """The AOB stepped sample by sample, retuned where K_sn changes (the definition of the replay)."""
+    observer = ActiveObserver(design_force_loop(params, float(K_sn[0])), params)
+    out, u_prev = np.empty(len(y)), 0.0
+    for k in range(len(y)):
+        if k > 0 and K_sn[k] != K_sn[k - 1]:
+            observer.design = design_force_loop(params, float(K_sn[k]))
+        out[k] = observer.step(y[k], u_prev)[-1]
+        u_prev = u[k]
+    return out
+
+
+@pytest.mark.parametrize(
+    ("K_sn", "delay", "q_noise"),
+    [
+        (200.0, 1, Q_THESIS),
+        (1000.0, 1, (1e-4, 1e-12, 1e-12, 1e-4)),
+        (5000.0, 2, (1e-5, 1e-12, 1e-12, 1e-12, 1e-5)),
+    ],
+)
+def test_replay_equals_the_observer_stepped_sample_by_sample(K_sn, delay, q_noise, monkeypatch):
+    """Once the gains have settled the replay runs as a time-invariant filter: the same p_hat to round-off,
+    through two retunes (the covariance carries over, the gains settle again)."""
+    params = ModelParams(nominal_stiffness=K_sn, delay=delay, q_noise=q_noise)
+    rng = np.random.default_rng(int(K_sn) + delay)
+    N = 12_000
+    y = np.cumsum(rng.normal(scale=0.05, size=N)) + rng.normal(scale=0.04, size=N)
+    u = rng.normal(scale=0.1, size=N)
+    nominal = np.full(N, K_sn)
+    nominal[5000:] = 2.5 * K_sn
+    nominal[9000:] = K_sn
+    settled = []
+    original = aob._replay_settled
+    monkeypatch.setattr(aob, "_replay_settled", lambda *a: settled.append(a[5] - a[4]) or original(*a))
+    got = replay_active_state(params, y, u, nominal)
+    want = _observer_loop(params, y, u, nominal)
+    assert np.max(np.abs(got - want)) <= 1e-10 * np.max(np.abs(want))
+    assert len(settled) == 3 and min(settled) > 0  # every stretch ends in the settled path
+    monkeypatch.setattr(aob, "_REPLAY_BLOCK", 97)  # block boundaries change nothing
+    np.testing.assert_array_equal(replay_active_state(params, y, u, nominal), got)
+
+
+def test_replay_of_an_empty_or_one_sample_log():
+    params = ModelParams()
+    assert replay_active_state(params, np.empty(0), np.empty(0)).shape == (0,)
+    one = replay_active_state(params, np.array([0.7]), np.array([0.1]))
+    np.testing.assert_array_equal(one, _observer_loop(params, np.array([0.7]), np.array([0.1]), np.array([1000.0])))
