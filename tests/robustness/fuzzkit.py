@@ -1,0 +1,24 @@
+"""Helpers of the robustness tests: the settings profiles, paths, and running the CLI."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from hypothesis import settings
+
+ROBUST = settings.get_profile("robustness")
+ROBUST_FILES = settings.get_profile("robustness-files")
+ROBUST_KNOWN_BUGS = settings.get_profile("robustness-known-bugs")
+
+REPO = Path(__file__).resolve().parents[2]
+SAMPLES = REPO / "sample_logs"
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    """Relative path -> sha256 of every file under ``root``."""
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
