@@ -303,26 +303,36 @@ class Asba:
         last = np.where(large, idx, -(10**18))
         np.maximum.accumulate(last, out=last)
         valid = idx - last < self.w
-        # candidate curves (eq. 4.1) per segment of constant K_sn
-        C = self.candidates.shape[0]
-        err = np.empty((N, C))
-        edges = np.flatnonzero(np.diff(K_sn)) + 1
-        for start, stop in zip(np.concatenate([[0], edges]), np.concatenate([edges, [N]]), strict=True):
-            taps = self.bank.row(float(K_sn[start]))[:, : self.w + 1]
-            for c in range(C):
-                full = oaconvolve(dr[:stop], taps[c])[:stop]
-                err[start:stop, c] = (a[start:stop] - full[start:stop]) ** 2
+        # Only samples in a valid run of at least t_lse samples enter a least-squares window: their
+        # candidate active states (eq. 4.1) are computed, run by run, and nothing else.
+        run_len = _run_lengths(valid)
+        ok = run_len >= p.t_lse
+        stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
+        starts = stops - run_len[stops - 1]
+        pos0 = np.concatenate([[0], np.cumsum(stops - starts)])  # where each run starts in err
+        err = np.empty((int(pos0[-1]), self.candidates.shape[0]))  # squared errors of the needed samples
+        cut = np.concatenate([[0], np.flatnonzero(np.diff(K_sn)) + 1, [N]])
+        for r, (s, t) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
+            a0 = s
+            while a0 < t:
+                a1 = min(a0 + _PIECE, t, int(cut[np.searchsorted(cut, a0, side="right")]))  # one K_sn per piece
+                taps = self.bank.row(float(K_sn[a0]))[:, : self.w + 1]
+                x0 = max(a0 - self.w, 0)
+                full = oaconvolve(dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
+                rows = slice(pos0[r] + a0 - s, pos0[r] + a1 - s)
+                np.subtract(a[a0:a1, None], full.T, out=err[rows])
+                np.square(err[rows], out=err[rows])
+                a0 = a1
         # least squares over the last t_lse samples, newest first as in step(); differences of a
         # cumulative sum would cancel catastrophically once a diverging candidate's errors were large
-        rows = max(N - p.t_lse + 1, 0)
-        lse = err[p.t_lse - 1 :].copy()  # rows: samples t_lse-1 .. N-1
-        for lag in range(1, p.t_lse):
-            lse += err[p.t_lse - 1 - lag : p.t_lse - 1 - lag + rows]
-        run_len = _run_lengths(valid)
-        proposal = np.full(N, np.nan)
-        ok = run_len >= p.t_lse
         ok_idx = np.flatnonzero(ok)
-        proposal[ok_idx] = self.candidates[np.argmin(lse[ok_idx - (p.t_lse - 1)], axis=1)]
+        run_of = np.repeat(np.arange(stops.size), stops - starts - (p.t_lse - 1))
+        at = pos0[run_of] + (ok_idx - starts[run_of])  # row of each proposing sample in err
+        lse = err[at]
+        for lag in range(1, p.t_lse):
+            lse += err[at - lag]
+        proposal = np.full(N, np.nan)
+        proposal[ok_idx] = self.candidates[np.argmin(lse, axis=1)]
         estimate = self._accept(proposal, ok, K_sn)
         return EstimatorTrace(self.name, estimate, {"proposal": proposal})
 
@@ -339,6 +349,9 @@ class Asba:
         idx = np.where(accept, np.arange(N), -1)
         np.maximum.accumulate(idx, out=idx)
         return np.where(idx >= 0, proposal[np.maximum(idx, 0)], float(self._initial))
+
+
+_PIECE = 1 << 13  # samples per convolution of the candidate curves in run(): bounds its memory
 
 
 def _run_lengths(mask: np.ndarray) -> np.ndarray:

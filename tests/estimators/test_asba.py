@@ -14,6 +14,7 @@ import scipy.signal
 from click.testing import CliRunner
 from reference_models import place_by_charpoly, reference_plant, rel_diff
 
+import stiffcli.estimators.asba as asba_module
 from stiffcli.cli import main
 from stiffcli.config import config_from_tables
 from stiffcli.errors import ConfigError
@@ -305,6 +306,18 @@ def test_run_equals_a_loop_over_step(name):
     np.testing.assert_array_equal(trace.estimate, _step_loop(est, signals))
     for k, v in before.items():  # run() leaves its inputs alone
         np.testing.assert_array_equal(signals[k], v)
+
+
+@pytest.mark.parametrize("name", list(_LOGS))
+def test_run_in_short_pieces_equals_run_in_long_ones(name, monkeypatch):
+    """run() convolves the candidate curves over pieces of the proposing runs: where the pieces are cut
+    changes no proposal."""
+    model, signals, params = _LOGS[name]()
+    whole = Asba(params, model).run(signals)
+    monkeypatch.setattr(asba_module, "_PIECE", 5)
+    pieces = Asba(params, model).run(signals)
+    np.testing.assert_array_equal(pieces.extra["proposal"], whole.extra["proposal"])
+    np.testing.assert_array_equal(pieces.estimate, whole.estimate)
 
 
 def test_a_piecewise_nominal_stiffness_uses_each_row():
