@@ -26,6 +26,7 @@ from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, sidecar_path
 from stiffcli.io.atomic import staged_dir, write_files_atomically
+from stiffcli.io.csv import write_csv_columns
 from stiffcli.io.timebase import resample_uniform
 from stiffcli.report.summary import Episode, contact_episodes, summarize_estimate
 from stiffcli.sim import SimConfig, SimResult, simulate
@@ -303,15 +304,20 @@ def _summary(
     }
 
 
-def estimates_table(result: EstimateResult) -> str:
-    """estimates.csv: ``t``, one column per estimator, then ``<estimator>.<quality>`` columns."""
+def estimate_columns(result: EstimateResult) -> dict[str, np.ndarray]:
+    """The columns of estimates.csv after ``t``: one per estimator, then ``<estimator>.<quality>``."""
     columns: dict[str, np.ndarray] = {}
     for tr in result.traces:
         columns[tr.name] = tr.estimate
     for tr in result.traces:
         for key, values in tr.extra.items():
             columns[f"{tr.name}.{key}"] = values
-    return csv_text(result.log.t, columns)
+    return columns
+
+
+def estimates_table(result: EstimateResult) -> str:
+    """estimates.csv as text: ``t``, one column per estimator, then ``<estimator>.<quality>`` columns."""
+    return csv_text(result.log.t, estimate_columns(result))
 
 
 OUTPUT_FILES = ("estimates.csv", "summary.json", "stiffness.png")
@@ -324,8 +330,11 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
     """
-    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp:
-        (tmp / "estimates.csv").write_text(estimates_table(result))
+    from concurrent.futures import ThreadPoolExecutor
+
+    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp, ThreadPoolExecutor(1) as pool:
+        # the CSV writer releases the GIL: format the table while the figure is drawn
+        table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.log.t, estimate_columns(result))
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False) + "\n")
         if plots:
             from stiffcli.report.plot import plot_stiffness
@@ -338,6 +347,7 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
                 estimates={tr.name: tr.estimate for tr in result.traces},
                 episodes=result.episodes,
             )
+        table.result()
 
 
 def _sim_tables(config: SimConfig, scenario: str) -> dict[str, dict[str, Any]]:

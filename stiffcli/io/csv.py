@@ -1,21 +1,36 @@
-"""CSV logs: one row per controller sample, a time column ``t`` [s] and one column per signal."""
+"""CSV logs: one row per controller sample, a time column ``t`` [s] and one column per signal.
+
+Reading uses pandas' C parser; writing uses pyarrow's CSV writer: floats in shortest round-trip
+form, NaN as an empty cell.
+
+Several task axes: a signal of axis ``x`` is the column ``<signal>_x`` (``force_x``,
+``command_x``, ...), or a mapped column whose name holds ``{axis}`` (``force = "F{axis}"``).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import csv as _csv
+import io
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from stiffcli.config import CANONICAL_SIGNALS
-from stiffcli.errors import LogFormatError, MissingSignalError
+from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError
 from stiffcli.io.log import Log
 
-__all__ = ["read_csv_log", "write_csv_log", "csv_text"]
+__all__ = ["read_csv_log", "read_csv_axes", "write_csv_log", "write_csv_columns", "csv_text", "SHARED_SIGNALS"]
+
+# In a run of several axes these may come from one column for every axis; the others are per axis.
+SHARED_SIGNALS = ("nominal_stiffness", "stiffness")
+AXIS_PLACEHOLDER = "{axis}"
 
 
-def _numeric(frame: pd.DataFrame, column: str, path: Path) -> np.ndarray:
+def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
+    import pandas as pd
+
     raw = frame[column]
     if pd.api.types.is_numeric_dtype(raw) and not pd.api.types.is_bool_dtype(raw):
         return raw.to_numpy(dtype=float)
@@ -27,57 +42,188 @@ def _numeric(frame: pd.DataFrame, column: str, path: Path) -> np.ndarray:
     return values
 
 
-def read_csv_log(path: Path, signal_map: Mapping[str, str] | None = None) -> Log:
-    """Read a CSV log; ``signal_map`` maps canonical signal names to column names.
+class _Table:
+    """The columns of a CSV file, converted to float arrays on demand.
 
-    Canonical columns that are present are read even when not mapped; columns that are neither
-    mapped nor canonical are ignored.
+    The file is read with pandas' default C parser (multi-threaded on large files). A used column
+    that this read did not give as numbers (e.g. ``nan`` after a space) sends the reading to a
+    second pass with ``skipinitialspace``, whose values and errors define the format.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._spaced = False
+        self._read(skipinitialspace=False)
+
+    def _read(self, *, skipinitialspace: bool) -> None:
+        import pandas as pd
+
+        try:
+            frame = pd.read_csv(self.path, skipinitialspace=skipinitialspace)
+        except pd.errors.EmptyDataError as err:
+            raise LogFormatError(f"{self.path} has no CSV header line") from err
+        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise LogFormatError(f"{self.path} is not a readable CSV log: {first}") from err
+        frame.columns = [str(c).strip() for c in frame.columns]
+        self._frame = frame
+        self._spaced = skipinitialspace
+        self.columns: list[str] = list(frame.columns)
+        self.rows = len(frame)
+
+    def values(self, column: str) -> np.ndarray:
+        """The column as float64, NaN for empty cells.
+
+        Raises:
+            LogFormatError: a value that is not a number (naming the value and its row).
+        """
+        import pandas as pd
+
+        raw = self._frame[column]
+        if not self._spaced and not (pd.api.types.is_float_dtype(raw) or pd.api.types.is_integer_dtype(raw)):
+            self._read(skipinitialspace=True)
+        return _numeric(self._frame, column, self.path)
+
+
+def _columns_for_axis(table: _Table, signal_map: Mapping[str, str], axis: str, several: bool) -> dict[str, str]:
+    """Canonical signal -> column for one axis."""
+    columns = set(table.columns)
+    out: dict[str, str] = {}
+    for name in CANONICAL_SIGNALS[1:]:
+        if name in signal_map:
+            text = signal_map[name]
+            if AXIS_PLACEHOLDER in text:
+                out[name] = text.replace(AXIS_PLACEHOLDER, axis)
+            elif not several or name in SHARED_SIGNALS:
+                out[name] = text
+            else:
+                raise ConfigError(
+                    f"[signals] {name} = {text!r} is one column for every axis; with several axes write "
+                    f'{name} = "{text}_{{axis}}" or another name with {{axis}} in it'
+                )
+            continue
+        if f"{name}_{axis}" in columns:
+            out[name] = f"{name}_{axis}"
+        elif name in columns and (not several or name in SHARED_SIGNALS):
+            out[name] = name
+    return out
+
+
+def _axes_in(columns: Sequence[str]) -> list[str]:
+    return [a for a in ("x", "y", "z") if f"force_{a}" in columns]
+
+
+def read_csv_axes(
+    path: Path, signal_map: Mapping[str, str] | None = None, axes: Sequence[str] = ("z",)
+) -> dict[str, Log]:
+    """Read a CSV log once and return one Log per task axis in ``axes``.
+
+    Axis ``a`` takes each signal from the column ``<signal>_a`` when the file has it. With one axis,
+    the plain canonical column stands in for a missing ``<signal>_a``; with several, only
+    ``nominal_stiffness`` and ``stiffness`` may be shared (a plain ``force`` or ``command`` column
+    cannot be three axes at once). A mapped name with ``{axis}`` in it is filled per axis.
 
     Raises:
         LogFormatError: unparsable CSV, no rows, non-numeric values in a used column.
-        MissingSignalError: no time column, or a mapped column that does not exist.
+        MissingSignalError: no time column, a mapped column that does not exist, an axis without
+            a force column (naming the axes the file has).
+        ConfigError: a mapping that cannot serve several axes.
     """
     signal_map = dict(signal_map or {})
-    try:
-        frame = pd.read_csv(path, skipinitialspace=True)
-    except pd.errors.EmptyDataError as err:
-        raise LogFormatError(f"{path} has no CSV header line") from err
-    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise LogFormatError(f"{path} is not a readable CSV log: {first}") from err
-    frame.columns = [str(c).strip() for c in frame.columns]
-    columns = list(frame.columns)
+    table = _Table(path)
+    columns = table.columns
     time_col = signal_map.get("t", "t")
     if time_col not in columns:
         raise MissingSignalError(
             f"{path} has no time column {time_col!r} (columns: {', '.join(columns)}); "
             f'name it with [signals] t = "COLUMN" or --signal t=COLUMN'
         )
-    for name, column in signal_map.items():
-        if column not in columns:
-            raise MissingSignalError(
-                f"{path} has no column {column!r} (mapped to {name!r}); columns: {', '.join(columns)}"
-            )
-    if len(frame) == 0:
+    several = len(axes) > 1
+    maps: dict[str, dict[str, str]] = {}
+    for axis in axes:
+        found = _columns_for_axis(table, signal_map, axis, several)
+        for name, column in found.items():
+            if column not in columns:
+                raise MissingSignalError(
+                    f"{path} has no column {column!r} (mapped to {name!r}"
+                    + (f" on axis {axis}" if AXIS_PLACEHOLDER in signal_map.get(name, "") else "")
+                    + f"); columns: {', '.join(columns)}"
+                )
+        if "force" not in found and (several or _axes_in(columns)):
+            have = _axes_in(columns)
+            where = f"axes in the log: {', '.join(have)}" if have else "the log has no per-axis columns"
+            if "force" in columns:
+                where += " (its one axis is the column 'force': run it alone)"
+            raise MissingSignalError(f"{path} has no axis {axis!r} (no column 'force_{axis}'); {where}")
+        maps[axis] = found
+    if table.rows == 0:
         raise LogFormatError(f"{path} has a header but no samples")
-    t = _numeric(frame, time_col, path)
-    signals: dict[str, np.ndarray] = {}
-    sources: dict[str, str] = {"t": time_col}
-    for name in CANONICAL_SIGNALS[1:]:
-        column = signal_map.get(name, name)
-        if column in columns:
-            signals[name] = _numeric(frame, column, path)
-            sources[name] = column
-    return Log(path=path, t=t, signals=signals, sources=sources)
+    t = table.values(time_col)
+    cache: dict[str, np.ndarray] = {}
+    logs: dict[str, Log] = {}
+    for axis, found in maps.items():
+        signals: dict[str, np.ndarray] = {}
+        for name, column in found.items():
+            if column not in cache:
+                cache[column] = table.values(column)
+            signals[name] = cache[column]
+        sources = {"t": time_col, **found}
+        logs[axis] = Log(path=path, t=t, signals=signals, sources=sources)
+    return logs
+
+
+def read_csv_log(path: Path, signal_map: Mapping[str, str] | None = None, *, axis: str = "z") -> Log:
+    """Read a CSV log of one axis; ``signal_map`` maps canonical signal names to column names.
+
+    Canonical columns that are present are read even when not mapped; columns that are neither
+    mapped nor canonical are ignored. ``force_z`` (for ``axis = "z"``) wins over ``force``.
+
+    Raises:
+        LogFormatError: unparsable CSV, no rows, non-numeric values in a used column.
+        MissingSignalError: no time column, a mapped column that does not exist, an axis the file's
+            per-axis columns do not have.
+    """
+    return read_csv_axes(path, signal_map, (axis,))[axis]
+
+
+def _header(names: Sequence[str]) -> bytes:
+    buf = io.StringIO()
+    _csv.writer(buf, lineterminator="\n").writerow(names)
+    return buf.getvalue().encode()
+
+
+def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray]) -> None:
+    """Write a ``t`` column and ``columns`` as CSV to ``sink`` (a path or a binary file object).
+
+    Floats are written in shortest round-trip form (reading them back gives the same float64),
+    NaN as an empty cell.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = ["t", *columns]
+    arrays = [np.asarray(t, dtype=np.float64), *(np.asarray(v, dtype=np.float64) for v in columns.values())]
+    table = pa.table({str(i): pa.array(a, from_pandas=True) for i, a in enumerate(arrays)})  # NaN -> null
+    options = pacsv.WriteOptions(include_header=False, batch_size=1 << 16)
+    if isinstance(sink, (str, Path)):
+        with open(sink, "wb") as fh:
+            fh.write(_header(names))
+            pacsv.write_csv(table, fh, options)
+    else:
+        sink.write(_header(names))
+        pacsv.write_csv(table, sink, options)
 
 
 def csv_text(t: np.ndarray, columns: Mapping[str, np.ndarray]) -> str:
     """CSV text with a ``t`` column first; floats in shortest round-trip form."""
-    frame = pd.DataFrame({"t": t, **{k: np.asarray(v, dtype=float) for k, v in columns.items()}})
-    return frame.to_csv(index=False, lineterminator="\n")
+    buf = io.BytesIO()
+    write_csv_columns(buf, t, columns)
+    return buf.getvalue().decode()
 
 
 def write_csv_log(path: Path, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> None:
-    """Write a canonical CSV log (columns in canonical order)."""
+    """Write a canonical CSV log (columns in canonical order; per-axis columns such as ``force_x``
+    after the canonical ones, in the order given)."""
     ordered = {name: signals[name] for name in CANONICAL_SIGNALS[1:] if name in signals}
-    path.write_text(csv_text(t, ordered))
+    ordered.update({name: v for name, v in signals.items() if name not in ordered})
+    write_csv_columns(path, t, ordered)

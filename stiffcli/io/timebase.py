@@ -48,12 +48,15 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
     """
     if t.shape[0] < 2:
         raise TimeStampError(f"the log has {t.shape[0]} sample(s); at least 2 are needed")
-    bad = ~np.isfinite(t)
-    if bad.any():
-        i = int(np.argmax(bad))
+    if not np.isfinite(t).all():
+        i = int(np.argmax(~np.isfinite(t)))
         where = f"row {i + 2}" if rows else f"force sample {i}"
         raise TimeStampError(f"time stamp at {where} is {t[i]}; every time stamp must be a finite number")
     dt = np.diff(t)
+    if dt.min() >= (1 - JITTER_TOLERANCE) * ts and dt.max() <= (1 + JITTER_TOLERANCE) * ts:
+        # every period is regular (the common case): only the rate check and the jitter count remain
+        # the median may reorder dt in place: the jitter figures do not depend on the order
+        return _info(dt, ts, float(np.median(dt, overwrite_input=True)))
     back = dt < 0
     if back.any():
         i = int(np.argmax(back)) + 1
@@ -69,13 +72,7 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
             "remove repeated samples, or pass --resample"
         )
     median = float(np.median(dt))
-    if abs(median - ts) > RATE_TOLERANCE * ts:
-        raise TimeStampError(
-            f"the log is sampled every {median:.6g} s ({1 / median:.4g} Hz) but the model's ts is {ts:.6g} s "
-            f"({1 / ts:.4g} Hz); set [model] ts = {median:.6g} in the config if that is the controller's period, "
-            "or pass --resample"
-        )
-    dev = np.abs(dt - ts)
+    _info(dt, ts, median)  # a wrong rate is named before the irregular periods it causes
     irregular = (dt < (1 - JITTER_TOLERANCE) * ts) | ((dt > (1 + JITTER_TOLERANCE) * ts) & (dt < 1.5 * ts))
     if irregular.any():
         i = int(np.argmax(irregular)) + 1
@@ -91,12 +88,30 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
             f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i, rows)}; "
             f"the estimators need a sample every {ts:.6g} s (--resample interpolates across it)"
         )
-    return TimeInfo(
-        rate_hz=1.0 / median,
-        median_period=median,
-        max_jitter=float(dev.max()),
-        jittered=int((dev > 0.01 * ts).sum()),
-    )
+    return _info(dt, ts, median)
+
+
+def _info(dt: np.ndarray, ts: float, median: float) -> TimeInfo:
+    """TimeInfo of regular periods ``dt``; raises TimeStampError if the median is not ``ts``."""
+    if abs(median - ts) > RATE_TOLERANCE * ts:
+        raise TimeStampError(
+            f"the log is sampled every {median:.6g} s ({1 / median:.4g} Hz) but the model's ts is {ts:.6g} s "
+            f"({1 / ts:.4g} Hz); set [model] ts = {median:.6g} in the config if that is the controller's period, "
+            "or pass --resample"
+        )
+    # |dt - ts| in slices: a long log then needs no second full-length temporary
+    max_jitter, jittered = 0.0, 0
+    dev = np.empty(min(dt.shape[0], _SLICE))
+    for i in range(0, dt.shape[0], _SLICE):
+        part = dev[: min(_SLICE, dt.shape[0] - i)]
+        np.subtract(dt[i : i + _SLICE], ts, out=part)
+        np.abs(part, out=part)
+        max_jitter = max(max_jitter, float(part.max()))
+        jittered += int(np.count_nonzero(part > 0.01 * ts))
+    return TimeInfo(rate_hz=1.0 / median, median_period=median, max_jitter=max_jitter, jittered=jittered)
+
+
+_SLICE = 1 << 16
 
 
 def resample_uniform(

@@ -1,26 +1,65 @@
-"""The stiffness figure: force tracking above, estimates against time below."""
+"""The stiffness figure: force tracking above, estimates against time below (one column per axis).
+
+A long log has far more samples than the figure has pixel columns. Each line is drawn through the
+minimum and the maximum of the samples in every pixel column (a min/max envelope), which looks the
+same as drawing every sample — a one-sample spike still shows — at a fraction of the cost.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from stiffcli.report.summary import Episode
 
-__all__ = ["plot_stiffness"]
+__all__ = ["AxisPanel", "envelope", "plot_stiffness", "plot_axes"]
 
 _COLOURS = {"coba": "#1f77b4", "asba": "#d62728", "anne": "#2ca02c", "rls": "#9467bd"}
+_WIDTH_IN, _DPI = 9.0, 130
+ENVELOPE_COLUMNS = 2000  # envelope buckets per panel: above the panel's width in pixels
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int = ENVELOPE_COLUMNS) -> tuple[np.ndarray, np.ndarray]:
+    """Decimate ``y(t)`` for drawing: the minimum and the maximum of each of ``columns`` equal
+    slices of the samples, in time order (2 points per slice). NaN samples are skipped; a slice of
+    NaNs gives NaN (a gap in the line). Short signals are returned as they are."""
+    n = y.shape[0]
+    if n <= 2 * columns:
+        return t, y
+    edges = np.linspace(0, n, columns + 1).astype(np.int64)[:-1]
+    with np.errstate(invalid="ignore"):
+        lo = np.fmin.reduceat(y, edges)
+        hi = np.fmax.reduceat(y, edges)
+    ends = np.append(edges[1:], n) - 1
+    tt = np.repeat(t[edges], 2)
+    tt[1::2] = t[ends]
+    yy = np.empty(2 * columns)
+    yy[0::2], yy[1::2] = lo, hi
+    return tt, yy
 
 
 def _robust_limits(series: list[np.ndarray]) -> tuple[float, float]:
+    # limits for display: a regular subsample of a long series has the same percentiles to the eye
+    series = [s[:: max(1, s.shape[0] // 200_000)] for s in series]
     values = np.concatenate([s[np.isfinite(s)] for s in series if s.size]) if series else np.array([])
     if values.size == 0:
         return 0.0, 1.0
     lo, hi = np.percentile(values, [1, 99])
     span = max(hi - lo, 0.1 * max(abs(hi), 1.0))
     return min(0.0, lo - 0.1 * span), hi + 0.15 * span
+
+
+@dataclass(frozen=True)
+class AxisPanel:
+    """What one axis's column of the figure shows: its signals, estimates and contact episodes."""
+
+    label: str
+    signals: Mapping[str, np.ndarray]
+    estimates: Mapping[str, np.ndarray]
+    episodes: list[Episode] = field(default_factory=list)
 
 
 def plot_stiffness(
@@ -32,40 +71,69 @@ def plot_stiffness(
     estimates: Mapping[str, np.ndarray],
     episodes: list[Episode],
 ) -> None:
-    """Write the two-panel figure to ``path`` (PNG)."""
+    """Write the two-panel figure of one axis to ``path`` (PNG)."""
+    plot_axes(path, title=title, t=t, panels=[AxisPanel("", signals, estimates, episodes)])
+
+
+def plot_axes(path: Path, *, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) -> None:
+    """Write the figure to ``path`` (PNG): per axis a column, force above, stiffness below."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_f, ax_k) = plt.subplots(
-        2, 1, sharex=True, figsize=(9, 6.2), height_ratios=[1, 1.3], constrained_layout=True
+    n = len(panels)
+    fig, axes = plt.subplots(
+        2,
+        n,
+        sharex=True,
+        squeeze=False,
+        figsize=(_WIDTH_IN if n == 1 else 5.0 * n, 6.2),
+        height_ratios=[1, 1.3],
+        constrained_layout=True,
     )
-    for e in episodes:
-        for ax in (ax_f, ax_k):
-            ax.axvspan(t[e.start], t[e.stop - 1], color="0.93", zorder=0, lw=0)
-    if "reference" in signals:
-        ax_f.plot(t, signals["reference"], color="0.45", lw=1.2, ls="--", label="input force $f_k$")
-    ax_f.plot(t, signals["force"], color="#ff7f0e", lw=0.9, label="measured force $y_k$")
-    ax_f.set_ylabel("force [N]")
-    ax_f.legend(loc="best", fontsize=8, frameon=False)
-    ax_f.grid(alpha=0.3)
-    ax_f.set_title(title, fontsize=10, loc="left")
+    columns = max(200, ENVELOPE_COLUMNS // n)
+    for j, panel in enumerate(panels):
+        _draw_axis(axes[0, j], axes[1, j], t, panel, columns)
+        heading = title if n == 1 else (f"{title}\naxis {panel.label}" if j == 0 else f"\naxis {panel.label}")
+        axes[0, j].set_title(heading, fontsize=10, loc="left")
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
 
-    shown = list(estimates.values())
-    for name, k in estimates.items():
-        ax_k.plot(t, k, lw=1.2, color=_COLOURS.get(name), label=name.upper() if len(name) <= 4 else name)
+
+def _draw_axis(ax_f, ax_k, t: np.ndarray, panel: AxisPanel, columns: int) -> None:  # type: ignore[no-untyped-def]
+    signals, episodes = panel.signals, panel.episodes
+
+    def line(ax, y: np.ndarray, **kw) -> None:  # type: ignore[no-untyped-def]
+        ax.plot(*envelope(t, y, columns), **kw)
+
+    # "best" weighs every shaded span at every candidate place: with many episodes, pick a corner
+    where = "best" if len(episodes) <= 20 else "upper right"
+    if episodes:
+        spans = [(float(t[e.start]), float(t[e.stop - 1] - t[e.start])) for e in episodes]
+        for ax in (ax_f, ax_k):
+            ax.broken_barh(spans, (0, 1), transform=ax.get_xaxis_transform(), color="0.93", zorder=0, lw=0)
+    if "reference" in signals:
+        line(ax_f, signals["reference"], color="0.45", lw=1.2, ls="--", label="input force $f_k$")
+    line(ax_f, signals["force"], color="#ff7f0e", lw=0.9, label="measured force $y_k$")
+    ax_f.set_ylabel("force [N]")
+    ax_f.legend(loc=where, fontsize=8, frameon=False)
+    ax_f.grid(alpha=0.3)
+
+    shown = list(panel.estimates.values())
+    for name, k in panel.estimates.items():
+        line(ax_k, k, lw=1.2, color=_COLOURS.get(name), label=name.upper() if len(name) <= 4 else name)
     if "stiffness" in signals:
-        ax_k.plot(t, signals["stiffness"], color="k", lw=1.2, ls="--", label="true $K_s$")
+        line(ax_k, signals["stiffness"], color="k", lw=1.2, ls="--", label="true $K_s$")
         shown.append(signals["stiffness"])
     if "nominal_stiffness" in signals:
-        ax_k.plot(t, signals["nominal_stiffness"], color="0.5", lw=1.0, ls=":", label="nominal $K_{sn}$")
+        line(ax_k, signals["nominal_stiffness"], color="0.5", lw=1.0, ls=":", label="nominal $K_{sn}$")
     lo, hi = _robust_limits(shown)
     ax_k.set_ylim(lo, hi)
     ax_k.set_ylabel("stiffness [N/m]")
     ax_k.set_xlabel("time [s]")
     ax_k.grid(alpha=0.3)
-    ax_k.legend(loc="best", fontsize=8, frameon=False)
+    ax_k.legend(loc=where, fontsize=8, frameon=False)
     if episodes:
         ax_k.text(
             0.995,
@@ -77,5 +145,3 @@ def plot_stiffness(
             fontsize=7,
             color="0.4",
         )
-    fig.savefig(path, dpi=130)
-    plt.close(fig)

@@ -41,15 +41,16 @@ def contact_episodes(
     head = force[t <= t[0] + 0.05]
     f = np.abs(force - np.median(head))
     n = f.shape[0]
-    mark = np.zeros(n, dtype=np.int8)
-    mark[f < exit] = -1
-    mark[f > enter] = 1
-    # hysteresis: the state is the last threshold crossed (forward fill of the marks)
-    last = np.where(mark != 0, np.arange(n), -1)
-    np.maximum.accumulate(last, out=last)
-    inside = (last >= 0) & (mark[np.maximum(last, 0)] == 1)
-    edges = np.diff(np.concatenate([[0], inside.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    above = f > enter
+    # hysteresis: the state is the last threshold crossed; only the samples past a threshold matter
+    marks = np.flatnonzero(above | (f < exit))
+    if marks.size == 0:
+        return []
+    entering = above[marks]
+    runs = np.concatenate([[0], np.flatnonzero(entering[1:] != entering[:-1]) + 1])
+    inside = entering[runs]
+    starts = marks[runs][inside]
+    stops = np.append(marks[runs[1:]], n)[inside]  # an episode ends at the first sample below exit
     episodes = [Episode(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
     return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
 
@@ -86,7 +87,7 @@ def summarize_estimate(
     out: dict[str, object] = {"final": _finite_or_none(float(estimate[-1]))}
     if episodes:
         in_contact = np.concatenate([estimate[e.start : e.stop] for e in episodes])
-        out["median_in_contact"] = _finite_or_none(float(np.median(in_contact)))
+        out["median_in_contact"] = _finite_or_none(float(np.median(in_contact, overwrite_input=True)))
     else:
         out["median_in_contact"] = None
     out["episodes"] = [

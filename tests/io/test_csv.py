@@ -69,7 +69,28 @@ def test_writer_puts_columns_in_canonical_order(tmp_path, sim):
 
 def test_csv_text_puts_t_first_and_keeps_given_columns():
     text = csv_text(np.array([0.0, TS]), {"b": np.array([1.0, 2.0]), "a": np.array([3, 4])})
-    assert text == f"t,b,a\n0.0,1.0,3.0\n{TS!r},2.0,4.0\n"
+    lines = text.splitlines()
+    assert lines[0] == "t,b,a" and len(lines) == 3 and text.endswith("\n")
+    assert [[float(v) for v in line.split(",")] for line in lines[1:]] == [[0.0, 1.0, 3.0], [TS, 2.0, 4.0]]
+
+
+def test_csv_text_writes_nan_as_an_empty_cell_and_quotes_odd_names():
+    text = csv_text(np.array([0.0, TS]), {"a,b": np.array([np.nan, 1.5]), "c": np.array([np.inf, -0.0])})
+    assert text.splitlines() == ['t,"a,b",c', "0,,inf", "0.0012,1.5,-0"]
+
+
+def test_writer_is_exact_on_a_long_log(tmp_path):
+    """Many rows (several write batches) come back bit for bit, and in order."""
+    rng = np.random.default_rng(21)
+    n = 200_003
+    values = rng.standard_normal(n) * 10.0 ** rng.integers(-12, 12, n)
+    t = np.arange(n) * TS
+    path = tmp_path / "long.csv"
+    write_csv_log(path, t, {"force": values, "command": -values})
+    log = read_csv_log(path)
+    assert np.array_equal(log.t, t)
+    assert np.array_equal(log.signals["force"], values)
+    assert np.array_equal(log.signals["command"], -values)
 
 
 def test_signal_map_reads_renamed_column(tmp_path):
