@@ -55,21 +55,21 @@ class LogOptions:
     """How to read a message log (MCAP, ROS bag); the [log] table.
 
     Attributes:
-        axis: task axis for automatic force/position mapping ("x", "y" or "z").
+        axis: task axis for automatic force/position mapping ("x", "y" or "z"), or several
+            (("x", "y", "z"), also written "x,y,z"): each is estimated on its own (``axes``).
         time: "auto" (header stamp when present and non-zero, else log time), "header" or "log".
         offsets: seconds added to the stamps of each named signal ([log.offsets]).
         resample: put logs with gaps, irregular, repeated or out-of-order stamps on a uniform grid
             at the model's ts instead of stopping with an error.
     """
 
-    axis: str = "z"
+    axis: str | tuple[str, ...] = "z"
     time: str = "auto"
     offsets: Mapping[str, float] = field(default_factory=dict)
     resample: bool = False
 
     def __post_init__(self) -> None:
-        if self.axis not in ("x", "y", "z"):
-            raise ConfigError(f"[log] axis must be x, y or z, got {self.axis!r}")
+        object.__setattr__(self, "axis", _axes(self.axis))
         if self.time not in ("auto", "header", "log"):
             raise ConfigError(f"[log] time must be auto, header or log, got {self.time!r}")
         for name, value in self.offsets.items():
@@ -78,6 +78,28 @@ class LogOptions:
                     f"[log.offsets] {name}: not a signal; signals are: {', '.join(CANONICAL_SIGNALS[1:])}"
                 )
             _number("log.offsets", name, value)
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The task axes to estimate, in the order given."""
+        return (self.axis,) if isinstance(self.axis, str) else tuple(self.axis)
+
+
+AXES = ("x", "y", "z")
+
+
+def _axes(value: Any) -> str | tuple[str, ...]:
+    """One axis as a string, several as a tuple; from "z", "x,y,z" or ["x", "y", "z"]."""
+    items = value.split(",") if isinstance(value, str) else value
+    if not isinstance(items, (list, tuple)) or not items:
+        raise ConfigError(f"[log] axis must be x, y or z, or a list of them, got {value!r}")
+    axes = tuple(a.strip() if isinstance(a, str) else a for a in items)
+    for a in axes:
+        if a not in AXES:
+            raise ConfigError(f"[log] axis must be x, y or z, or a list of them such as x,y,z; got {value!r}")
+    if len(set(axes)) != len(axes):
+        raise ConfigError(f"[log] axis names an axis twice: {value!r}")
+    return axes[0] if len(axes) == 1 else axes
 
 
 @dataclass(frozen=True)
@@ -106,7 +128,8 @@ class Config:
         }
         if self.signals:
             out["signals"] = dict(self.signals)
-        out["log"] = {"axis": self.log.axis, "time": self.log.time, "resample": self.log.resample}
+        axis = self.log.axis if isinstance(self.log.axis, str) else list(self.log.axis)
+        out["log"] = {"axis": axis, "time": self.log.time, "resample": self.log.resample}
         if self.log.offsets:
             out["log"]["offsets"] = dict(self.log.offsets)
         return out
@@ -192,6 +215,10 @@ def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str,
             if not isinstance(value, dict):
                 raise ConfigError(f"[{table}] {key} must be a table, e.g. [{table}.{key}]")
             kwargs[key] = {k: _number(f"{table}.{key}", k, v) for k, v in value.items()}
+        elif kind == "axes":  # a string, or a list of strings (LogOptions checks the names)
+            if not (isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))):
+                raise ConfigError(f'[{table}] {key} must be x, y or z, or a list such as ["x", "y"], got {value!r}')
+            kwargs[key] = value
         elif kind == "bool":
             if not isinstance(value, bool):
                 raise ConfigError(f"[{table}] {key} must be true or false, got {value!r}")
@@ -205,7 +232,7 @@ def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str,
 
 _MODEL_KINDS = {"q_noise": "numbers", "delay": "int"}
 _COBA_KINDS = {"candidates": "numbers", "gains": "numbers", "compensate": "bool", "initial_state": "string"}
-_LOG_KINDS = {"axis": "string", "time": "string", "offsets": "table", "resample": "bool"}
+_LOG_KINDS = {"axis": "axes", "time": "string", "offsets": "table", "resample": "bool"}
 _ASBA_KINDS = {
     "candidates": "numbers",
     "w": "int",

@@ -26,13 +26,14 @@ from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, sidecar_path
 from stiffcli.io.atomic import staged_dir, write_files_atomically
-from stiffcli.io.csv import write_csv_columns
 from stiffcli.io.timebase import resample_uniform
 from stiffcli.report.summary import Episode, contact_episodes, summarize_estimate
 from stiffcli.sim import SimConfig, SimResult, simulate
+from stiffcli.sim.adapt import AdaptRule
 
 __all__ = [
     "ESTIMATORS",
+    "adapting_estimator",
     "EstimateResult",
     "estimate_log",
     "inspect_log",
@@ -304,20 +305,15 @@ def _summary(
     }
 
 
-def estimate_columns(result: EstimateResult) -> dict[str, np.ndarray]:
-    """The columns of estimates.csv after ``t``: one per estimator, then ``<estimator>.<quality>``."""
+def estimates_table(result: EstimateResult) -> str:
+    """estimates.csv: ``t``, one column per estimator, then ``<estimator>.<quality>`` columns."""
     columns: dict[str, np.ndarray] = {}
     for tr in result.traces:
         columns[tr.name] = tr.estimate
     for tr in result.traces:
         for key, values in tr.extra.items():
             columns[f"{tr.name}.{key}"] = values
-    return columns
-
-
-def estimates_table(result: EstimateResult) -> str:
-    """estimates.csv as text: ``t``, one column per estimator, then ``<estimator>.<quality>`` columns."""
-    return csv_text(result.log.t, estimate_columns(result))
+    return csv_text(result.log.t, columns)
 
 
 OUTPUT_FILES = ("estimates.csv", "summary.json", "stiffness.png")
@@ -330,11 +326,8 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
-    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp, ThreadPoolExecutor(1) as pool:
-        # the CSV writer releases the GIL: format the table while the figure is drawn
-        table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.log.t, estimate_columns(result))
+    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp:
+        (tmp / "estimates.csv").write_text(estimates_table(result))
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False) + "\n")
         if plots:
             from stiffcli.report.plot import plot_stiffness
@@ -347,7 +340,6 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
                 estimates={tr.name: tr.estimate for tr in result.traces},
                 episodes=result.episodes,
             )
-        table.result()
 
 
 def _sim_tables(config: SimConfig, scenario: str) -> dict[str, dict[str, Any]]:
@@ -374,7 +366,37 @@ def _sim_tables(config: SimConfig, scenario: str) -> dict[str, dict[str, Any]]:
         simulate_table["start_position"] = config.start_position
     if config.bias_after_contact is not None:
         simulate_table["bias_after_contact"] = config.bias_after_contact
+    if config.adapt is not None:
+        rule = config.adapt
+        simulate_table.update(
+            adapt=rule.estimator,
+            adapt_period=rule.period,
+            adapt_gain=rule.gain,
+            adapt_deadband=rule.deadband,
+            adapt_bounds=[rule.low, rule.high],
+        )
     return {"model": model, "simulate": simulate_table}
+
+
+def adapting_estimator(
+    name: str, config: Config, *, period: float = 0.012, gain: float = 1.0, deadband: float = 0.02
+) -> tuple[AdaptRule, Estimator]:
+    """The rule and the estimator for ``simulate --adapt NAME``; ``config.model`` is the
+    controller's initial design. ASBA's K_sn is kept on its candidate grid (it has curves only
+    for those nominal stiffnesses).
+
+    Raises:
+        ConfigError: for an unknown estimator, one that cannot run online (the position-based
+            baselines), or a bad rule parameter.
+    """
+    if name in ("rls", "rls-joint"):
+        raise ConfigError(
+            f"{name} needs the object position, which the controller does not have; adapt with coba, "
+            "coba-window, asba or anne"
+        )
+    grid = tuple(config.asba.candidates) if name == "asba" else ()
+    rule = AdaptRule(estimator=name, period=period, gain=gain, deadband=deadband, grid=grid)
+    return rule, make_estimator(name, config)
 
 
 def _plain(value: Any) -> Any:
@@ -392,9 +414,11 @@ def simulate_to_file(
     fmt: str = "csv",
     storage: str = "sqlite3",
     axis: str = "z",
+    estimator: Estimator | None = None,
 ) -> SimResult:
     """Simulate and write the log: CSV with a sidecar ``<stem>.toml``, MCAP with the model in a
-    metadata record, or a ROS 1 / ROS 2 bag with a sidecar.
+    metadata record, or a ROS 1 / ROS 2 bag with a sidecar. ``estimator`` drives
+    ``config.adapt`` (see ``adapting_estimator``).
 
     Raises:
         OutputError: if a file exists and ``force`` is False.
@@ -412,7 +436,7 @@ def simulate_to_file(
         raise ConfigError(f"{out}: an MCAP file is named *.mcap")
     if fmt == "rosbag2" and out.suffix.lower() in (".csv", ".mcap", ".bag", ".db3", ".toml"):
         raise ConfigError(f"{out}: a ROS 2 bag is a folder; give it a name without {out.suffix}")
-    result = simulate(config)
+    result = simulate(config, estimator=estimator)
     header = "Written by stiffcli simulate: the model parameters of this log (read by stiffcli estimate)."
     toml_text = dump_toml(_sim_tables(config, scenario), header=header)
     side = sidecar_path(out)
