@@ -24,6 +24,7 @@ from stiffcli.errors import ConfigError
 from stiffcli.model.aob import ForceController
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
+from stiffcli.sim.adapt import Adapter, AdaptRule, OnlineEstimator
 from stiffcli.sim.inputs import InputForce, StepInput
 
 __all__ = ["Disturbance", "SimConfig", "SimResult", "simulate", "time_base", "SIGNALS"]
@@ -65,6 +66,8 @@ class SimConfig:
         bias: force-sensor bias [N]; ``bias_after_contact`` replaces it after the first contact.
         disturbance: additional input disturbance p_k(o).
         seed: seed of the random generator (noise and random input forces).
+        adapt: adapt K_sn online from an estimator (sec. 3.2.3); ``simulate`` then needs that
+            estimator.
     """
 
     model: ModelParams = field(default_factory=ModelParams)
@@ -79,6 +82,7 @@ class SimConfig:
     bias_after_contact: float | None = None
     disturbance: Disturbance = field(default_factory=Disturbance)
     seed: int = 0
+    adapt: AdaptRule | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0):
@@ -123,8 +127,21 @@ def _stiffness_at(schedule: tuple[tuple[float, float], ...], t: np.ndarray) -> n
     return K
 
 
-def simulate(config: SimConfig) -> SimResult:
-    """Run the closed loop and return the logged signals. Deterministic for a given seed."""
+def simulate(config: SimConfig, *, estimator: OnlineEstimator | None = None) -> SimResult:
+    """Run the closed loop and return the logged signals. Deterministic for a given seed.
+
+    With ``config.adapt``, ``estimator`` (built for ``config.adapt.estimator``) runs on every
+    sample and the controller's K_sn follows it by the rule of ``stiffcli.sim.adapt``.
+
+    Raises:
+        ConfigError: if ``config.adapt`` is set and no estimator is given.
+    """
+    adapter = None
+    if config.adapt is not None:
+        if estimator is None:
+            raise ConfigError(f"adapting K_sn needs the {config.adapt.estimator} estimator")
+        adapter = Adapter(config.adapt, config.model.ts)
+        estimator.reset()
     m = config.model
     rng = np.random.default_rng(config.seed)
     N = config.n_samples
@@ -172,4 +189,15 @@ def simulate(config: SimConfig) -> SimResult:
         out["active_state"][k] = controller.aob.p_hat
         out["nominal_stiffness"][k] = controller.K_sn
         out["stiffness"][k] = K_true[k] if (not surface or in_contact) else 0.0
+        if adapter is not None and estimator is not None:
+            sample = {
+                "force": y,
+                "command": u,
+                "reference": float(f[k]),
+                "active_state": controller.aob.p_hat,
+                "nominal_stiffness": controller.K_sn,
+            }
+            K_next = adapter.update(k, float(t[k]), estimator.step(sample), controller.K_sn)
+            if K_next != controller.K_sn:
+                controller.retune(K_next)  # acts from sample k + 1
     return SimResult(t=t, signals=out, config=config)

@@ -341,7 +341,7 @@ def test_log_named_like_a_summary_picture(tmp_path):
     comp = compare_logs([log], estimators=["coba"], baseline=None)
     write_comparison(comp, tmp_path / "out")
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (tmp_path / "out" / "report.md").read_text())
-    assert len(refs) == len(set(refs)) == 2, refs
+    assert len(refs) == len(set(refs)) == 3, refs  # estimated_vs_true, tracking and the log's own picture
 
 
 # --- write_comparison ----------------------------------------------------------------------------
@@ -353,12 +353,25 @@ def test_report_files(report, comparison):
     labels = [lc.label for lc in comparison.logs]
     expected = {"metrics.csv", "summary.json", "report.html", "report.md", "estimated_vs_true.png"}
     expected |= {f"{label}.png" for label in labels}
+    expected |= {"tracking.csv", "tracking.png"}  # the simulated logs have the input force
     # one contact episode per log: no consistency picture
     assert set(written) == expected
     for name in written:
         if name.endswith(".png"):
             assert (out / name).read_bytes().startswith(PNG_MAGIC), name
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no staging folder left
+
+
+def test_tracking_csv_has_one_row_per_log_with_the_input_force(report, comparison):
+    out, _ = report
+    rows = _csv_rows(out / "tracking.csv")
+    assert [r["log"] for r in rows] == [lc.label for lc in comparison.logs]
+    for r, lc in zip(rows, comparison.logs, strict=True):
+        assert r["adapted_by"] == "no" and r["n_retunes"] == "0"
+        assert float(r["rms_error_N"]) <= float(r["max_error_N"])
+        assert lc.tracking is not None and lc.tracking["rms_error_N"] == pytest.approx(float(r["rms_error_N"]))
+    summary = json.loads((out / "summary.json").read_text())
+    assert all(entry["tracking"]["rms_error_N"] >= 0 for entry in summary["logs"])
 
 
 def test_metrics_csv_rows_and_columns(report, comparison):
