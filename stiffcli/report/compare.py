@@ -19,6 +19,7 @@ from stiffcli import __version__
 from stiffcli.config import dump_toml
 from stiffcli.errors import ConfigError, LogNotFoundError, StiffcliError, UnavailableSignalError
 from stiffcli.io.atomic import staged_dir
+from stiffcli.report.colours import ESTIMATOR_COLOURS
 
 __all__ = ["LogComparison", "Comparison", "find_logs", "compare_logs", "write_comparison"]
 
@@ -278,7 +279,7 @@ def _versions() -> dict[str, str]:
     return out
 
 
-_COLOURS = {"coba": "#1f77b4", "asba": "#d62728", "anne": "#2ca02c", "rls": "#9467bd", "rls-joint": "#8c564b"}
+_COLOURS = ESTIMATOR_COLOURS
 
 
 def _plot_log(path: Path, lc: LogComparison) -> None:

@@ -13,11 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from stiffcli.report.colours import ESTIMATOR_COLOURS
 from stiffcli.report.summary import Episode
 
 __all__ = ["AxisPanel", "envelope", "plot_stiffness", "plot_axes"]
 
-_COLOURS = {"coba": "#1f77b4", "asba": "#d62728", "anne": "#2ca02c", "rls": "#9467bd"}
+_COLOURS = ESTIMATOR_COLOURS
 _WIDTH_IN, _DPI = 9.0, 130
 ENVELOPE_COLUMNS = 2000  # envelope buckets per panel: above the panel's width in pixels
 
