@@ -1,12 +1,17 @@
-"""Reading speed: stiffcli's whole-topic numpy decoding against rosbags' per-message deserialize.
+"""Reading speed: stiffcli's whole-topic reading against the libraries' per-message deserialisation.
 
-Writes a ROS 2 bag (sqlite3) with one WrenchStamped topic of ``--messages`` messages into a temporary
-folder, then reads the force z of every message both ways, in this one run:
+For each format (MCAP, ROS 1 bag, ROS 2 bag with sqlite3 storage) writes one WrenchStamped topic of
+``--messages`` messages into a temporary folder with the formats' own writers (stiffcli.io.writers),
+then reads the force z of every message both ways, in this one run:
 
-    python benchmarks/bench_read.py [--messages 1000000] [--format rosbag2|bag|mcap]
+- stiffcli: ``open_message_log`` + ``load`` + ``extract`` (raw chunk/record/SQL reading, numpy decoding);
+- the libraries: ``mcap`` + ``mcap-ros2-support`` ``iter_decoded_messages`` for MCAP, rosbags'
+  ``AnyReader.messages`` + ``deserialize`` for the bags.
 
-and prints messages/s of each and their ratio. Both paths read the same raw bytes from the file;
-they differ in how the payloads become numbers.
+Each is timed ``--repeat`` times, alternating, and the best time of each is kept (the machine may be
+shared). Prints messages/s of both and the ratio, and checks that both give the same numbers:
+
+    python benchmarks/bench_read.py [--messages 200000] [--repeat 3] [--format mcap|bag|rosbag2]
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +30,8 @@ from stiffcli.io.topics import extract
 from stiffcli.io.writers import EPOCH_NS, write_message_log
 
 TOPIC = "/ft_sensor/wrench"
+FORMATS = ("mcap", "bag", "rosbag2")
+BOUND = 5.0  # issue 6: reading at least 5x the libraries' per-message deserialisation
 
 
 def _write(path: Path, fmt: str, n: int) -> None:
@@ -38,7 +46,7 @@ def _ours(path: Path) -> np.ndarray:
     return extract(topic, parse_path(f"{TOPIC}.wrench.force.z"))
 
 
-def _rosbags(path: Path, fmt: str) -> np.ndarray:
+def _theirs(path: Path, fmt: str) -> np.ndarray:
     if fmt == "mcap":
         from mcap.reader import make_reader
         from mcap_ros2.decoder import DecoderFactory
@@ -55,29 +63,46 @@ def _rosbags(path: Path, fmt: str) -> np.ndarray:
         return np.array([reader.deserialize(raw, c.msgtype).wrench.force.z for c, _, raw in reader.messages(conns)])
 
 
+def _timed(run: Callable[[], np.ndarray], times: list[float]) -> np.ndarray:
+    t0 = time.perf_counter()
+    out = run()
+    times.append(time.perf_counter() - t0)
+    return out
+
+
+def bench(fmt: str, n: int, repeat: int) -> float:
+    """Print the figures of one format; return the ratio."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / {"rosbag2": "bench", "bag": "bench.bag", "mcap": "bench.mcap"}[fmt]
+        t0 = time.perf_counter()
+        _write(path, fmt, n)
+        print(f"{fmt}: wrote {n} WrenchStamped messages in {time.perf_counter() - t0:.1f} s")
+        t_ours: list[float] = []
+        t_theirs: list[float] = []
+        for _ in range(repeat):
+            ours = _timed(lambda: _ours(path), t_ours)
+            theirs = _timed(lambda: _theirs(path, fmt), t_theirs)
+            if not np.array_equal(ours, theirs):
+                raise SystemExit(f"{fmt}: the two paths disagree")
+    best_ours, best_theirs = min(t_ours), min(t_theirs)
+    other = "mcap-ros2-support decoder" if fmt == "mcap" else "rosbags deserialize"
+    ratio = best_theirs / best_ours
+    print(f"  stiffcli whole-topic read     {n / best_ours:14,.0f} messages/s  ({best_ours:.3f} s)")
+    print(f"  {other:<29} {n / best_theirs:14,.0f} messages/s  ({best_theirs:.3f} s)")
+    print(f"  ratio: {ratio:.1f}x (bound {BOUND:.0f}x: {'met' if ratio >= BOUND else 'NOT met'})")
+    return ratio
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--messages", type=int, default=1_000_000)
-    ap.add_argument("--format", choices=["rosbag2", "bag", "mcap"], default="rosbag2")
+    ap.add_argument("--messages", type=int, default=200_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--format", choices=FORMATS, default=None, help="one format (default: all three)")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / {"rosbag2": "bench", "bag": "bench.bag", "mcap": "bench.mcap"}[args.format]
-        t0 = time.perf_counter()
-        _write(path, args.format, args.messages)
-        print(f"wrote {args.messages} WrenchStamped messages as {args.format} in {time.perf_counter() - t0:.1f} s")
-        t0 = time.perf_counter()
-        ours = _ours(path)
-        t_ours = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        theirs = _rosbags(path, args.format)
-        t_theirs = time.perf_counter() - t0
-    if not np.array_equal(ours, theirs):
-        raise SystemExit("the two paths disagree")
-    n = args.messages
-    other = "mcap-ros2-support decoder" if args.format == "mcap" else "rosbags deserialize"
-    print(f"stiffcli whole-topic decode   {n / t_ours:14,.0f} messages/s  ({t_ours:.2f} s)")
-    print(f"{other:<29} {n / t_theirs:14,.0f} messages/s  ({t_theirs:.2f} s)")
-    print(f"ratio: {t_theirs / t_ours:.1f}x")
+    ratios = {fmt: bench(fmt, args.messages, args.repeat) for fmt in ([args.format] if args.format else FORMATS)}
+    print("ratios: " + ", ".join(f"{fmt} {r:.1f}x" for fmt, r in ratios.items()))
+    if min(ratios.values()) < BOUND:
+        raise SystemExit(f"a ratio is below {BOUND:.0f}x")
 
 
 if __name__ == "__main__":
