@@ -310,7 +310,15 @@ class Anne:
         self._size = size
 
     def _estimate(self, X: np.ndarray, k_sn: np.ndarray) -> np.ndarray:
-        per_net = np.stack([n.predict(X) for n in self.model.networks], axis=1)
+        # only the networks that fusion uses for some K_sn of the log are evaluated (the others stay NaN)
+        k_t = self.model.k_t
+        n = min(self.params.neighbours, k_t.shape[0])
+        used = np.zeros(k_t.shape[0], dtype=bool)
+        for value in np.unique(k_sn):
+            used[np.argsort(np.abs(k_t - value), kind="stable")[:n]] = True
+        per_net = np.full((X.shape[0], k_t.shape[0]), np.nan)
+        for j in np.flatnonzero(used):
+            per_net[:, j] = self.model.networks[j].predict(X)
         return fuse(self.model.k_t, per_net, k_sn, order=self.params.order, neighbours=self.params.neighbours)
 
     def step(self, sample: Mapping[str, float]) -> float:
