@@ -60,6 +60,18 @@ def _setup_logging(quiet: bool, verbose: int) -> None:
     logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
 
 
+def _axes_option(_ctx: click.Context, _param: click.Parameter, value: str | None) -> str | None:
+    if value is None:
+        return None
+    from stiffcli.config import LogOptions
+
+    try:
+        axes = LogOptions(axis=value).axes
+    except StiffcliError as err:
+        raise click.BadParameter(str(err).removeprefix("[log] axis "), param_hint="--axis") from None
+    return ",".join(axes)
+
+
 def _reading_options(command: Callable[..., None]) -> Callable[..., None]:
     """--signal, --axis, --time and --resample: how a log is read (estimate, compare)."""
     options = [
@@ -72,7 +84,11 @@ def _reading_options(command: Callable[..., None]) -> Callable[..., None]:
             "force=Fz (repeatable, wins over the config).",
         ),
         click.option(
-            "--axis", type=click.Choice(["x", "y", "z"]), help="Wrench/pose axis for automatic mapping (default z)."
+            "--axis",
+            callback=_axes_option,
+            metavar="AXIS[,AXIS...]",
+            help="Task axis x, y or z (default z), or several such as x,y,z: each is estimated, from one "
+            "reading of the log.",
         ),
         click.option(
             "--time",
@@ -198,7 +214,12 @@ def estimate(
         s = result.summary
         click.echo(
             f"{result.log.path.name}: {s['samples']} samples at {s['time']['rate_hz']:.4g} Hz, "
-            f"{s['duration_s']:.3g} s, {len(result.episodes)} contact episode(s)"
+            f"{s['duration_s']:.3g} s, "
+            + (
+                f"axes {', '.join(r.axis for r in result.axes)}"
+                if len(result.axes) > 1
+                else f"{len(result.episodes)} contact episode(s)"
+            )
         )
         for note in result.log.notes:
             click.echo(f"  note: {note}") if not note.startswith("model parameters") else log.info("  note: %s", note)
@@ -209,12 +230,15 @@ def estimate(
                 f"  note: {result.time.jittered} period(s) off the nominal ts by more than 1 % "
                 f"(largest {result.time.max_jitter:.3g} s); tolerated"
             )
-        for name, est in s["estimators"].items():
-            parts = [f"final {_nm(est['final'])}", f"median in contact {_nm(est['median_in_contact'])}"]
-            if "within_5_percent_from_s" in est:
-                w = est["within_5_percent_from_s"]
-                parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
-            click.echo(f"  {name:<5} " + " · ".join(parts))
+        per_axis = s["axes"] if "axes" in s else {"": s}
+        for ax, entry in per_axis.items():
+            for name, est in entry["estimators"].items():
+                parts = [f"final {_nm(est['final'])}", f"median in contact {_nm(est['median_in_contact'])}"]
+                if "within_5_percent_from_s" in est:
+                    w = est["within_5_percent_from_s"]
+                    parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
+                label = f"{ax} {name}" if ax else name
+                click.echo(f"  {label:<5} " + " · ".join(parts))
         click.echo(f"  wrote {target}/")
 
 
@@ -496,6 +520,8 @@ def compare(
     from stiffcli.report.compare import compare_logs, find_logs, write_comparison
 
     overrides = _signal_overrides(signals)
+    if axis is not None and "," in axis:
+        _fail(StiffcliError(f"compare takes one axis at a time (got --axis {axis}); run it once per axis"))
     options = {
         "config_path": config_path,
         "signal_overrides": overrides,

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -24,8 +25,9 @@ from stiffcli.errors import (
 )
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
 from stiffcli.estimators.base import require_signals
-from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, sidecar_path
+from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, read_log_axes, sidecar_path
 from stiffcli.io.atomic import staged_dir, write_files_atomically
+from stiffcli.io.csv import write_csv_columns
 from stiffcli.io.timebase import resample_uniform
 from stiffcli.report.summary import Episode, contact_episodes, summarize_estimate
 from stiffcli.sim import SimConfig, SimResult, simulate
@@ -33,6 +35,7 @@ from stiffcli.sim.adapt import AdaptRule
 
 __all__ = [
     "ESTIMATORS",
+    "AxisEstimate",
     "adapting_estimator",
     "EstimateResult",
     "estimate_log",
@@ -103,8 +106,24 @@ def make_estimator(name: str, config: Config) -> Estimator:
 
 
 @dataclass(frozen=True)
+class AxisEstimate:
+    """What ``stiffcli estimate`` learns about one task axis of a log."""
+
+    axis: str
+    log: Log
+    config: Config
+    time: TimeInfo
+    traces: list[EstimatorTrace]
+    episodes: list[Episode]
+
+
+@dataclass(frozen=True)
 class EstimateResult:
-    """Everything ``stiffcli estimate`` learns about one log."""
+    """Everything ``stiffcli estimate`` learns about one log.
+
+    ``log``, ``time``, ``traces`` and ``episodes`` are those of the first axis (the only one,
+    usually); ``axes`` holds every axis estimated, in the order asked.
+    """
 
     log: Log
     config: Config
@@ -112,6 +131,7 @@ class EstimateResult:
     traces: list[EstimatorTrace]
     episodes: list[Episode]
     summary: dict[str, Any]
+    axes: tuple[AxisEstimate, ...] = ()
 
 
 def _check_finite(log: Log, names: Sequence[str]) -> None:
@@ -184,9 +204,11 @@ def reading_config(
     )
 
 
-def _trim_leading(log: Log, names: Sequence[str]) -> Log:
-    """Drop the samples before every signal in ``names`` has had its first message."""
-    start = max((log.first_valid.get(n, 0) for n in names), default=0)
+def _trim_leading(log: Log, names: Sequence[str], start: int | None = None) -> Log:
+    """Drop the samples before every signal in ``names`` has had its first message (or before
+    ``start``, if given: a later start shared by several axes)."""
+    if start is None:
+        start = max((log.first_valid.get(n, 0) for n in names), default=0)
     if start <= 0:
         return log
     if start >= len(log):
@@ -226,31 +248,85 @@ def estimate_log(
     user = load_toml(config_path) if config_path is not None else {}
     log_cli = {k: v for k, v in (("axis", axis), ("time", time_source), ("resample", resample)) if v is not None}
     reading = reading_config(path, user, overrides, log_cli)
-    log = read_log(path, reading.signals, reading.log)
-    sources = log.meta_sources + ((str(config_path),) if config_path else ())
-    config = resolve_config(log.meta, user, overrides, sources)
-    config = replace(config, signals=reading.signals, log=reading.log)
+    logs = read_log_axes(path, reading.signals, reading.log)
+    first = next(iter(logs.values()))
+    sources = first.meta_sources + ((str(config_path),) if config_path else ())
+    base = resolve_config(first.meta, user, overrides, sources)
+    base = replace(base, signals=reading.signals, log=reading.log)
     if anne_model is not None:
-        config = replace(config, anne=replace(config.anne, model=str(anne_model)))
-    if "nominal_stiffness" in log.signals:  # the controller's own K_sn is what an estimate starts from
-        k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
-        if math.isfinite(k0) and k0 > 0:
-            if config.coba.initial_estimate is None:
-                config = replace(config, coba=replace(config.coba, initial_estimate=k0))
-            if config.asba.initial_estimate is None:
-                config = replace(config, asba=replace(config.asba, initial_estimate=k0))
-            if config.anne.initial_estimate is None:
-                config = replace(config, anne=replace(config.anne, initial_estimate=k0))
-    built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
-    if any("active_state" in est.required_signals for est in built):
-        log = _with_active_state(log, config)
-    for est in built:
-        for name in est.required_signals:
-            if name not in log.signals and name in log.unresolved:
-                raise UnavailableSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
-        require_signals(log.signals, est.required_signals, est.name)
-    needed = sorted({name for est in built for name in est.required_signals})
-    log = _trim_leading(log, needed)
+        base = replace(base, anne=replace(base.anne, model=str(anne_model)))
+    several = len(logs) > 1
+    prepared: dict[str, tuple[Log, Config, list[Estimator]]] = {}
+    for ax, log in logs.items():
+        with _on_axis(ax, several):
+            config = _with_initial_estimates(base, log)
+            built = [make_estimator(name, config) for name in dict.fromkeys(estimators)]
+            if any("active_state" in est.required_signals for est in built):
+                log = _with_active_state(log, config)
+            for est in built:
+                for name in est.required_signals:
+                    if name not in log.signals and name in log.unresolved:
+                        raise UnavailableSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
+                require_signals(log.signals, est.required_signals, est.name)
+            prepared[ax] = (log, config, built)
+    # every axis starts where the last of them has all its signals, so that they share one time base
+    needed = {ax: sorted({n for est in built for n in est.required_signals}) for ax, (_, _, built) in prepared.items()}
+    start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
+    results: list[AxisEstimate] = []
+    for ax, (log, config, built) in prepared.items():
+        with _on_axis(ax, several):
+            results.append(_estimate_axis(path, ax, _trim_leading(log, needed[ax], start), config, built, needed[ax]))
+    if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
+        raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
+    one = results[0]
+    if several:
+        summary = _axes_summary(results)
+        config = replace(base, log=reading.log)
+    else:
+        summary = _summary(one.log, one.config, one.time, one.traces, one.episodes)
+        config = one.config
+    return EstimateResult(
+        log=one.log,
+        config=config,
+        time=one.time,
+        traces=one.traces,
+        episodes=one.episodes,
+        summary=summary,
+        axes=tuple(results),
+    )
+
+
+@contextlib.contextmanager
+def _on_axis(axis: str, several: bool) -> Iterator[None]:
+    """With several axes, say which one a problem is on."""
+    try:
+        yield
+    except StiffcliError as err:
+        if not several or str(err).startswith(f"axis {axis}"):
+            raise
+        raise type(err)(f"axis {axis}: {err}") from None
+
+
+def _with_initial_estimates(config: Config, log: Log) -> Config:
+    """The controller's own K_sn (the log's first nominal stiffness) is what an estimate starts from."""
+    if "nominal_stiffness" not in log.signals:
+        return config
+    k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
+    if math.isfinite(k0) and k0 > 0:
+        if config.coba.initial_estimate is None:
+            config = replace(config, coba=replace(config.coba, initial_estimate=k0))
+        if config.asba.initial_estimate is None:
+            config = replace(config, asba=replace(config.asba, initial_estimate=k0))
+        if config.anne.initial_estimate is None:
+            config = replace(config, anne=replace(config.anne, initial_estimate=k0))
+        if config.coba_window.initial_estimate is None:
+            config = replace(config, coba_window=replace(config.coba_window, initial_estimate=k0))
+    return config
+
+
+def _estimate_axis(
+    path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str]
+) -> AxisEstimate:
     if config.log.resample:
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
         log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
@@ -273,8 +349,19 @@ def estimate_log(
             )
     force = log.signals.get("force")
     episodes = contact_episodes(log.t, force) if force is not None and np.isfinite(force).all() else []
-    summary = _summary(log, config, time, traces, episodes)
-    return EstimateResult(log=log, config=config, time=time, traces=traces, episodes=episodes, summary=summary)
+    return AxisEstimate(axis=axis, log=log, config=config, time=time, traces=traces, episodes=episodes)
+
+
+_COMMON = ("stiffcli_version", "log", "samples", "duration_s", "time", "config_sources")
+
+
+def _axes_summary(results: Sequence[AxisEstimate]) -> dict[str, Any]:
+    """summary.json of several axes: what the axes share at the top, the rest per axis."""
+    per_axis = {r.axis: _summary(r.log, r.config, r.time, r.traces, r.episodes) for r in results}
+    first = per_axis[results[0].axis]
+    out = {key: first[key] for key in _COMMON}
+    out["axes"] = {ax: {k: v for k, v in entry.items() if k not in _COMMON} for ax, entry in per_axis.items()}
+    return out
 
 
 def _summary(
@@ -305,15 +392,27 @@ def _summary(
     }
 
 
-def estimates_table(result: EstimateResult) -> str:
-    """estimates.csv: ``t``, one column per estimator, then ``<estimator>.<quality>`` columns."""
-    columns: dict[str, np.ndarray] = {}
+def estimate_columns(result: EstimateResult) -> dict[str, np.ndarray]:
+    """The columns of estimates.csv after ``t``: one per estimator, then ``<estimator>.<quality>``."""
+    if len(result.axes) > 1:  # coba_x, coba_y, ..., then coba_x.quality, ...
+        names = [tr.name for tr in result.axes[0].traces]
+        columns = {f"{n}_{r.axis}": r.traces[i].estimate for i, n in enumerate(names) for r in result.axes}
+        for i, n in enumerate(names):
+            for r in result.axes:
+                columns.update({f"{n}_{r.axis}.{key}": v for key, v in r.traces[i].extra.items()})
+        return columns
+    columns = {}
     for tr in result.traces:
         columns[tr.name] = tr.estimate
     for tr in result.traces:
         for key, values in tr.extra.items():
             columns[f"{tr.name}.{key}"] = values
-    return csv_text(result.log.t, columns)
+    return columns
+
+
+def estimates_table(result: EstimateResult) -> str:
+    """estimates.csv as text: ``t``, one column per estimator, then ``<estimator>.<quality>`` columns."""
+    return csv_text(result.log.t, estimate_columns(result))
 
 
 OUTPUT_FILES = ("estimates.csv", "summary.json", "stiffness.png")
@@ -326,20 +425,28 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
     """
-    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp:
-        (tmp / "estimates.csv").write_text(estimates_table(result))
+    from concurrent.futures import ThreadPoolExecutor
+
+    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp, ThreadPoolExecutor(1) as pool:
+        # the CSV writer releases the GIL: format the table while the figure is drawn
+        table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.log.t, estimate_columns(result))
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False) + "\n")
         if plots:
-            from stiffcli.report.plot import plot_stiffness
+            from stiffcli.report.plot import AxisPanel, plot_axes
 
-            plot_stiffness(
+            axes = result.axes or (
+                AxisEstimate("z", result.log, result.config, result.time, result.traces, result.episodes),
+            )
+            plot_axes(
                 tmp / "stiffness.png",
                 title=f"{result.log.path.name} — stiffness estimate",
                 t=result.log.t,
-                signals=result.log.signals,
-                estimates={tr.name: tr.estimate for tr in result.traces},
-                episodes=result.episodes,
+                panels=[
+                    AxisPanel(r.axis, r.log.signals, {tr.name: tr.estimate for tr in r.traces}, r.episodes)
+                    for r in axes
+                ],
             )
+        table.result()
 
 
 def _sim_tables(config: SimConfig, scenario: str) -> dict[str, dict[str, Any]]:
@@ -543,7 +650,7 @@ def inspect_log(
         }
     )
     try:
-        mapping = resolve_signal_map(mlog, reading.signals, reading.log.axis)
+        mapping = resolve_signal_map(mlog, reading.signals, reading.log.axes[0])
         info["signal_map"] = {k: str(v) for k, v in mapping.paths.items()}
         ambiguous = [why for why in mapping.unresolved.values() if why.startswith("several topics")]
         info["problem"] = "; ".join(ambiguous) or None

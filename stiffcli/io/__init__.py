@@ -8,11 +8,11 @@ from pathlib import Path
 
 from stiffcli.config import load_toml, merge_tables
 from stiffcli.errors import LogFormatError
-from stiffcli.io.csv import csv_text, read_csv_log, write_csv_log
+from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
 from stiffcli.io.detect import sniff
 from stiffcli.io.log import Log
 from stiffcli.io.mcap import read_mcap
-from stiffcli.io.messages import LogOptions, MessageLog, assemble
+from stiffcli.io.messages import LogOptions, MessageLog, assemble_axes
 from stiffcli.io.rosbag import read_rosbag
 from stiffcli.io.timebase import TimeInfo, check_timebase
 
@@ -25,6 +25,7 @@ __all__ = [
     "check_timebase",
     "csv_text",
     "read_log",
+    "read_log_axes",
     "sidecar_path",
     "sniff",
     "write_csv_log",
@@ -61,22 +62,42 @@ def open_message_log(path: Path, kind: str | None = None) -> MessageLog:
 
 
 def read_log(path: Path, signal_map: Mapping[str, str] | None = None, options: LogOptions | None = None) -> Log:
-    """Read the log at ``path`` (CSV, MCAP, ROS 1 or ROS 2 bag) with its sidecar config, if any.
+    """Read the log at ``path`` (CSV, MCAP, ROS 1 or ROS 2 bag) with its sidecar config, if any, for
+    the first axis of ``options``.
 
     Raises:
         LogNotFoundError, LogFormatError, MissingSignalError, TimeStampError: see the readers.
     """
+    options = options or LogOptions()
+    axis = options.axes[0]
+    return read_log_axes(path, signal_map, replace(options, axis=axis))[axis]
+
+
+def read_log_axes(
+    path: Path, signal_map: Mapping[str, str] | None = None, options: LogOptions | None = None
+) -> dict[str, Log]:
+    """Read the log at ``path`` once and return one Log per axis of ``options.axes`` (in that order),
+    each with the sidecar config.
+
+    Raises:
+        LogNotFoundError, LogFormatError, MissingSignalError, TimeStampError, ConfigError: see the
+            readers; an axis the log does not have is a MissingSignalError naming the ones it has.
+    """
+    options = options or LogOptions()
     kind = sniff(path)
     if kind == "csv":
-        log = read_csv_log(path, signal_map)
+        logs = read_csv_axes(path, signal_map, options.axes)
     else:
-        log = assemble(open_message_log(path, kind), signal_map or {}, options or LogOptions())
-    meta_sources: tuple[str, ...] = (f"{path} (metadata record)",) if log.meta else ()
+        logs = assemble_axes(open_message_log(path, kind), signal_map or {}, options)
+    first = next(iter(logs.values()))
+    meta_sources: tuple[str, ...] = (f"{path} (metadata record)",) if first.meta else ()
+    meta = first.meta
     side = sidecar_path(path)
     if side.is_file() and side != path:
-        log = replace(log, meta=merge_tables(log.meta, load_toml(side)))
+        meta = merge_tables(meta, load_toml(side))
         meta_sources += (str(side),)
+    notes: tuple[str, ...] = ()
     if meta_sources:
         names = " and ".join(Path(s).name for s in meta_sources)
-        log = replace(log, meta_sources=meta_sources, notes=log.notes + (f"model parameters from {names}",))
-    return log
+        notes = (f"model parameters from {names}",)
+    return {a: replace(log, meta=meta, meta_sources=meta_sources, notes=log.notes + notes) for a, log in logs.items()}

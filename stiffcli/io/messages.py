@@ -13,19 +13,20 @@ previous value.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stiffcli.config import CANONICAL_SIGNALS, LogOptions
+from stiffcli.config import AXES, CANONICAL_SIGNALS, LogOptions
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError, TimeStampError
+from stiffcli.io.csv import AXIS_PLACEHOLDER, SHARED_SIGNALS
 from stiffcli.io.log import Log
 from stiffcli.io.paths import SignalPath, parse_path
 from stiffcli.io.topics import TopicData, TopicInfo, extract
 
-__all__ = ["LogOptions", "MessageLog", "SignalMap", "assemble", "resolve_signal_map", "NUMERIC_TYPES"]
+__all__ = ["LogOptions", "MessageLog", "SignalMap", "assemble", "assemble_axes", "resolve_signal_map", "NUMERIC_TYPES"]
 
 SIGNAL_NAMES = CANONICAL_SIGNALS[1:]
 
@@ -65,9 +66,14 @@ def _ambiguous(name: str, candidates: list[str]) -> MissingSignalError:
     return MissingSignalError(f"several topics could give {name!r}: {', '.join(candidates)}; choose one with {lines}")
 
 
-def auto_candidates(topics: Mapping[str, TopicInfo], name: str, axis: str) -> list[str]:
-    """Paths that could give canonical signal ``name`` without a signal map."""
-    out = []
+def auto_candidates(topics: Mapping[str, TopicInfo], name: str, axis: str, *, several: bool = False) -> list[str]:
+    """Paths that could give canonical signal ``name`` on ``axis`` without a signal map.
+
+    A numeric topic named ``<name>_<axis>`` (``/force_controller/command_x``) is that axis's signal
+    and wins over one named ``<name>``; the latter serves one axis, or every axis for the shared
+    signals (``nominal_stiffness``, ``stiffness``) when ``several`` axes are estimated.
+    """
+    out, per_axis = [], []
     for t in sorted(topics.values(), key=lambda t: t.name):
         last = t.name.rstrip("/").rsplit("/", 1)[-1]
         if name == "force" and t.msgtype in _WRENCH:
@@ -75,9 +81,11 @@ def auto_candidates(topics: Mapping[str, TopicInfo], name: str, axis: str) -> li
         elif name == "position" and t.msgtype in _POSE:
             prefix = _POSE[t.msgtype]
             out.append(f"{t.name}.{prefix}.{axis}" if prefix else f"{t.name}.{axis}")
-        elif t.msgtype in NUMERIC_TYPES and last == name:
+        elif t.msgtype in NUMERIC_TYPES and last == f"{name}_{axis}":
+            per_axis.append(f"{t.name}.data")
+        elif t.msgtype in NUMERIC_TYPES and last == name and (not several or name in SHARED_SIGNALS):
             out.append(f"{t.name}.data")
-    return out
+    return per_axis or out
 
 
 @dataclass(frozen=True)
@@ -88,21 +96,32 @@ class SignalMap:
     unresolved: dict[str, str]
 
 
-def resolve_signal_map(mlog: MessageLog, signal_map: Mapping[str, str], axis: str) -> SignalMap:
-    """The signal path of each canonical signal found in the log.
+def resolve_signal_map(
+    mlog: MessageLog, signal_map: Mapping[str, str], axis: str, *, several: bool = False
+) -> SignalMap:
+    """The signal path of each canonical signal found in the log, for task ``axis``.
 
     A signal that several topics could give is left out (with the reason in ``unresolved``), so it
-    stops only an estimator that needs it; ``force`` is always needed.
+    stops only an estimator that needs it; ``force`` is always needed. ``{axis}`` in a mapped path
+    is replaced by the axis. With ``several`` axes, a mapped path without ``{axis}`` is refused for
+    the per-axis signals (everything but ``nominal_stiffness`` and ``stiffness``).
 
     Raises:
         MissingSignalError: a mapped topic that is not in the log (the message lists the topics),
             no force topic, or several.
-        ConfigError: a path that does not parse.
+        ConfigError: a path that does not parse, or one path for several axes.
     """
     paths: dict[str, SignalPath] = {}
     for name, text in signal_map.items():
         if name == "t":
             raise ConfigError("the time of a message log comes from its stamps; --signal t= applies to CSV logs only")
+        if AXIS_PLACEHOLDER in text:
+            text = text.replace(AXIS_PLACEHOLDER, axis)
+        elif several and name not in SHARED_SIGNALS:
+            raise ConfigError(
+                f"[signals] {name} = {text!r} is one path for every axis; with several axes put {{axis}} in it "
+                f'(e.g. {name} = "/topic.wrench.force.{{axis}}" or "/topic/{name}_{{axis}}.data")'
+            )
         path = parse_path(text)
         if path.topic not in mlog.topics:
             raise MissingSignalError(
@@ -113,19 +132,30 @@ def resolve_signal_map(mlog: MessageLog, signal_map: Mapping[str, str], axis: st
     for name in SIGNAL_NAMES:
         if name in paths:
             continue
-        found = auto_candidates(mlog.topics, name, axis)
+        found = auto_candidates(mlog.topics, name, axis, several=several)
         if len(found) > 1:
             if name == "force":
                 raise _ambiguous(name, found)
             unresolved[name] = str(_ambiguous(name, found))
         elif found:
             paths[name] = parse_path(found[0])
+        elif several and name not in SHARED_SIGNALS:
+            unresolved[name] = (
+                f"no topic of {mlog.path} gives {name!r} on axis {axis} (a numeric topic named "
+                f"{name}_{axis}, or a path with {{axis}} in --signal {name}=...; topics: {_topic_list(mlog.topics)})"
+            )
         else:
             unresolved[name] = (
                 f"no topic of {mlog.path} gives {name!r} by itself (topics: {_topic_list(mlog.topics)}); "
                 f"map one with --signal {name}=/TOPIC.FIELD (stiffcli inspect lists the fields)"
             )
     if "force" not in paths:
+        have = [a for a in AXES if any(t.name.rstrip("/").endswith(f"/force_{a}") for t in mlog.topics.values())]
+        if have and axis not in have:
+            raise MissingSignalError(
+                f"{mlog.path} has no axis {axis!r} (no WrenchStamped topic and no topic force_{axis}); "
+                f"axes in the log: {', '.join(have)}"
+            )
         raise MissingSignalError(
             f"no force topic in {mlog.path} (no WrenchStamped topic and no numeric topic named 'force'); "
             f"topics: {_topic_list(mlog.topics)}; map one with --signal force=/TOPIC.FIELD"
@@ -148,23 +178,49 @@ def _stamps(topic: TopicData, mode: str, *, clock: bool) -> tuple[np.ndarray, st
 
 
 def assemble(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOptions) -> Log:
-    """Read the mapped topics and align every signal onto the force clock.
+    """Read the mapped topics and align every signal onto the force clock (the first of
+    ``options.axes``).
 
     Raises:
         MissingSignalError, LogFormatError, TimeStampError: see the messages.
     """
-    resolved = resolve_signal_map(mlog, signal_map, options.axis)
-    paths = resolved.paths
-    data = mlog.load({p.topic for p in paths.values()})
+    axis = options.axes[0]
+    return assemble_axes(mlog, signal_map, replace(options, axis=axis))[axis]
+
+
+def assemble_axes(mlog: MessageLog, signal_map: Mapping[str, str], options: LogOptions) -> dict[str, Log]:
+    """One Log per axis of ``options.axes``: the topics are loaded once and each field extracted
+    once, then every axis is aligned onto the force clock.
+
+    Raises:
+        MissingSignalError, LogFormatError, TimeStampError, ConfigError: see the messages.
+    """
     for name in options.offsets:
         if name not in SIGNAL_NAMES:
             raise ConfigError(f"time offset for unknown signal {name!r}; signals are: {', '.join(SIGNAL_NAMES)}")
+    several = len(options.axes) > 1
+    resolved = {a: resolve_signal_map(mlog, signal_map, a, several=several) for a in options.axes}
+    data = mlog.load({p.topic for r in resolved.values() for p in r.paths.values()})
+    cache: dict[str, np.ndarray] = {}
+    return {a: _assemble_axis(mlog, data, r, options, cache) for a, r in resolved.items()}
+
+
+def _assemble_axis(
+    mlog: MessageLog,
+    data: Mapping[str, TopicData],
+    resolved: SignalMap,
+    options: LogOptions,
+    cache: dict[str, np.ndarray],
+) -> Log:
+    paths = resolved.paths
     raw: dict[str, tuple[np.ndarray, np.ndarray, str]] = {}
     for name, path in paths.items():
         topic = data[path.topic]
         if not topic.payloads:
             raise LogFormatError(f"topic {path.topic} (for {name!r}) has no messages in {mlog.path}")
-        values = extract(topic, path)
+        if str(path) not in cache:
+            cache[str(path)] = extract(topic, path)
+        values = cache[str(path)]
         stamps, source = _stamps(topic, options.time, clock=name == "force")
         offset = float(options.offsets.get(name, 0.0))
         if offset:

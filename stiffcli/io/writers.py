@@ -8,6 +8,11 @@ Topics: the F/T sensor's ``geometry_msgs/WrenchStamped`` (force on one axis, fra
 the controller's command, reference, active state and nominal stiffness and for the simulator's
 true stiffness. Stamped messages carry the sample time; every message is logged a fraction of a
 period after it (the sensor driver's and the controller's latency).
+
+Several axes: a signal keyed ``<name>_<axis>`` (``force_x``, ``command_y``, ...) is that axis's.
+``force_<axis>`` and ``position_<axis>`` fill that component of the one WrenchStamped and
+PoseStamped; every other per-axis signal gets its own Float64 topic named ``<topic>_<axis>``
+(``/force_controller/command_x``), the names ``stiffcli`` maps automatically.
 """
 
 from __future__ import annotations
@@ -60,24 +65,23 @@ def _messages(
         T["geometry_msgs/msg/PoseStamped"],
     )
     Float64 = T["std_msgs/msg/Float64"]
-    scalars = [
-        name for name in ("command", "reference", "active_state", "nominal_stiffness", "stiffness") if name in signals
-    ]
+    scalars = _scalar_topics(signals)
+    forces, positions = _components(signals, "force", axis), _components(signals, "position", axis)
     zero = {"x": 0.0, "y": 0.0, "z": 0.0}
     for k, stamp in enumerate(t_ns.tolist()):
         sec, nsec = divmod(stamp, 1_000_000_000)
         head = {"stamp": Time(sec=sec, nanosec=nsec), "frame_id": FRAME_ID}
         if ros1:
             head["seq"] = k
-        force = Vector3(**{**zero, axis: float(signals["force"][k])})
+        force = Vector3(**{**zero, **{a: float(v[k]) for a, v in forces.items()}})
         yield (
             *TOPICS["force"],
             stamp + SENSOR_LATENCY_NS,
             WrenchStamped(header=Header(**head), wrench=Wrench(force=force, torque=Vector3(**zero))),
         )
-        if "position" in signals:
+        if positions:
             pose_head = {**head, "frame_id": "base_link"}
-            point = Point(**{**zero, axis: float(signals["position"][k])})
+            point = Point(**{**zero, **{a: float(v[k]) for a, v in positions.items()}})
             yield (
                 *TOPICS["position"],
                 stamp + SENSOR_LATENCY_NS,
@@ -86,8 +90,39 @@ def _messages(
                     pose=Pose(position=point, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
                 ),
             )
-        for name in scalars:
-            yield (*TOPICS[name], stamp + CONTROL_LATENCY_NS, Float64(data=float(signals[name][k])))
+        for key, topic in scalars.items():
+            yield (topic, "std_msgs/msg/Float64", stamp + CONTROL_LATENCY_NS, Float64(data=float(signals[key][k])))
+
+
+_SCALARS = ("command", "reference", "active_state", "nominal_stiffness", "stiffness")
+
+
+def _components(signals: Mapping[str, np.ndarray], name: str, axis: str) -> dict[str, np.ndarray]:
+    """Axis -> values of a vector signal: ``name`` on ``axis``, and ``name_x`` ... on their axes."""
+    out = {axis: signals[name]} if name in signals else {}
+    out.update({a: signals[f"{name}_{a}"] for a in ("x", "y", "z") if f"{name}_{a}" in signals})
+    return out
+
+
+def _scalar_topics(signals: Mapping[str, np.ndarray]) -> dict[str, str]:
+    """Signal key -> Float64 topic, for the scalar signals and their per-axis versions."""
+    out = {}
+    for name in _SCALARS:
+        if name in signals:
+            out[name] = TOPICS[name][0]
+        for a in ("x", "y", "z"):
+            if f"{name}_{a}" in signals:
+                out[f"{name}_{a}"] = f"{TOPICS[name][0]}_{a}"
+    return out
+
+
+def _topics(signals: Mapping[str, np.ndarray]) -> list[tuple[str, str]]:
+    """(topic, message type) of every topic a log of ``signals`` holds."""
+    out = [TOPICS["force"]]
+    if _components(signals, "position", "z"):
+        out.append(TOPICS["position"])
+    out.extend((topic, "std_msgs/msg/Float64") for topic in _scalar_topics(signals).values())
+    return out
 
 
 def _tmp_beside(out: Path, folder: bool) -> Path:
@@ -152,12 +187,12 @@ def _write_mcap(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray],
         writer = Writer(fh)
         writer.start(profile="ros2", library="stiffcli")
         channels: dict[str, int] = {}
-        for name, (topic, msgtype) in TOPICS.items():
-            if name not in signals:
-                continue
-            text, _ = ts.generate_msgdef(msgtype, ros_version=2)
-            schema = writer.register_schema(msgtype, "ros2msg", text.encode())
-            channels[topic] = writer.register_channel(topic, "cdr", schema)
+        schemas: dict[str, int] = {}
+        for topic, msgtype in _topics(signals):
+            if msgtype not in schemas:
+                text, _ = ts.generate_msgdef(msgtype, ros_version=2)
+                schemas[msgtype] = writer.register_schema(msgtype, "ros2msg", text.encode())
+            channels[topic] = writer.register_channel(topic, "cdr", schemas[msgtype])
         for seq, (topic, msgtype, log_ns, msg) in enumerate(_messages(ts, False, t_ns, signals, axis)):
             writer.add_message(
                 channels[topic],
@@ -196,11 +231,7 @@ def _write_rosbag2(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarra
 
 def _fill_bag(writer: Any, ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str) -> None:
     """Add the connections and every message to an open rosbags writer (ROS 1 or ROS 2)."""
-    conns = {
-        topic: writer.add_connection(topic, msgtype, typestore=ts)
-        for name, (topic, msgtype) in TOPICS.items()
-        if name in signals
-    }
+    conns = {topic: writer.add_connection(topic, msgtype, typestore=ts) for topic, msgtype in _topics(signals)}
     serialize = ts.serialize_ros1 if ros1 else ts.serialize_cdr
     for topic, msgtype, log_ns, msg in _messages(ts, ros1, t_ns, signals, axis):
         writer.write(conns[topic], log_ns, bytes(serialize(msg, msgtype)))
