@@ -29,7 +29,7 @@ _ENCODINGS = {"cdr": "cdr", "ros1": "ros1", "json": "json"}
 
 
 def _fail(path: Path, err: Exception) -> LogFormatError:
-    text = str(err) or type(err).__name__
+    text = " ".join(str(err).split()) or type(err).__name__  # on one line
     if isinstance(err, CorruptMcapError):
         if err.truncated:
             return _fail(path, EOFError())

@@ -8,6 +8,7 @@ are (compressed ROS 2 bags, storages of other kinds) go through AnyReader's mess
 
 from __future__ import annotations
 
+import functools
 import sqlite3
 from collections import defaultdict
 from pathlib import Path
@@ -79,8 +80,7 @@ def read_rosbag(path: Path, *, ros1: bool) -> MessageLog:
             storages = None if ros1 else _storages(reader)
     except Exception as err:  # rosbags raises its own errors and sqlite3/struct/yaml errors on damage
         raise LogFormatError(
-            f"cannot read {path} as a {what} bag: {str(err)[:160] or type(err).__name__}; "
-            "check that the recording finished, or re-record it"
+            f"cannot read {path} as a {what} bag: {_one_line(err)}; check that the recording finished, or re-record it"
         ) from err
 
     def decoder(msgtype: str) -> Any:
@@ -97,6 +97,12 @@ def read_rosbag(path: Path, *, ros1: bool) -> MessageLog:
     return MessageLog(path=path, kind=kind, topics=topics, meta={}, loader=load)
 
 
+def _one_line(err: Exception, limit: int = 160) -> str:
+    """A library's message on one line (YAML and sqlite errors span several), cut to ``limit``."""
+    text = " ".join(str(err).split()) or type(err).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _ros1_damage(path: Path, err: CorruptBagError) -> LogFormatError:
     cut = "truncated" if err.truncated else "corrupt"
     return LogFormatError(
@@ -111,15 +117,21 @@ class _LazyStore:
     def __init__(self, path: Path, *, ros1: bool) -> None:
         self.path, self.ros1 = path, ros1
         self.store: Any = None
+        self.failed: Exception | None = None
         self.msgtypes: dict[str, str] = {}
 
     def deserialize(self, data: bytes, topic: str) -> Any:
+        if self.failed is not None:
+            raise self.failed  # once is enough: a damaged bag stays damaged
         if self.store is None:
-            with _open(self.path, self.ros1) as reader:
-                self.msgtypes = {}
-                for conn in reader.connections:
-                    self.msgtypes.setdefault(conn.topic, conn.msgtype)
-                self.store = reader.typestore
+            try:
+                with _open(self.path, self.ros1) as reader:
+                    for conn in reader.connections:
+                        self.msgtypes.setdefault(conn.topic, conn.msgtype)
+                    self.store = reader.typestore
+            except Exception as err:
+                self.failed = LogFormatError(f"cannot read the message definitions of {self.path}: {_one_line(err)}")
+                raise self.failed from err
         if self.ros1:
             return self.store.deserialize_ros1(data, self.msgtypes[topic])
         return self.store.deserialize_cdr(data, self.msgtypes[topic])
@@ -131,6 +143,14 @@ class _LazyStore:
         return {name: decoder(name) for name in names}
 
 
+@functools.lru_cache(maxsize=8)
+def _yaml(text: str) -> Any:
+    """metadata.yaml parsed (once per content: inspect and estimate open a bag more than once)."""
+    from ruamel.yaml import YAML
+
+    return YAML(typ="safe").load(text)
+
+
 def _ros2_folder(path: Path) -> MessageLog | None:
     """A ROS 2 bag folder whose metadata.yaml reads plainly (uncompressed sqlite3 or mcap storage,
     files present): opened from that file alone. None: let rosbags open it (and say what is wrong)."""
@@ -138,9 +158,7 @@ def _ros2_folder(path: Path) -> MessageLog | None:
     if not meta_file.is_file():
         return None
     try:
-        from ruamel.yaml import YAML
-
-        info = YAML(typ="safe").load(meta_file.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        info = _yaml(meta_file.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
         if int(info["version"]) > 9 or info.get("compression_mode") or info.get("compression_format"):
             return None
         kind = str(info["storage_identifier"])
@@ -181,7 +199,7 @@ def _topic_data(
         raise LogFormatError(f"the mcap storage of {path} is damaged: {err}; check it with 'mcap doctor'") from err
     except Exception as err:  # sqlite3.DatabaseError, OSError, rosbags' errors on damage
         raise LogFormatError(
-            f"cannot read the messages of {path} ({type(err).__name__}: {str(err)[:160]}); "
+            f"cannot read the messages of {path} ({type(err).__name__}: {_one_line(err)}); "
             "the bag is damaged: re-record it"
         ) from err
     out = {}

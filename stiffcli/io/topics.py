@@ -56,8 +56,10 @@ class TopicData:
             try:
                 self._decoded = [self.decode(p) for p in self.payloads]
             except Exception as err:  # the decoders raise many kinds on corrupt payloads
+                text = " ".join(str(err).split())[:200] or type(err).__name__  # on one line
                 raise LogFormatError(
-                    f"cannot decode the messages of {self.info.name} ({self.info.msgtype}): {err}"
+                    f"cannot decode the messages of {self.info.name} ({self.info.msgtype}): {text}; "
+                    "the log is damaged or its message definitions do not match"
                 ) from err
         return self._decoded
 
