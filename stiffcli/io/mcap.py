@@ -5,10 +5,7 @@ and as JSON where a topic has no fixed layout."""
 from __future__ import annotations
 
 import json
-import mmap
 import tomllib
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +14,7 @@ import numpy as np
 from stiffcli.errors import LogFormatError
 from stiffcli.io.mcapraw import CorruptMcapError, McapScan, scan_mcap
 from stiffcli.io.messages import MessageLog
-from stiffcli.io.payloads import Payloads
+from stiffcli.io.payloads import Payloads, mapped
 from stiffcli.io.topics import TopicData, TopicInfo, normalize_msgtype
 
 __all__ = ["read_mcap", "METADATA_NAME", "METADATA_KEY"]
@@ -94,27 +91,9 @@ def read_mcap(path: Path) -> MessageLog:
     return MessageLog(path=path, kind="mcap", topics=topics, meta=meta, loader=load)
 
 
-@contextmanager
-def _mapped(path: Path) -> Iterator[bytes | mmap.mmap]:
-    """The file's bytes, memory-mapped (a long log is not copied into memory)."""
-    with open(path, "rb") as fh:
-        try:
-            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-        except (ValueError, OSError):  # empty files, file systems without mmap
-            yield fh.read()
-            return
-        try:
-            yield mm
-        finally:
-            try:
-                mm.close()
-            except BufferError:  # a numpy view still refers to it; it closes when that goes
-                pass
-
-
 def _scan(path: Path, names: set[str] | None) -> McapScan:
     try:
-        with _mapped(path) as buf:
+        with mapped(path) as buf:
             return scan_mcap(buf, names)
     except (CorruptMcapError, OSError) as err:
         raise _fail(path, err) from err

@@ -7,12 +7,33 @@ of decompressed chunks with numpy, so a topic of a million messages is two array
 
 from __future__ import annotations
 
+import mmap
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 from typing import overload
 
 import numpy as np
 
-__all__ = ["Payloads", "ragged_take"]
+__all__ = ["Payloads", "mapped", "ragged_take"]
+
+
+@contextmanager
+def mapped(path: Path) -> Iterator[bytes | mmap.mmap]:
+    """The file's bytes, memory-mapped (a long log is not copied into memory)."""
+    with open(path, "rb") as fh:
+        try:
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except (ValueError, OSError):  # empty files, file systems without mmap
+            yield fh.read()
+            return
+        try:
+            yield mm
+        finally:
+            try:
+                mm.close()
+            except BufferError:  # a numpy view still refers to it; it closes when that goes
+                pass
 
 
 def ragged_take(buf: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,10 +18,9 @@ import numpy as np
 
 from stiffcli.errors import LogFormatError
 from stiffcli.io.bagraw import CorruptBagError, read_index, scan_bag
-from stiffcli.io.mcap import _mapped
 from stiffcli.io.mcapraw import CorruptMcapError, scan_mcap
 from stiffcli.io.messages import MessageLog
-from stiffcli.io.payloads import Payloads
+from stiffcli.io.payloads import Payloads, mapped
 from stiffcli.io.topics import TopicData, TopicInfo, normalize_msgtype
 
 __all__ = ["read_rosbag"]
@@ -212,7 +211,7 @@ def _topic_data(
 def _read_ros1(path: Path) -> MessageLog:
     """A ROS 1 bag: the index section read directly; messages by ``bagraw``."""
     try:
-        with _mapped(path) as buf:
+        with mapped(path) as buf:
             index = read_index(buf)
     except CorruptBagError as err:
         raise _ros1_damage(path, err) from err
@@ -246,7 +245,7 @@ def _sorted(parts: list[tuple[np.ndarray, np.ndarray, Payloads]]) -> tuple[np.nd
 
 
 def _load_ros1(path: Path, names: set[str]) -> Loaded:
-    with _mapped(path) as buf:
+    with mapped(path) as buf:
         scan = scan_bag(buf, names)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, Payloads]]] = defaultdict(list)
     for conn in sorted(scan.payloads):
@@ -329,7 +328,7 @@ def _sorted_rows(file: Path, name: str, texts: list[str], blob: bytes) -> tuple[
 
 
 def _mcap_topics(file: Path, names: set[str]) -> dict[str, tuple[np.ndarray, Payloads]]:
-    with _mapped(file) as buf:
+    with mapped(file) as buf:
         scan = scan_mcap(buf, names)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, Payloads]]] = defaultdict(list)
     for cid in sorted(scan.payloads):

@@ -15,6 +15,7 @@ from message_logs import ROS1, ROS2, float64, multiarray, pose_stamped, wrench_s
 
 from stiffcli.errors import LogFormatError, MissingSignalError
 from stiffcli.io.paths import parse_path
+from stiffcli.io.payloads import Payloads, ragged_take
 from stiffcli.io.rosfast import FAST_TYPES, fixed_topic
 from stiffcli.io.topics import TopicData, TopicInfo, extract, numeric_fields
 
@@ -328,3 +329,44 @@ def test_ros1_stamps_past_2038_agree_between_fast_and_generic():
     generic = topic("/ft", "geometry_msgs/WrenchStamped", "ros1", payloads, decode_as=WRENCH)
     assert fast.fixed is not None and generic.fixed is None
     assert np.array_equal(fast.header_ns(), generic.header_ns())
+
+
+# --- Payloads: a topic's payloads as one byte array and offsets, as the raw readers give them --------
+
+
+def test_payloads_behave_as_the_list_of_bytes():
+    rng = np.random.default_rng(8)
+    items = [bytes(rng.integers(0, 256, size=int(n), dtype=np.uint8)) for n in rng.integers(0, 40, size=50)]
+    p = Payloads.from_list(items)
+    assert len(p) == 50 and list(p) == items and p[-1] == items[-1] and p[3:7] == items[3:7]
+    order = rng.permutation(50)
+    assert list(p.take(order)) == [items[i] for i in order]
+    halves = Payloads.concat([Payloads.from_list(items[:20]), Payloads.from_list(items[20:])])
+    assert list(halves) == items
+    with pytest.raises(IndexError):
+        p[50]
+
+
+def test_ragged_take_equals_slicing_and_refuses_pieces_past_the_end():
+    rng = np.random.default_rng(9)
+    buf = rng.integers(0, 256, size=500, dtype=np.uint8)
+    starts = np.sort(rng.choice(450, size=30, replace=False))
+    lengths = rng.integers(0, 50, size=30)
+    data, offsets = ragged_take(buf, starts, lengths)
+    for k in range(30):
+        assert data[offsets[k] : offsets[k + 1]].tobytes() == buf[starts[k] : starts[k] + lengths[k]].tobytes()
+    with pytest.raises(ValueError, match="past the end"):
+        ragged_take(buf, np.array([490]), np.array([20]))
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_fixed_topic_on_payloads_equals_on_a_list(encoding):
+    rng = np.random.default_rng(10)
+    payloads, forces = _wrenches(encoding, ["ft", "ft_sensor_link", "abc", "a"] * 6, rng)
+    on_list = fixed_topic(payloads, WRENCH, encoding)
+    on_array = fixed_topic(Payloads.from_list(payloads), WRENCH, encoding)
+    assert on_list is not None and on_array is not None
+    for f in on_list.fields():
+        assert np.array_equal(on_list.column(f), on_array.column(f))
+    assert np.array_equal(on_array.column("wrench.force.x"), forces[:, 0])
+    assert np.array_equal(on_list.stamps_ns(), on_array.stamps_ns())
