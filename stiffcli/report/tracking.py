@@ -70,7 +70,7 @@ def tracking_metrics(signals: Mapping[str, np.ndarray], params: ModelParams) -> 
         if name not in signals:
             raise MissingSignalError(
                 f"force tracking needs the signal {name!r} (the input force f_k for 'reference'); "
-                f"map it with [signals] {name} = \"COLUMN\""
+                f'map it with [signals] {name} = "COLUMN"'
             )
     y = np.asarray(signals["force"], dtype=float)
     err = y - designed_response(signals["reference"], params)
