@@ -14,11 +14,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, settings
-
-from stiffcli.estimators.anne import AnneModel, AnneNetwork
 
 settings.register_profile(
     "robustness",
@@ -44,30 +41,10 @@ settings.register_profile(
 )
 
 
-def tiny_anne_model(seed: int = 0, k_t: tuple[float, ...] = (400.0, 800.0, 1600.0), lags: int = 4) -> AnneModel:
-    """A bank of three small networks with seeded random weights (the shapes of a trained model)."""
-    rng = np.random.default_rng(seed)
-    nets = tuple(
-        AnneNetwork(
-            k_t=k,
-            W1=rng.normal(size=(3, 2 * lags)),
-            b1=rng.normal(size=3),
-            W2=rng.normal(size=3),
-            b2=float(rng.normal()),
-            x_mean=rng.normal(size=2 * lags),
-            x_std=1 + rng.random(2 * lags),
-            y_mean=700.0,
-            y_std=200.0,
-        )
-        for k in k_t
-    )
-    return AnneModel(
-        networks=nets, lags_y=lags, lags_u=lags, representation="diff", stride=2, k_s_range=(100.0, 2000.0)
-    )
-
-
 @pytest.fixture(scope="session")
 def anne_model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("anne") / "tiny.pt"
+    from fuzzkit import tiny_anne_model
+
     tiny_anne_model().save(path)
     return path

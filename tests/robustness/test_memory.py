@@ -1,0 +1,173 @@
+"""Long logs do not exhaust memory.
+
+The bounds come from what the design needs, in units of one signal of the log held as float64
+(8 bytes per sample, ``8 N``):
+
+- an estimator's batch path returns its estimate and at most two extra columns, and needs a fixed
+  number of N-long work arrays (filter states, the gate, the held estimate). Whatever its
+  candidate set, network bank or window length, its peak is at most K_ESTIMATOR = 24 such arrays;
+  anything that grows with the candidates or networks (an (N, candidates) matrix, an
+  (N, inputs) window matrix per network) must be worked through in blocks of samples;
+- ``estimate`` holds the log once (C signals), the traces and the summary. Reading may add a
+  bounded buffer, so the whole command peaks at K_PIPELINE = 2 times the log's arrays
+  (``8 N C``) above the interpreter's own footprint.
+
+tracemalloc sees numpy's allocations; the command is measured by its peak resident size in a
+fresh process, because the CSV parser allocates outside Python's allocator.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import tracemalloc
+
+import numpy as np
+import pytest
+from fuzzkit import SAMPLES, tiny_anne_model
+
+from stiffcli.config import Config
+from stiffcli.estimators.anne import AnneParams
+from stiffcli.io import csv_text
+from stiffcli.pipeline import make_estimator
+
+K_ESTIMATOR = 24
+K_PIPELINE = 2.0
+TS = 0.0012
+
+
+def _signals(n: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(0)
+    k = np.arange(n)
+    return {
+        "force": -5 + np.sin(k * TS) + 0.04 * rng.normal(size=n),
+        "command": 1e-3 * rng.normal(size=n),
+        "position": 1e-3 * np.sin(k * TS),
+        "reference": np.where(k % 2000 < 1000, -5.0, -10.0),
+        "active_state": 1e-3 * rng.normal(size=n),
+    }
+
+
+def _peak_of_run(est, signals) -> int:
+    tracemalloc.start()
+    try:
+        est.run(signals)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_coba_on_an_hour_long_log_keeps_to_a_few_arrays():
+    """3 M samples (an hour at 833 Hz): the estimate, the quality and a few work arrays."""
+    n = 3_000_000
+    signals = {k: v for k, v in _signals(n).items() if k in ("force", "command")}
+    peak = _peak_of_run(make_estimator("coba", Config()), signals)
+    assert peak < 6 * 8 * n, f"coba peak {peak / (8 * n):.1f} arrays of N"
+
+
+@pytest.fixture(scope="module")
+def realistic_anne(tmp_path_factory):
+    """The shape of a trained bank: 9 force and 9 command lags, 10 hidden neurons, 7 networks."""
+    path = tmp_path_factory.mktemp("anne-real") / "anne.pt"
+    k_t = (250.0, 500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0)
+    tiny_anne_model(seed=1, k_t=k_t, lags=9, hidden=10, stride=1).save(path)
+    return path
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "coba",
+        "rls",
+        "rls-joint",
+        pytest.param(
+            "anne",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="Anne.run builds the (N, 18) window matrix and, per network, (N, 18) scaled inputs and "
+                "(N, hidden) activations at once (stiffcli/estimators/anne.py, Anne.run/_estimate, "
+                "AnneNetwork.predict): ~30+ arrays of N, growing with the bank; predict in blocks of samples",
+            ),
+        ),
+        pytest.param(
+            "asba",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="Asba.run allocates err = np.empty((N, candidates)) and lse = err[...].copy(), 2 x 60 arrays "
+                "of N with the default 60 candidates (~160 x 8N; 4 GB for an hour-long log) "
+                "(stiffcli/estimators/asba.py, Asba.run); take the argmin over candidates in blocks of samples",
+            ),
+        ),
+    ],
+)
+def test_batch_memory_does_not_grow_with_candidates_or_networks(name, realistic_anne):
+    n = 200_000
+    est = make_estimator(name, Config(anne=AnneParams(model=str(realistic_anne))))
+    signals = {k: v for k, v in _signals(n).items() if k in est.required_signals}
+    if name == "asba":
+        est.run({k: v[:3000] for k, v in signals.items()})  # the curve bank: computed once, not per log
+    peak = _peak_of_run(est, signals)
+    assert peak < K_ESTIMATOR * 8 * n, f"{name} peak {peak / (8 * n):.1f} arrays of N"
+
+
+MEASURE = textwrap.dedent(
+    """
+    import sys
+    from pathlib import Path
+    from stiffcli.pipeline import estimate_log, write_estimate_outputs
+
+    def status(key):
+        for line in open("/proc/self/status"):
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) * 1024
+
+    warm = estimate_log(Path(sys.argv[1]))  # imports and first-call set-up are not the log's
+    write_estimate_outputs(warm, Path(sys.argv[3]) / "warm", plots=False)
+    del warm
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")  # restart the peak resident size (VmHWM) from the current one
+    except OSError:
+        sys.exit(print("unsupported"))
+    base = status("VmRSS")
+    result = estimate_log(Path(sys.argv[2]))
+    write_estimate_outputs(result, Path(sys.argv[3]) / "long", plots=False)
+    print(status("VmHWM") - base)
+    """
+)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="stiffcli/io/csv.py read_csv_log: pandas.read_csv holds the file's text and a pointer per cell "
+    "besides the arrays, ~3.7 x 8NC at its peak (the pyarrow engine ~5 x); read in blocks of rows into "
+    "preallocated arrays",
+)
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the peak resident size from /proc")
+def test_estimate_peaks_at_twice_the_log(tmp_path):
+    n, rng = 300_000, np.random.default_rng(2)
+    t = np.arange(n) * TS
+    columns = {
+        "force": -5 + np.sin(t) + 0.04 * rng.normal(size=n),
+        "command": 1e-3 * rng.normal(size=n),
+        "reference": np.full(n, -5.0),
+        "position": 1e-3 * np.sin(t),
+        "active_state": 1e-3 * rng.normal(size=n),
+        "nominal_stiffness": np.full(n, 1000.0),
+        "stiffness": np.full(n, 2000.0),
+    }
+    log = tmp_path / "long.csv"
+    log.write_text(csv_text(t, columns))
+    proc = subprocess.run(
+        [sys.executable, "-c", MEASURE, str(SAMPLES / "under_ks2000_ksn1000.csv"), str(log), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    if proc.stdout.strip() == "unsupported":
+        pytest.skip("the peak resident size cannot be reset here")
+    arrays = 8 * n * (len(columns) + 1)  # t and the seven signals
+    grown = int(proc.stdout.strip().splitlines()[-1])
+    assert grown < K_PIPELINE * arrays, f"estimate peaked at {grown / arrays:.2f} x the log's arrays"
