@@ -1,0 +1,92 @@
+"""Peak memory of ``stiffcli estimate`` on a long CSV log, against the size of the log.
+
+Writes a one-hour log at 833 Hz (3 M rows, the eight canonical columns) into a temporary folder,
+then runs ``stiffcli estimate LOG -e ESTIMATOR --no-plots`` in a child process and prints its
+peak resident size above that of the same command on a shipped sample log (the interpreter and
+its libraries), as a multiple of the log's float64 arrays (8 bytes x rows x columns) and of the
+file:
+
+    python benchmarks/bench_memory.py [--rows 3000000] [-e coba]
+
+(Linux: the peak is the child's VmHWM from /proc.) Measured on a 2-CPU machine: ``-e coba``
+peaks 722 MB above a small log, 3.8 x the log's 192 MB of arrays, nearly all of it in
+``pandas.read_csv``; ``-e asba`` peaks 3.2 GB above it, 17 x, in ASBA's (N, candidates) matrices.
+
+The design needs the log once, the traces and a bounded read buffer: about 2 x the log's arrays
+(tests/robustness/test_memory.py holds the bound).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stiffcli.io import csv_text
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs" / "under_ks2000_ksn1000.csv"
+TS = 0.0012
+
+
+def _peak_rss(args: list[str], cwd: Path) -> tuple[int, float]:
+    """Peak resident size [bytes] and wall time [s] of ``stiffcli ARGS`` in a fresh process."""
+    # VmHWM belongs to the new process image; ru_maxrss would keep this parent's peak across exec
+    code = (
+        "import resource, sys\n"
+        "from stiffcli.cli import main\n"
+        "try:\n"
+        f"    main({args!r}, prog_name='stiffcli')\n"
+        "except SystemExit as end:\n"
+        "    assert not end.code, end.code\n"
+        "try:\n"
+        "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]\n"
+        "except OSError:\n"
+        "    hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "print(hwm)\n"
+    )
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, check=True).stdout
+    return int(out.strip().splitlines()[-1]) * 1024, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rows", type=int, default=3_000_000)
+    ap.add_argument("-e", "--estimator", default="coba")
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    n = args.rows
+    t = np.arange(n) * TS
+    columns = {
+        "force": -5 + np.sin(t) + 0.04 * rng.normal(size=n),
+        "command": 1e-3 * rng.normal(size=n),
+        "reference": np.where(np.arange(n) % 2000 < 1000, -5.0, -10.0),
+        "position": 1e-3 * np.sin(t),
+        "active_state": 1e-3 * rng.normal(size=n),
+        "nominal_stiffness": np.full(n, 1000.0),
+        "stiffness": np.full(n, 2000.0),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        log = root / "hour.csv"
+        log.write_text(csv_text(t, columns))
+        size = log.stat().st_size
+        del columns, t
+        est = ["-e", args.estimator, "--no-plots", "-q"]
+        base, _ = _peak_rss(["estimate", str(SAMPLE), *est, "-o", str(root / "small")], root)
+        peak, wall = _peak_rss(["estimate", str(log), *est, "-o", str(root / "hour")], root)
+    arrays = 8 * n * 8  # t and seven signals
+    grown = peak - base
+    print(f"log: {n} rows, {size / 1e6:.0f} MB of CSV, {arrays / 1e6:.0f} MB as float64 arrays")
+    name = args.estimator
+    print(f"estimate -e {name}: peak {peak / 1e6:.0f} MB, {grown / 1e6:.0f} MB above a small log, {wall:.0f} s")
+    print(f"ratio to the log's arrays: {grown / arrays:.2f} (bound 2.0); to the file: {grown / size:.2f}")
+
+
+if __name__ == "__main__":
+    main()
