@@ -110,12 +110,11 @@ def test_one_bad_key_is_named_in_the_error(table, data):
     except (ConfigError, ModelError) as err:
         message = str(err)
         assert "\n" not in message
-        # the key by name; for q_noise its length against delay, for [log.offsets] the entry
-        assert (
-            repr(key) in message
-            or f"] {key} " in message
-            or (table == "log" and key == "offsets" and "[log.offsets]" in message)
-        ), message
+        # the key by name (also in a message about two keys, "neighbours (2) must exceed order (2)")
+        named = re.search(r"(?<![\w])" + re.escape(key) + r"(?![\w])", message)
+        assert repr(key) in message or named or (table == "log" and key == "offsets" and "[log.offsets]" in message), (
+            message
+        )
 
 
 @ROBUST_FILES

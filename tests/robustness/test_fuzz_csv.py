@@ -23,6 +23,7 @@ from click.testing import CliRunner
 from fuzzkit import ROBUST_FILES, SAMPLES, tree_digest
 from hypothesis import event, given
 from hypothesis import strategies as st
+from hypothesis.control import currently_in_test_context
 
 from stiffcli.cli import main
 from stiffcli.errors import BadSamplesError, StiffcliError
@@ -91,7 +92,7 @@ def _estimate(args, cwd: Path):
 
 
 def _check_outcome(code, out, err, outdir: Path):
-    if code in (0, 1):
+    if code in (0, 1) and currently_in_test_context():
         event(f"exit status {code}" + ("" if code == 0 else ": " + re.sub(r"\S*/\S*|-?\d[\d.e+-]*", "N", err)[7:50]))
     assert "Traceback" not in out + err
     if code == 0:
