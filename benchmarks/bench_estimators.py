@@ -2,12 +2,13 @@
 
     python benchmarks/bench_estimators.py [--samples 1000000] [--step-samples 20000] [--repeat 3]
 
-Prints, for coba, asba, rls, rls-joint and anne, samples/s of run() and of the step() loop and their
-ratio (bound: at least 50x), COBA's run() time over one ``scipy.signal.lfilter`` pass on the same
+Prints, for coba, coba-window, asba, rls, rls-joint and anne, samples/s of run() and of the
+step-by-step replay (``stiffcli.estimators.base.replay``, the path of ``stiffcli estimate --online``)
+and their ratio (bound: at least 50x), COBA's run() time over one ``scipy.signal.lfilter`` pass on the same
 length (bound: at most 4x), and the AOB replay (``replay_active_state``) against the observer stepped
 sample by sample. run() equals the loop over step() (the tests check it), so each ratio compares equal
-work. The step loop is timed on a prefix (``--step-samples``) and scaled per sample; its samples are
-built before timing, as a caller streaming a log would already hold them.
+work. The replay is timed on a prefix (``--step-samples``) and scaled per sample; it builds each
+sample from the log's columns, as replaying a log step by step does.
 
 The log is a 20 s simulated teleoperation run (K_s = 1000 N/m, K_sn = 800 N/m, force noise 0.04 N)
 tiled to ``--samples``: force, command, reference, position, active_state and nominal_stiffness.
@@ -30,6 +31,8 @@ from scipy.signal import lfilter
 from stiffcli.estimators import Coba, CobaParams
 from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams
 from stiffcli.estimators.asba import Asba, AsbaParams
+from stiffcli.estimators.base import replay
+from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
 from stiffcli.model import ModelParams
 from stiffcli.model.aob import ActiveObserver, replay_active_state
@@ -95,6 +98,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         estimators = {
             "coba": Coba(CobaParams(), model),
+            "coba-window": CobaWindow(CobaWindowParams(), model),
             "asba": Asba(AsbaParams(), model, cache_dir=Path(cache)),
             "rls": Rls(RlsParams()),
             "rls-joint": RlsJoint(RlsParams()),
@@ -105,16 +109,8 @@ def main() -> None:
         for name, est in estimators.items():
             est.run({k: v[:2000] for k, v in signals.items()})  # warm up; builds ASBA's curve bank
             t_run = _best(lambda est=est: est.run(signals), args.repeat)
-            keys = est.required_signals + (("nominal_stiffness",) if name in ("asba", "anne") else ())
-            columns = [signals[k][:m].tolist() for k in keys]
-            rows = [dict(zip(keys, values, strict=True)) for values in zip(*columns, strict=True)]
-
-            def loop(est=est, rows=rows) -> None:  # type: ignore[no-untyped-def]
-                est.reset()
-                for row in rows:
-                    est.step(row)
-
-            t_step = _best(loop, 1) * n / m
+            prefix = {k: v[:m] for k, v in signals.items()}
+            t_step = _best(lambda est=est, prefix=prefix: replay(est, prefix), 1) * n / m
             ratio = t_step / t_run
             print(
                 f"{name:10s} {n / t_run:16,.0f} {n / t_step:17,.0f} {ratio:7,.0f}x  "

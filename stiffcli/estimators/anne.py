@@ -59,8 +59,10 @@ class AnneNetwork:
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Stiffness estimates [N/m] for windows X of shape (N, inputs)."""
-        Z = (X - self.x_mean) / self.x_std
-        H = np.tanh(Z @ self.W1.T + self.b1)
+        # W1 ((X - mean) / std) + b1, with the input scaling folded into the weights
+        W1s = self.W1 / self.x_std
+        b1s = self.b1 - W1s @ self.x_mean
+        H = np.tanh(X @ W1s.T + b1s)
         return (H @ self.W2 + self.b2) * self.y_std + self.y_mean
 
 
@@ -290,6 +292,9 @@ class AnneParams:
             raise ConfigError(f"[anne] neighbours ({self.neighbours}) must exceed order ({self.order})")
 
 
+_BLOCK = 16384  # windows evaluated at once by Anne.run
+
+
 class Anne:
     """ANNE over one task axis; needs ``force`` and ``command`` (and uses ``nominal_stiffness``)."""
 
@@ -338,12 +343,15 @@ class Anne:
         u = np.asarray(signals["command"], dtype=float)
         N = y.shape[0]
         k_sn = np.asarray(signals.get("nominal_stiffness", np.full(N, self.nominal)), dtype=float)
-        X, first = self.model.windows(y, u)
         out = np.full(N, self._initial)
-        if X.shape[0]:
-            out[first:] = self._estimate(X, k_sn[first:])
-        lo, hi = float(self.model.k_t.min()), float(self.model.k_t.max())
-        outside = ((k_sn < lo) | (k_sn > hi)).astype(float)
+        first = self.model.windows(y[:0], u[:0])[1]  # samples before the first full window
+        # in blocks of windows, so the (rows, inputs) matrices stay in cache and memory stays bounded
+        for lo in range(first, N, _BLOCK):
+            hi = min(N, lo + _BLOCK)
+            X, _ = self.model.windows(y[lo - first : hi], u[lo - first : hi])
+            out[lo:hi] = self._estimate(X, k_sn[lo:hi])
+        k_lo, k_hi = float(self.model.k_t.min()), float(self.model.k_t.max())
+        outside = ((k_sn < k_lo) | (k_sn > k_hi)).astype(float)
         return EstimatorTrace(self.name, out, {"extrapolated": outside})
 
 

@@ -1,4 +1,5 @@
-"""The estimator protocol: ``reset()``, ``step(sample)`` and a vectorised ``run(signals)``."""
+"""The estimator protocol: ``reset()``, ``step(sample)`` and a vectorised ``run(signals)``; and
+``replay``, the step-by-step path over a whole log."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from stiffcli.errors import UnavailableSignalError
 
-__all__ = ["Estimator", "EstimatorTrace", "require_signals"]
+__all__ = ["OPTIONAL_SIGNALS", "Estimator", "EstimatorTrace", "replay", "require_signals"]
 
 
 @dataclass(frozen=True)
@@ -54,3 +55,30 @@ def require_signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], w
                 f"{who} needs the signal {name!r}, which the log does not have (it has: {have}); "
                 f'map it with [signals] {name} = "COLUMN" in the config or --signal {name}=COLUMN'
             )
+
+
+# Signals an estimator reads from a sample when they are there (the controller's K_sn).
+OPTIONAL_SIGNALS = ("nominal_stiffness",)
+
+
+def replay(estimator: Estimator, signals: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The estimates of feeding ``signals`` (arrays of shape (N,)) sample by sample through
+    ``estimator.step`` after ``reset()``, as a controller would online; shape (N,).
+
+    Equals ``estimator.run(signals).estimate`` (each estimator's tests check it). Each sample is
+    a mapping of the estimator's required signals, and of ``nominal_stiffness`` when the log has it.
+
+    Raises:
+        UnavailableSignalError: if a required signal is missing.
+    """
+    require_signals(signals, estimator.required_signals, estimator.name)
+    names = estimator.required_signals + tuple(
+        n for n in OPTIONAL_SIGNALS if n in signals and n not in estimator.required_signals
+    )
+    columns = [np.asarray(signals[n], dtype=float).tolist() for n in names]
+    out = np.empty(len(columns[0]) if columns else 0)
+    estimator.reset()
+    step = estimator.step
+    for k, values in enumerate(zip(*columns, strict=True)):
+        out[k] = step(dict(zip(names, values, strict=True)))
+    return out

@@ -13,8 +13,9 @@ direction, because F and X - X_0 change sign together.
 - :class:`RlsJoint` ("rls-joint") fits F = a X + b, so K_s = a and X_0 = -b/a, without contact
   detection: a constant sensor bias goes into b and does not bias K_s.
 
-Both ``run`` paths evaluate the closed forms of the recursions: exponentially weighted sums,
-computed with ``scipy.signal.lfilter``.
+Both ``run`` paths are the step recursions compiled over the whole log (numba, see
+``_rls_kernels``): an RLS update costs a few scalar operations per sample, fewer than the passes
+over the log any numpy formulation of its resets and skipped samples needs.
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from stiffcli.errors import ConfigError
 from stiffcli.estimators.base import EstimatorTrace, require_signals
@@ -68,7 +68,7 @@ class RlsParams:
 
 def _signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str) -> tuple[np.ndarray, ...]:
     require_signals(signals, names, who)
-    arrays = tuple(np.asarray(signals[name], dtype=float) for name in names)
+    arrays = tuple(np.ascontiguousarray(signals[name], dtype=float) for name in names)
     shape = arrays[0].shape
     for name, values in zip(names, arrays, strict=True):
         if values.ndim != 1 or values.shape != shape:
@@ -102,8 +102,8 @@ class Rls:
         S_xF,k = sum_{i=s..k} lambda^(k-i) x_i F_i                       (= K_k/P_k)
         K_k = S_xF,k / S_xx,k
 
-    the weighted least-squares fit with a ridge prior 1/P_0 towards 0. ``run`` evaluates these
-    sums. After ``step``, ``contact`` (bool) and ``x0`` (X0_hat [m], NaN in free space) describe
+    the weighted least-squares fit with a ridge prior 1/P_0 towards 0. ``run`` runs the same
+    recursion compiled. After ``step``, ``contact`` (bool) and ``x0`` (X0_hat [m], NaN in free space) describe
     the last sample.
     """
 
@@ -118,7 +118,7 @@ class Rls:
         self.contact = False
         self.x0 = math.nan
         self._K = 0.0
-        self._P = self.params.initial_covariance
+        self._S = 1.0 / self.params.initial_covariance  # information 1/P_k [m^2]
 
     def step(self, sample: Mapping[str, float]) -> float:
         """Take one sample (``force`` F_k [N], ``position`` X_k [m]); return K_k [N/m]."""
@@ -134,16 +134,13 @@ class Rls:
             self.contact = True
             self.x0 = X
             self._K = 0.0
-            self._P = self.params.initial_covariance
+            self._S = 1.0 / self.params.initial_covariance
         x = X - self.x0
-        if x == 0.0:
-            self._P = self._P / lam  # no information: only the forgetting acts
-            return self._K
-        # lambda/P + x^2 = (lambda + x^2 P)/P, so P may have overflowed to inf (no prior left).
-        d = lam / self._P + x * x
-        g = x / d  # g_k = P x / (lambda + x^2 P)
-        self._K = self._K + g * (F - x * self._K)
-        self._P = 1.0 / d  # P_k = (1 - g x) P / lambda = P / (lambda + x^2 P)
+        # In information form 1/P_k = lambda/P_{k-1} + x_k^2 (no reciprocal of a reciprocal), and
+        # g_k = P_{k-1} x_k / (lambda + x_k^2 P_{k-1}) = x_k P_k.
+        self._S = lam * self._S + x * x  # x_k = 0 carries no information: only the forgetting acts
+        if x != 0.0:
+            self._K = self._K + (x / self._S) * (F - x * self._K)  # K_k = K_{k-1} + g_k (F_k - x_k K_{k-1})
         return self._K
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
@@ -156,24 +153,13 @@ class Rls:
             MissingSignalError: if ``force`` or ``position`` is missing.
             ValueError: if the signals do not all have shape (N,).
         """
+        from stiffcli.estimators._rls_kernels import rls_kernel
+
         F, X = _signals(signals, self.required_signals, self.name)
-        N = F.shape[0]
         p = self.params
-        contact = np.abs(F) > p.threshold
-        edges = np.diff(np.concatenate([[0], contact.astype(np.int8), [0]]))
-        starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        # x0 per sample: the position at the onset of its episode
-        onset = np.zeros(N, dtype=np.intp)
-        onset[starts] = starts
-        np.maximum.accumulate(onset, out=onset)
-        x0 = np.where(contact, X[onset], np.nan)
-        x = np.where(contact, X - X[onset], 0.0)
-        u = np.stack([x * x, x * F], axis=1)
-        S = _segment_sums(u, starts, stops, p.forgetting, np.array([1.0 / p.initial_covariance, 0.0]))
-        S_xx, S_xF = S[:, 0], S[:, 1]
-        estimate = np.zeros(N)
-        np.divide(S_xF, S_xx, out=estimate, where=contact & (S_xx > 0))  # S_xx = 0: no information yet
-        return EstimatorTrace(name=self.name, estimate=estimate, extra={"contact": contact.astype(float), "x0": x0})
+        estimate, x0 = rls_kernel(F, X, p.threshold, p.forgetting, p.initial_covariance)
+        contact = (np.abs(F) > p.threshold).astype(float)
+        return EstimatorTrace(name=self.name, estimate=estimate, extra={"contact": contact, "x0": x0})
 
 
 class RlsJoint:
@@ -193,7 +179,7 @@ class RlsJoint:
     algebraically the covariance form g = P phi/(lambda + phi^T P phi), theta += g (F - phi^T theta),
     P = (P - g phi^T P)/lambda, which with a large P_0 loses about seven digits in the P update
     (it subtracts numbers of order P_0). The estimate is 0 N/m before the first fit and X0 is NaN
-    where a = 0. ``run`` evaluates the sums R_j, r_j with ``lfilter``. After ``step``, ``x0`` holds
+    where a = 0. ``run`` runs the same recursion compiled. After ``step``, ``x0`` holds
     the current X_0 estimate [m].
     """
 
@@ -208,8 +194,9 @@ class RlsJoint:
         self.x0 = math.nan
         self._K = 0.0
         self._X_r: float | None = None
-        self._R = np.eye(2) / self.params.initial_covariance
-        self._r = np.zeros(2)
+        prior = 1.0 / self.params.initial_covariance
+        self._R = (prior, 0.0, 0.0, prior)  # R_0 = I / P_0, row-major
+        self._r = (0.0, 0.0)
 
     def step(self, sample: Mapping[str, float]) -> float:
         """Take one sample (``force`` F_k [N], ``position`` X_k [m]); return K_k [N/m]."""
@@ -220,14 +207,22 @@ class RlsJoint:
         if self._X_r is None:
             self._X_r = X
         lam = self.params.forgetting
-        phi = np.array([X - self._X_r, 1.0])
-        self._R = lam * self._R + np.outer(phi, phi)
-        self._r = lam * self._r + phi * F
-        R, r = self._R, self._r
-        if R[0, 0] * R[1, 1] - R[0, 1] * R[1, 0] > 0.0:  # not singular (only once the prior underflows)
-            a, c = np.linalg.solve(R, r)
-            self._K = float(a)
-            self.x0 = self._X_r - float(c) / float(a) if a != 0.0 else math.nan
+        phi0 = X - self._X_r
+        R00, R01, R10, R11 = self._R
+        r0, r1 = self._r
+        R00 = lam * R00 + phi0 * phi0  # R_j = lambda R_{j-1} + phi_j phi_j^T, phi_j = (x_j, 1)
+        R01 = lam * R01 + phi0
+        R10 = lam * R10 + phi0
+        R11 = lam * R11 + 1.0
+        r0 = lam * r0 + phi0 * F  # r_j = lambda r_{j-1} + phi_j F_j
+        r1 = lam * r1 + F
+        self._R, self._r = (R00, R01, R10, R11), (r0, r1)
+        det = R00 * R11 - R01 * R10
+        if det > 0.0:  # not singular (only once the prior underflows)
+            a = (R11 * r0 - R01 * r1) / det  # theta_j = solve(R_j, r_j), by Cramer's rule
+            c = (R00 * r1 - R10 * r0) / det
+            self._K = a
+            self.x0 = self._X_r - c / a if a != 0.0 else math.nan
         return self._K
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
@@ -240,64 +235,9 @@ class RlsJoint:
             MissingSignalError: if ``force`` or ``position`` is missing.
             ValueError: if the signals do not all have shape (N,).
         """
+        from stiffcli.estimators._rls_kernels import rls_joint_kernel
+
         F, X = _signals(signals, self.required_signals, self.name)
-        N = F.shape[0]
         p = self.params
-        fitted = np.flatnonzero(np.abs(F) > p.threshold)
-        estimate = np.zeros(N)
-        x0 = np.full(N, np.nan)
-        if fitted.size == 0:
-            return EstimatorTrace(name=self.name, estimate=estimate, extra={"x0": x0})
-        Ff = F[fitted]
-        X_r = X[fitted[0]]
-        x = X[fitted] - X_r
-        lam = p.forgetting
-        prior = 1.0 / p.initial_covariance
-        # rows: R00 = sum w x^2, R01 = sum w x, R11 = sum w, r0 = sum w x F, r1 = sum w F
-        u = np.stack([x * x, x, np.ones_like(x), x * Ff, Ff])
-        zi = lam * np.array([[prior], [0.0], [prior], [0.0], [0.0]])
-        S, _ = lfilter([1.0], [1.0, -lam], u, axis=1, zi=zi)
-        R = np.empty((fitted.size, 2, 2))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = S[0], S[1], S[1], S[2]
-        r = np.stack([S[3], S[4]], axis=1)
-        ok = R[:, 0, 0] * R[:, 1, 1] - R[:, 0, 1] * R[:, 1, 0] > 0.0
-        if not ok.all():  # singular only once the prior has underflowed
-            fitted, R, r = fitted[ok], R[ok], r[ok]
-        theta = np.linalg.solve(R, r[:, :, None])[:, :, 0]
-        a, c = theta[:, 0], theta[:, 1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x0_fit = np.where(a != 0.0, X_r - c / a, np.nan)
-        # hold the last fit over skipped samples; 0 N/m and NaN before the first
-        last = np.full(N, -1, dtype=np.intp)
-        last[fitted] = np.arange(fitted.size)
-        np.maximum.accumulate(last, out=last)
-        held = last >= 0
-        estimate[held] = a[last[held]]
-        x0[held] = x0_fit[last[held]]
+        estimate, x0 = rls_joint_kernel(F, X, p.threshold, p.forgetting, p.initial_covariance)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"x0": x0})
-
-
-def _segment_sums(u: np.ndarray, starts: np.ndarray, stops: np.ndarray, lam: float, s0: np.ndarray) -> np.ndarray:
-    """S_k = lam S_{k-1} + u_k within each segment [start, stop), S_{start-1} = s0; 0 elsewhere.
-
-    u has shape (N, m), s0 shape (m,). Segments are padded to the next power of two and stacked as
-    rows, one ``lfilter`` call per length class (at most log2(N) + 1 calls, at most 2N padded
-    samples in all): the same recursion as the online update, with no carry between segments to
-    cancel.
-    """
-    N, m = u.shape
-    out = np.zeros((N, m))
-    if starts.size == 0:
-        return out
-    lengths = stops - starts
-    width = 1 << np.ceil(np.log2(lengths)).astype(np.int64)
-    for W in np.unique(width):
-        rows = np.flatnonzero(width == W)
-        cols = np.arange(int(W))
-        valid = cols[None, :] < lengths[rows, None]
-        idx = np.where(valid, starts[rows, None] + cols[None, :], 0)
-        block = np.where(valid[:, :, None], u[idx], 0.0)
-        zi = np.broadcast_to(lam * s0, (rows.size, 1, m))
-        S, _ = lfilter([1.0], [1.0, -lam], block, axis=1, zi=zi)
-        out[idx[valid]] = S[valid]
-    return out

@@ -141,6 +141,21 @@ def test_step_equals_run():
     assert model.stride > 1
 
 
+@pytest.mark.parametrize("block", [1, 7, 64])
+def test_run_in_blocks_equals_one_block(monkeypatch, block):
+    """run() evaluates the windows block by block; the block size must not change a value, also
+    with a K_sn that changes during the log (fusion per sample)."""
+    import stiffcli.estimators.anne as anne_module
+
+    model = _tiny_model(k_t=(400.0, 800.0, 1200.0))
+    r = _run(500.0, 900.0, seed=5, duration=0.2, noise=0.04)
+    signals = dict(r.signals)
+    signals["nominal_stiffness"] = np.where(np.arange(r.t.size) < 90, 500.0, 1000.0)
+    whole = Anne(AnneParams(), model, 500.0).run(signals).estimate
+    monkeypatch.setattr(anne_module, "_BLOCK", block)
+    np.testing.assert_allclose(Anne(AnneParams(), model, 500.0).run(signals).estimate, whole, rtol=1e-12, atol=0)
+
+
 OPTIONS = TrainOptions(seed=0)
 
 

@@ -1,0 +1,95 @@
+"""Compiled batch paths of the RLS baselines: the very recursions of ``Rls.step`` and
+``RlsJoint.step``, run over a whole log by numba.
+
+An RLS update is a handful of scalar operations per sample, data-dependent (contact onsets reset
+it, skipped samples hold it), so a numpy formulation needs more passes over the log than the
+recursion has operations. Compiled, the loop does the same arithmetic in the same order as the
+step path, so ``run()`` equals a loop over ``step()`` to the last bit. Imported only when an RLS
+baseline runs, so the command line does not pay numba's start-up otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["rls_joint_kernel", "rls_kernel"]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def rls_kernel(F: np.ndarray, X: np.ndarray, threshold: float, lam: float, P0: float) -> tuple[np.ndarray, np.ndarray]:
+    """``Rls.step`` over every sample: (estimate, x0), each of shape (N,). (Contact is |F| > epsilon,
+    one vectorised comparison; writing it here too would make the loop memory-bound.)"""
+    N = F.shape[0]
+    est = np.empty(N)
+    x0_out = np.empty(N)
+    contact = False
+    x0 = math.nan
+    K = 0.0
+    S = 1.0 / P0
+    for k in range(N):
+        f = F[k]
+        xk = X[k]
+        if not abs(f) > threshold:
+            contact = False
+            x0 = math.nan
+            K = 0.0
+            est[k] = 0.0
+            x0_out[k] = math.nan
+            continue
+        if not contact:
+            contact = True
+            x0 = xk
+            K = 0.0
+            S = 1.0 / P0
+        x = xk - x0
+        S = lam * S + x * x
+        if x != 0.0:
+            K = K + (x / S) * (f - x * K)
+        est[k] = K
+        x0_out[k] = x0
+    return est, x0_out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def rls_joint_kernel(
+    F: np.ndarray, X: np.ndarray, threshold: float, lam: float, P0: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``RlsJoint.step`` over every sample: (estimate, x0), each of shape (N,)."""
+    N = F.shape[0]
+    est = np.empty(N)
+    x0_out = np.empty(N)
+    K = 0.0
+    x0 = math.nan
+    started = False
+    X_r = 0.0
+    R00 = 1.0 / P0
+    R01 = 0.0
+    R10 = 0.0
+    R11 = 1.0 / P0
+    r0 = 0.0
+    r1 = 0.0
+    for k in range(N):
+        f = F[k]
+        if abs(f) > threshold:
+            if not started:
+                started = True
+                X_r = X[k]
+            phi0 = X[k] - X_r
+            R00 = lam * R00 + phi0 * phi0
+            R01 = lam * R01 + phi0
+            R10 = lam * R10 + phi0
+            R11 = lam * R11 + 1.0
+            r0 = lam * r0 + phi0 * f
+            r1 = lam * r1 + f
+            det = R00 * R11 - R01 * R10
+            if det > 0.0:
+                a = (R11 * r0 - R01 * r1) / det
+                c = (R00 * r1 - R10 * r0) / det
+                K = a
+                x0 = X_r - c / a if a != 0.0 else math.nan
+        est[k] = K
+        x0_out[k] = x0
+    return est, x0_out

@@ -1,0 +1,70 @@
+"""The step-by-step replay (``replay``, ``stiffcli estimate --online``) equals every batch path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams
+from stiffcli.estimators.asba import Asba, AsbaParams
+from stiffcli.estimators.base import replay
+from stiffcli.estimators.coba import Coba, CobaParams
+from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
+from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
+from stiffcli.errors import MissingSignalError
+from stiffcli.model.params import ModelParams
+from stiffcli.sim import ScenarioOptions, build_scenario, simulate
+
+
+def _anne_model() -> AnneModel:
+    rng = np.random.default_rng(11)
+    nets = tuple(
+        AnneNetwork(
+            k_t=k,
+            W1=rng.normal(scale=0.3, size=(6, 8)),
+            b1=rng.normal(size=6),
+            W2=rng.normal(size=6),
+            b2=0.1,
+            x_mean=np.zeros(8),
+            x_std=np.full(8, 0.01),
+            y_mean=k,
+            y_std=100.0,
+        )
+        for k in (400.0, 800.0, 1200.0)
+    )
+    return AnneModel(networks=nets, lags_y=4, lags_u=4, representation="diff", stride=2)
+
+
+@pytest.fixture(scope="module")
+def contact_log() -> dict[str, np.ndarray]:
+    """Free space, impact and contact with noise: every estimator has something to do."""
+    cfg = build_scenario("contact", ScenarioOptions(ks=800.0, ksn=600.0, noise_std=0.04, seed=9, duration=0.8))
+    return simulate(cfg).signals
+
+
+def _estimators(tmp_path_factory):
+    model = ModelParams(nominal_stiffness=600.0)
+    cache = tmp_path_factory.mktemp("bank")
+    return [
+        Coba(CobaParams(), model),
+        CobaWindow(CobaWindowParams(), model),
+        Asba(AsbaParams(candidates=(300.0, 600.0, 800.0, 1000.0), t_lse=4, t_u=2, t_o=5), model, cache_dir=cache),
+        Rls(RlsParams()),
+        RlsJoint(RlsParams()),
+        Anne(AnneParams(), _anne_model(), 600.0),
+    ]
+
+
+def test_replay_equals_run_for_every_estimator(contact_log, tmp_path_factory):
+    for est in _estimators(tmp_path_factory):
+        batch = est.run(contact_log).estimate
+        online = replay(est, contact_log)
+        assert online.shape == batch.shape
+        scale = np.maximum(np.abs(batch), 1.0)
+        assert np.max(np.abs(online - batch) / scale) < 1e-9, est.name
+        assert np.unique(batch).size > 1, est.name  # the log moved every estimate at least once
+
+
+def test_replay_names_a_missing_signal():
+    with pytest.raises(MissingSignalError, match="position"):
+        replay(Rls(), {"force": np.zeros(3)})
