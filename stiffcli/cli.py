@@ -145,6 +145,12 @@ def main() -> None:
     help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).",
 )
 @_reading_options
+@click.option(
+    "--online",
+    is_flag=True,
+    help="Also replay each estimator sample by sample, as a controller would run it: print the time per "
+    "sample against the log's period, and check the estimates equal the batch path's.",
+)
 @click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
@@ -159,6 +165,7 @@ def estimate(
     axis: str | None,
     time_source: str | None,
     resample: bool | None,
+    online: bool,
     no_plots: bool,
     force: bool,
     quiet: bool,
@@ -199,6 +206,7 @@ def estimate(
                         time_source=time_source,
                         resample=resample,
                         anne_model=anne_model,
+                        online=online,
                     )
                 )
                 bar.update(1)
@@ -239,6 +247,16 @@ def estimate(
                     parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
                 label = f"{ax} {name}" if ax else name
                 click.echo(f"  {label:<5} " + " · ".join(parts))
+        period = result.config.model.ts
+        for axis_result in result.axes:
+            for name, rep in axis_result.online.items():
+                label = f"{axis_result.axis} {name}" if len(result.axes) > 1 else name
+                same = "equals" if rep.max_difference <= 1e-9 else "DIFFERS from"
+                click.echo(
+                    f"  {label:<5} online: {rep.seconds_per_sample * 1e6:.3g} µs a sample on average, "
+                    f"{rep.max_seconds * 1e6:.3g} µs at most (the period is {period * 1e6:.4g} µs); "
+                    f"{same} the batch path (largest difference {rep.max_difference:.2g} relative)"
+                )
         click.echo(f"  wrote {target}/")
 
 

@@ -6,7 +6,7 @@ import contextlib
 import json
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ from stiffcli.errors import (
     UnavailableSignalError,
 )
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
-from stiffcli.estimators.base import require_signals
+from stiffcli.estimators.base import OPTIONAL_SIGNALS, require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, read_log_axes, sidecar_path
 from stiffcli.io.atomic import staged_dir, write_files_atomically
 from stiffcli.io.csv import write_csv_columns
@@ -115,6 +115,22 @@ class AxisEstimate:
     time: TimeInfo
     traces: list[EstimatorTrace]
     episodes: list[Episode]
+    online: dict[str, OnlineReplay] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class OnlineReplay:
+    """An estimator replayed sample by sample (``estimate --online``), against its batch path.
+
+    Attributes:
+        seconds_per_sample: mean wall time of one ``step()`` [s], building the sample included.
+        max_seconds: the slowest sample [s].
+        max_difference: largest |replay - run()| over the log, relative to max(|run()|, 1 N/m).
+    """
+
+    seconds_per_sample: float
+    max_seconds: float
+    max_difference: float
 
 
 @dataclass(frozen=True)
@@ -234,8 +250,12 @@ def estimate_log(
     time_source: str | None = None,
     resample: bool | None = None,
     anne_model: Path | None = None,
+    online: bool = False,
 ) -> EstimateResult:
     """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
+
+    With ``online``, every estimator is also replayed sample by sample through ``step()``, as a
+    controller would run it, and timed (``AxisEstimate.online``).
 
     ``anne_model`` overrides [anne] model. ``axis``, ``time_source`` and ``resample`` override the
     config's [log] table (resampling puts
@@ -275,7 +295,11 @@ def estimate_log(
     results: list[AxisEstimate] = []
     for ax, (log, config, built) in prepared.items():
         with _on_axis(ax, several):
-            results.append(_estimate_axis(path, ax, _trim_leading(log, needed[ax], start), config, built, needed[ax]))
+            results.append(
+                _estimate_axis(
+                    path, ax, _trim_leading(log, needed[ax], start), config, built, needed[ax], online=online
+                )
+            )
     if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
     one = results[0]
@@ -325,7 +349,7 @@ def _with_initial_estimates(config: Config, log: Log) -> Config:
 
 
 def _estimate_axis(
-    path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str]
+    path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str], *, online: bool = False
 ) -> AxisEstimate:
     if config.log.resample:
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
@@ -349,7 +373,39 @@ def _estimate_axis(
             )
     force = log.signals.get("force")
     episodes = contact_episodes(log.t, force) if force is not None and np.isfinite(force).all() else []
-    return AxisEstimate(axis=axis, log=log, config=config, time=time, traces=traces, episodes=episodes)
+    replays = (
+        {est.name: _replay_online(est, log.signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
+        if online
+        else {}
+    )
+    return AxisEstimate(axis=axis, log=log, config=config, time=time, traces=traces, episodes=episodes, online=replays)
+
+
+def _replay_online(est: Estimator, signals: Mapping[str, np.ndarray], batch: np.ndarray) -> OnlineReplay:
+    """Feed the log through ``est.step`` one sample at a time, timing every call."""
+    import time
+
+    names = est.required_signals + tuple(n for n in OPTIONAL_SIGNALS if n in signals and n not in est.required_signals)
+    columns = [np.asarray(signals[n], dtype=float).tolist() for n in names]
+    N = batch.shape[0]
+    out = np.empty(N)
+    took = np.empty(N)
+    clock = time.perf_counter
+    est.reset()
+    for k, values in enumerate(zip(*columns, strict=True)):
+        t0 = clock()
+        out[k] = est.step(dict(zip(names, values, strict=True)))
+        took[k] = clock() - t0
+    scale = np.maximum(np.abs(batch), 1.0)
+    with np.errstate(invalid="ignore"):
+        diff = np.abs(out - batch) / scale
+    both_nan = np.isnan(out) & np.isnan(batch)
+    worst = float(np.max(np.where(both_nan, 0.0, diff), initial=0.0))
+    return OnlineReplay(
+        seconds_per_sample=float(took.mean()) if N else 0.0,
+        max_seconds=float(took.max(initial=0.0)),
+        max_difference=worst if np.isfinite(worst) else math.inf,
+    )
 
 
 _COMMON = ("stiffcli_version", "log", "samples", "duration_s", "time", "config_sources")

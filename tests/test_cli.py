@@ -658,3 +658,19 @@ def test_compare_jobs_must_be_positive(compare_logs_dir, tmp_path, xdg_cache, jo
     out = tmp_path / "cmp"
     one_line_error(invoke("compare", compare_logs_dir, "--jobs", jobs, "-o", out), "--jobs")
     assert not out.exists()
+
+
+def test_estimate_online_replays_every_estimator_and_writes_the_same_files(tmp_path):
+    from stiffcli.cli import main as cli_main
+
+    log = Path(__file__).resolve().parents[1] / "sample_logs" / "under_ks2000_ksn1000.csv"
+    plain = CliRunner().invoke(cli_main, ["estimate", str(log), "-e", "coba", "-e", "rls", "-o", str(tmp_path / "a")])
+    online = CliRunner().invoke(
+        cli_main, ["estimate", str(log), "-e", "coba", "-e", "rls", "--online", "-o", str(tmp_path / "b")]
+    )
+    assert plain.exit_code == 0 and online.exit_code == 0, online.output
+    lines = [line for line in online.output.splitlines() if "online:" in line]
+    assert len(lines) == 2 and all("equals the batch path" in line for line in lines)
+    assert "the period is 1200 µs" in lines[0]
+    for name in ("estimates.csv", "summary.json"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
