@@ -8,7 +8,9 @@ with the reference differences over the last w samples (eq. 4.1, Theorem 1); the
 curve is closest to the measured active state over T_LSE samples is the proposal, and a proposal
 that stays the same for t_u (above K_sn) or t_o (below) samples becomes the estimate (Algorithm 1).
 Candidate curves are valid only while a large reference variation lies within the last w samples:
-|dr_j| >= T_L times the mean |r| over the w2 samples before j (Algorithm 2, step 1).
+|dr_j| >= T_L times the mean |r| over the w2 samples before j (Algorithm 2, step 1). A curve is the
+response under one design, so a change of K_sn (online adaptation) also ends the validity, until the
+next large variation after it.
 """
 
 from __future__ import annotations
@@ -229,6 +231,8 @@ class Asba:
         self._r_prev = 0.0
         self._k = 0
         self._last_large = -(10**18)
+        self._last_retune = -(10**18)  # the last sample at which K_sn changed
+        self._K_sn_prev: float | None = None
         self._err = np.zeros((self.params.t_lse, self.candidates.shape[0]))  # squared errors, ring
         self._valid_run = 0
         self._proposals: list[float] = []
@@ -243,6 +247,9 @@ class Asba:
         """Take ``reference`` f_k [N], ``active_state`` and optionally ``nominal_stiffness``; return K_s,k."""
         p = self.params
         K_sn = float(sample.get("nominal_stiffness", self.model.nominal_stiffness))
+        if self._K_sn_prev is not None and K_sn != self._K_sn_prev:
+            self._last_retune = self._k
+        self._K_sn_prev = K_sn
         r = self._L1(K_sn) * float(sample["reference"])
         dr = r - self._r_prev
         mean_abs = float(np.mean(self._absr[: min(self._k, p.w2)])) if self._k > 0 else 0.0
@@ -253,7 +260,7 @@ class Asba:
         self._absr = np.roll(self._absr, 1)
         self._absr[0] = abs(r)
         self._r_prev = r
-        valid = self._k - self._last_large < self.w
+        valid = self._k - self._last_large < self.w and self._last_retune < self._last_large
         curves = self.bank.row(K_sn)[:, : self.w + 1]
         predicted = curves @ self._dr[: curves.shape[1]]  # eq. 4.1
         self._err = np.roll(self._err, 1, axis=0)
@@ -302,7 +309,9 @@ class Asba:
         large = (dr != 0.0) & (np.abs(dr) >= p.t_l * mean_abs)
         last = np.where(large, idx, -(10**18))
         np.maximum.accumulate(last, out=last)
-        valid = idx - last < self.w
+        retune = np.where(np.concatenate([[False], K_sn[1:] != K_sn[:-1]]), idx, -(10**18))
+        np.maximum.accumulate(retune, out=retune)
+        valid = (idx - last < self.w) & (retune < last)  # a K_sn change ends the curves' validity
         # Only samples in a valid run of at least t_lse samples enter a least-squares window: their
         # candidate active states (eq. 4.1) are computed, run by run, and nothing else.
         run_len = _run_lengths(valid)

@@ -658,3 +658,30 @@ def test_asba_table_of_a_config():
 def test_a_bad_initial_estimate_names_the_key(value):
     with pytest.raises(ConfigError, match=r"^\[asba\] initial_estimate"):
         AsbaParams(initial_estimate=value)
+
+
+def test_a_change_of_k_sn_ends_the_curves_validity_until_the_next_large_reference_change(tmp_path):
+    """After a retune the active state follows another design than the curves of the step before:
+    no proposal until a new large reference variation; the step and batch paths agree."""
+    from stiffcli.estimators.base import replay
+    from stiffcli.model.params import ModelParams
+    from stiffcli.sim import SimConfig, StepInput, simulate
+
+    model = ModelParams(nominal_stiffness=1000.0)
+    run = simulate(
+        SimConfig(
+            model=model, duration=2.0, stiffness=((0.0, 2000.0),), input_force=StepInput(((0.2, -5.0), (1.2, -8.0)))
+        )
+    )
+    signals = dict(run.signals)
+    k_retune = int(0.23 / model.ts)  # 30 ms after the first step, inside its validity window
+    signals["nominal_stiffness"] = np.where(np.arange(run.t.size) < k_retune, 1000.0, 1500.0)
+    est = Asba(
+        AsbaParams(candidates=(1000.0, 1500.0, 2000.0, 2500.0), t_lse=4, t_u=2, t_o=5), model, cache_dir=tmp_path
+    )
+    trace = est.run(signals)
+    proposal = trace.extra["proposal"]
+    second = int(1.2 / model.ts)
+    assert np.isnan(proposal[k_retune:second]).all()
+    assert np.isfinite(proposal[second : second + est.w]).any()
+    np.testing.assert_array_equal(replay(est, signals), trace.estimate)

@@ -120,6 +120,9 @@ def test_asba_adapts_on_its_candidate_grid():
     assert set(np.unique(ksn)) <= set(rule.grid)
     first = int(np.flatnonzero(np.diff(ksn))[0]) + 1
     assert ksn[first] == 2000.0  # the first update after the step is ASBA's exact estimate
+    # after the retune ASBA's curves (responses under the old design) no longer apply: it proposes
+    # nothing more until the next large reference change, so K_sn stays
+    assert np.all(ksn[first:] == 2000.0)
 
 
 def test_position_baselines_cannot_adapt():
