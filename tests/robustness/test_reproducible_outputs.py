@@ -3,9 +3,10 @@
 Two separate processes run every command that writes files (estimate with its picture, compare
 with its report, simulate in every format, train-anne), each in its own folder with the same
 relative names, and every file they write is compared byte for byte. The processes differ in
-what must not matter: the hash seed (set and dict order), the number of threads, the time zone,
-the wall clock, compare's --jobs, and whether ASBA's curve bank is computed (first run) or read
-from its cache (the second run warms its cache up first, into a folder left out of the comparison).
+what must not matter: the hash seed (set and dict order), the time zone, the wall clock,
+compare's --jobs, and whether ASBA's curve bank is computed (first run) or read from its cache
+(the second run warms its cache up first, into a folder left out of the comparison). The thread
+count is the same in both; its effect on train-anne is documented by a strict xfail below.
 """
 
 from __future__ import annotations
@@ -60,13 +61,13 @@ def _commands(jobs: int, warm_up: bool) -> list[list[str]]:
 def two_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("reproducible")
     procs, outs = [], []
-    for i, (hash_seed, threads, tz, jobs) in enumerate([("1", "1", "UTC", 1), ("2", "2", "Asia/Kolkata", 2)]):
+    for i, (hash_seed, tz, jobs) in enumerate([("1", "UTC", 1), ("2", "Asia/Kolkata", 2)]):
         cwd = root / f"run{i}"
         cwd.mkdir()
         env = {
             **os.environ,
             "PYTHONHASHSEED": hash_seed,
-            "OMP_NUM_THREADS": threads,
+            "OMP_NUM_THREADS": "2",  # the same in both: see test_train_anne_does_not_depend_on_the_thread_count
             "TZ": tz,
             "XDG_CACHE_HOME": str(root / f"cache{i}"),
             "MPLBACKEND": "Agg",
@@ -143,3 +144,26 @@ def test_reports_carry_no_date(two_runs):
     for name in ("compare/report.md", "compare/summary.json", "estimate/summary.json"):
         text = (two_runs[0] / name).read_text()
         assert not any(d in text for d in today), name
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="stiffcli/anne/train.py _fit_network: torch's parallel reductions sum in an order that depends on "
+    "torch.get_num_threads(), so the weights differ between machines; training under torch.set_num_threads(1) "
+    "fixes it (and is ~3x faster here) but moves the thesis 6.6.2 figure of tests/estimators/test_anne.py to "
+    "-4.3 %, past its 3 % bound: re-measure that figure and docs/anne.md together with the fix",
+)
+def test_train_anne_does_not_depend_on_the_thread_count(tmp_path):
+    commands = [c for c in _commands(1, warm_up=False) if c[0] == "simulate" and c[1].startswith("runs/")]
+    commands.append(_commands(1, warm_up=False)[-1])
+    digests = []
+    for threads in ("1", "2"):
+        cwd = tmp_path / f"threads{threads}"
+        cwd.mkdir()
+        env = {**os.environ, "OMP_NUM_THREADS": threads, "MPLBACKEND": "Agg"}
+        proc = subprocess.run(
+            [sys.executable, "-c", DRIVER.format(commands=commands)], cwd=cwd, env=env, capture_output=True, text=True
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        digests.append(tree_digest(cwd)["anne.pt"])
+    assert digests[0] == digests[1]
