@@ -108,16 +108,16 @@ def _check_trace(name, trace, n):
 physical = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_subnormal=True)
 
 ARBITRARY_XFAIL = {
-    "rls": "Rls/_segment_sums: x*x and x*F overflow to inf for positions ~1e160+ (RuntimeWarning, inf/NaN sums); "
-    "step() raises ZeroDivisionError once P underflows to 0 (stiffcli/estimators/rls.py, Rls.step/Rls.run)",
-    "asba": "Asba.run: (a - full) ** 2 and the t_lse sums overflow to inf for active states ~1e154+, all "
-    "candidates tie at inf and argmin picks the first one, which is then accepted (stiffcli/estimators/asba.py, "
-    "Asba.run, the err/lse lines); scale the residuals by max|a| before squaring",
-    "anne": "AnneNetwork.predict: Z @ W1.T overflows (RuntimeWarning escapes to the user) for forces ~1e300, "
-    "and force differences overflow to +-inf in input_windows (stiffcli/estimators/anne.py); clip Z before "
-    "the hidden layer, where tanh saturates anyway",
-    "rls-joint": "RlsJoint.run/step: the sums of x*x, x*F overflow to inf for positions ~1e160+, giving "
-    "RuntimeWarning and NaN estimates (stiffcli/estimators/rls.py, RlsJoint)",
+    "rls": "Rls.run/step: x*x and x*F overflow to inf for positions ~1e154+ and the estimate becomes NaN "
+    "(stiffcli/estimators/rls.py, _rls_kernels.py); scale x by the episode's max |x|, or refuse such samples",
+    "asba": "Asba.run: (a - full) ** 2 and the t_lse sums overflow to inf for active states ~1e154+ (all candidates "
+    "tie at inf, argmin picks the first, which is accepted), and np.cumsum(|r|) overflows for references ~1e308 "
+    "(stiffcli/estimators/asba.py, Asba.run); scale residuals and |r| by their max before squaring and summing",
+    "anne": "Anne.run: the first layer's matmul overflows (a RuntimeWarning escapes to the user) for forces ~1e300, "
+    "and force differences overflow to +-inf in input_windows (stiffcli/estimators/anne.py); clip the scaled "
+    "inputs before the hidden layer, where tanh saturates anyway",
+    "rls-joint": "RlsJoint.run/step: the sums of x*x and x*F overflow to inf for positions ~1e154+ and the estimate "
+    "becomes NaN (stiffcli/estimators/rls.py, _rls_kernels.py)",
 }
 
 
@@ -335,12 +335,6 @@ def test_asba_with_any_valid_parameters_works_or_raises_our_error(
         _check_trace("asba", trace, len(values["force"]))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ZeroDivisionError,
-    reason="Rls.step: x*x overflows to inf, P = 1/d underflows to 0, the next lam / self._P divides by zero "
-    "(stiffcli/estimators/rls.py, Rls.step, 'd = lam / self._P + x * x'); run() gives NaN there",
-)
 def test_rls_step_on_huge_positions_does_not_crash():
     est = make_estimator("rls", Config())
     for X in (0.0, 1e300, -1e300, 1e300):

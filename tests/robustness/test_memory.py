@@ -81,15 +81,7 @@ def realistic_anne(tmp_path_factory):
         "coba",
         "rls",
         "rls-joint",
-        pytest.param(
-            "anne",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="Anne.run builds the (N, 18) window matrix and, per network, (N, 18) scaled inputs and "
-                "(N, hidden) activations at once (stiffcli/estimators/anne.py, Anne.run/_estimate, "
-                "AnneNetwork.predict): ~30+ arrays of N, growing with the bank; predict in blocks of samples",
-            ),
-        ),
+        "anne",
         pytest.param(
             "asba",
             marks=pytest.mark.xfail(
