@@ -31,8 +31,6 @@ from stiffcli.model.plant import discretize, force_block
 
 __all__ = ["CobaParams", "Coba", "fob_eigenvalues"]
 
-_BLOCK = 1 << 16  # samples per block of run(): a few arrays of a block stay in cache between its passes
-
 
 @dataclass(frozen=True)
 class CobaParams:
@@ -207,20 +205,27 @@ class Coba:
             # g: the second state first (pole c), folded into the numerator of the first (pole p).
             p_ = M[0, 0]
             b_e, a_e = [p_, -p_], [1.0, -p_]
-            b_s, a_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]], [1.0, -M[1, 1]]
-            a_g = [1.0, -p_]
-            _, z_e = lfilter(b_e, a_e, y[:head], zi=[-p_ * h_init]) if N else (None, None)
-            z_s, z_g = [0.0], [0.0]
-            # Blocks that stay in cache, with the filter states carried over (the same recursion as
-            # one call): three passes over a block, and no full-length temporaries to page in.
-            for j0 in range(0, tail, _BLOCK):
-                j1 = min(j0 + _BLOCK, tail)
-                e, z_e = lfilter(b_e, a_e, y[head + j0 : head + j1], zi=z_e)
-                s, z_s = lfilter(b_s, a_s, v[j0:j1], zi=z_s)
-                g, z_g = lfilter([1.0], a_g, s, zi=z_g)
-                np.abs(g, out=quality[head + j0 : head + j1])  # |G_k| = |g_k| (eq. 4.12)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    np.divide(e, g, out=estimate[head + j0 : head + j1])  # eq. 4.14: -phi/G = e/g
+            # s: numerator [b_s0, b_s1], pole c = M[1, 1]; then g: pole p
+            b_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]]
+            z_e0 = float(lfilter(b_e, a_e, y[:head], zi=[-p_ * h_init])[1][0]) if N else 0.0
+            from stiffcli.estimators._coba_kernels import coba_fused
+
+            # the three first-order passes, the gate (eq. 4.15) and the held estimate in one loop
+            coba_fused(
+                np.ascontiguousarray(y),
+                np.ascontiguousarray(v),
+                head,
+                p_,
+                float(b_s[0]),
+                float(b_s[1]),
+                float(M[1, 1]),
+                z_e0,
+                float(self.params.g_min),
+                float(self._initial_estimate),
+                estimate,
+                quality,
+            )
+            return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
         elif tail:
             e = y - _linear_recursion(M, y, np.array([k1, k2]), np.array([h_init, 0.0]))
             g = _linear_recursion(M, v, b, np.zeros(2))

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from reference_models import reference_plant, rel_diff
+from scipy.signal import lfilter
 
-import stiffcli.estimators.coba as coba_module
 from stiffcli.errors import ConfigError, MissingSignalError, ModelError
 from stiffcli.estimators.coba import Coba, CobaParams, _hold_last, fob_eigenvalues
 from stiffcli.model.params import ModelParams
-from stiffcli.model.plant import discretize
+from stiffcli.model.plant import discretize, force_block
 from stiffcli.sim import Disturbance, SimConfig, SineInput, StepInput, TeleopInput, simulate
 
 T_S = 0.0012
@@ -505,15 +505,45 @@ def test_hold_last_equals_the_forward_fill_loop(share, runs):
     assert _hold_last(np.empty(0), np.empty(0, dtype=bool), 1.0).shape == (0,)
 
 
+def _three_passes(coba: Coba, signals) -> tuple[np.ndarray, np.ndarray]:
+    """COBA with 2K_c = 0 as three lfilter passes (e = y - h, then g through its two poles), the
+    gate and the held estimate in numpy: what the compiled fused loop of run() must equal."""
+    model, params = coba.model, coba.params
+    y = np.asarray(signals["force"], float)
+    u = np.asarray(signals["command"], float)
+    if params.compensate:
+        p_act = np.asarray(signals["active_state"], float)
+        a = coba._alpha
+        u = u + lfilter([a], [1.0, -(1.0 - a)], p_act, zi=[(1.0 - a) * p_act[0]])[0]
+    d = model.delay
+    N = y.size
+    head = min(N, d + 1)
+    k1 = params.gains[0]
+    a_, c_ = force_block(model.kd, model.ts)
+    g_unit = discretize(1.0, K_D=model.kd, T_s=model.ts, d=d).Phi[:2, 2]
+    p = 1.0 - k1
+    b0, b1 = p * g_unit[0], p * a_ * g_unit[1] - p * g_unit[0] * c_
+    h0 = y[0] if params.initial_state == "first_sample" else 0.0
+    e = lfilter([p, -p], [1.0, -p], y, zi=[-p * h0])[0]
+    s = lfilter([b0, b1], [1.0, -c_], u[: N - head])
+    g = np.concatenate([np.zeros(head), lfilter([1.0], [1.0, -p], s)])
+    quality = np.abs(g)
+    accept = quality >= params.g_min if params.g_min > 0 else quality > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        raw = e / g
+    return _hold_last_loop(raw, accept, coba._initial_estimate), quality
+
+
 @pytest.mark.parametrize("case", ["noisy_step", "teleop", "compensated_two_level", "delay_2"])
-def test_run_in_short_blocks_equals_one_block(varied_logs, case, monkeypatch):
-    """The filter states carry over between blocks of run(): block boundaries change nothing."""
+def test_the_fused_loop_equals_three_lfilter_passes(varied_logs, case):
+    """run() runs COBA's three first-order recursions fused in one compiled loop, in lfilter's own
+    arithmetic: the same numbers as the three passes."""
     model, signals, params = varied_logs[case]
-    whole = Coba(params, model).run(signals)
-    monkeypatch.setattr(coba_module, "_BLOCK", 37)
-    blocks = Coba(params, model).run(signals)
-    np.testing.assert_array_equal(blocks.estimate, whole.estimate)
-    np.testing.assert_array_equal(blocks.extra["quality"], whole.extra["quality"])
+    coba = Coba(params, model)
+    trace = coba.run(signals)
+    estimate, quality = _three_passes(coba, signals)
+    np.testing.assert_allclose(trace.extra["quality"], quality, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(trace.estimate, estimate, rtol=1e-13, atol=0)
 
 
 def test_run_equals_step_when_the_gate_flips_at_random():

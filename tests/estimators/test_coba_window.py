@@ -71,7 +71,9 @@ def test_exact_from_the_first_moving_sample_in_ideal_conditions(K_s):
 def test_run_equals_the_step_loop_on_a_noisy_closed_loop_log():
     model = ModelParams(nominal_stiffness=800.0)
     sim = simulate(
-        SimConfig(model=model, duration=1.5, stiffness=((0.0, 1500.0),), input_force=TeleopInput(), noise_std=0.04, seed=7)
+        SimConfig(
+            model=model, duration=1.5, stiffness=((0.0, 1500.0),), input_force=TeleopInput(), noise_std=0.04, seed=7
+        )
     )
     est = CobaWindow(CobaWindowParams(window=0.05, rel_error=0.05), model)
     trace = est.run(sim.signals)
@@ -156,7 +158,9 @@ def test_a_force_offset_changes_nothing():
     (constant force offset) does not move the estimate."""
     model = ModelParams(nominal_stiffness=800.0)
     sim = simulate(
-        SimConfig(model=model, duration=1.0, stiffness=((0.0, 1200.0),), input_force=TeleopInput(), noise_std=0.02, seed=3)
+        SimConfig(
+            model=model, duration=1.0, stiffness=((0.0, 1200.0),), input_force=TeleopInput(), noise_std=0.02, seed=3
+        )
     )
     est = CobaWindow(CobaWindowParams(), model)
     base = est.run(sim.signals).estimate

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stiffcli.errors import MissingSignalError
 from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams
 from stiffcli.estimators.asba import Asba, AsbaParams
 from stiffcli.estimators.base import replay
 from stiffcli.estimators.coba import Coba, CobaParams
 from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
-from stiffcli.errors import MissingSignalError
 from stiffcli.model.params import ModelParams
 from stiffcli.sim import ScenarioOptions, build_scenario, simulate
 

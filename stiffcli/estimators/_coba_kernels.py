@@ -1,0 +1,61 @@
+"""Compiled batch path of COBA with the thesis's gain on the force derivative, 2K_c = 0.
+
+``Coba.run`` reduces both force observers to three first-order recursions (the force error
+e = y - h, and the unit-stiffness response g through its two poles; see ``Coba.run``). Run as three
+``lfilter`` passes they cost three passes over the log plus the element-wise work; here they run
+fused in one loop with the gate and the held estimate, each recursion written as ``lfilter``'s
+transposed direct form II computes it, so the numbers are those of the three passes. Imported
+only when COBA runs, so the command line does not pay numba's start-up otherwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["coba_fused"]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def coba_fused(
+    y: np.ndarray,
+    v: np.ndarray,
+    head: int,
+    p: float,
+    b_s0: float,
+    b_s1: float,
+    c: float,
+    z_e: float,
+    g_min: float,
+    initial: float,
+    estimate: np.ndarray,
+    quality: np.ndarray,
+) -> None:
+    """Fill ``estimate`` and ``quality`` (shape (N,)) for samples k >= head, given the force error
+    filter's state ``z_e`` after sample head - 1 (the samples before ``head`` have g = 0).
+
+    e_k = p (y_k - y_{k-1}) + p e_{k-1}        (b = [p, -p], a = [1, -p])
+    s_k = b_s0 v_j + b_s1 v_{j-1} + c s_{k-1}   (a = [1, -c]), j = k - head
+    g_k = s_k + p g_{k-1}                      (a = [1, -p])
+    accepted when |g_k| >= g_min (> 0 when g_min = 0); then K_k = e_k / g_k, else K_{k-1}.
+    """
+    N = y.shape[0]
+    held = initial
+    for k in range(head):
+        estimate[k] = held
+    z_s = 0.0
+    z_g = 0.0
+    for k in range(head, N):
+        x = y[k]
+        e = z_e + p * x  # lfilter: y_n = z_0 + b_0 x_n, z_0 = b_1 x_n - a_1 y_n
+        z_e = -p * x - (-p) * e
+        u = v[k - head]
+        s = z_s + b_s0 * u
+        z_s = b_s1 * u - (-c) * s
+        g = z_g + 1.0 * s
+        z_g = 0.0 * s - (-p) * g
+        q = abs(g)
+        quality[k] = q
+        if (q >= g_min) if g_min > 0.0 else (q > 0.0):
+            held = e / g
+        estimate[k] = held
