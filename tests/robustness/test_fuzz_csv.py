@@ -255,3 +255,55 @@ def test_the_installed_command_on_broken_logs(tmp_path, content):
     _check_outcome(proc.returncode, proc.stdout, proc.stderr, tmp_path / "out")
     if content != SAMPLE_BYTES[: len(SAMPLE_BYTES) // 2 + 7]:
         assert proc.returncode == 1
+
+
+def _variants() -> dict[str, str]:
+    src = SAMPLE_BYTES.decode()
+    lines = src.splitlines()
+    return {
+        "bom": "\ufeff" + src,
+        "crlf": src.replace("\n", "\r\n"),
+        "blank-line": "\n".join(lines[:10] + [""] + lines[10:]) + "\n",
+        "space-after-comma": "\n".join(", ".join(row.split(",")) for row in lines) + "\n",
+        "quoted-cells": "\n".join(",".join(f'"{c}"' for c in row.split(",")) for row in lines) + "\n",
+        "padded-header": " " + lines[0].replace(",", " , ") + " \n" + "\n".join(lines[1:]) + "\n",
+        "no-final-newline": src.rstrip("\n"),
+    }
+
+
+@pytest.mark.parametrize("variant", list(_variants()))
+def test_common_spellings_of_one_log_read_the_same(tmp_path, variant):
+    """Spreadsheet and logger exports differ in BOMs, line ends, padding and quoting, not in data."""
+    path = tmp_path / SAMPLE.name
+    path.write_text(_variants()[variant], encoding="utf-8", newline="")
+    got, want = read_log(path), read_log(SAMPLE)
+    assert np.array_equal(got.t, want.t)
+    assert got.signals.keys() == want.signals.keys()
+    for name, values in want.signals.items():
+        assert np.array_equal(got.signals[name], values), name
+
+
+@pytest.mark.parametrize(
+    ("command", "existing"),
+    [
+        (["simulate", "run.csv", "--scenario", "step", "--ks", "2000", "--duration", "0.2"], ["run.csv"]),
+        (["simulate", "run.csv", "--scenario", "step", "--ks", "2000", "--duration", "0.2"], ["run.toml"]),
+        (["simulate", "run.mcap", "--format", "mcap", "--scenario", "step", "--duration", "0.2"], ["run.mcap"]),
+        (["simulate", "run.bag", "--format", "bag", "--scenario", "step", "--duration", "0.2"], ["run.bag"]),
+        (["compare", str(SAMPLE), "-o", "cmp", "--no-plots"], ["cmp/metrics.csv"]),
+        (["train-anne", str(SAMPLE), "-o", "anne.pt", "--max-epochs", "1"], ["anne.pt"]),
+    ],
+    ids=["simulate-csv", "simulate-sidecar", "simulate-mcap", "simulate-bag", "compare", "train-anne"],
+)
+def test_no_command_overwrites_without_force(tmp_path, monkeypatch, command, existing):
+    monkeypatch.chdir(tmp_path)
+    for name in existing:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("mine\n")
+    before = tree_digest(tmp_path)
+    result = CliRunner().invoke(main, command)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    assert result.exit_code == 1, result.output
+    assert result.stderr.startswith("Error: ") and "--force" in result.stderr and result.stderr.count("\n") == 1
+    assert tree_digest(tmp_path) == before
