@@ -162,7 +162,7 @@ def load_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {path}: {err}") from err
     for name, value in data.items():
         if name not in _TABLES:
-            raise ConfigError(f"{path}: unknown table [{name}]{_suggest(name, _TABLES)}")
+            raise ConfigError(f"{path}: unknown table [{_toml_key(name)}]{_suggest(name, _TABLES)}")
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: {name!r} must be a table ([{name}])")
     return data
@@ -175,6 +175,12 @@ def merge_tables(*layers: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str
         for table, values in layer.items():
             out.setdefault(table, {}).update(values)
     return out
+
+
+def _toml_key(name: str) -> str:
+    """A key as TOML writes it: bare when it can be, else quoted, so that a line break or a control
+    character in a file's key cannot split an error message over lines."""
+    return name if name and all(c.isascii() and (c.isalnum() or c in "-_") for c in name) else json.dumps(name)
 
 
 def _suggest(word: str, choices: tuple[str, ...] | list[str]) -> str:
@@ -214,7 +220,7 @@ def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str,
         elif kind == "table":
             if not isinstance(value, dict):
                 raise ConfigError(f"[{table}] {key} must be a table, e.g. [{table}.{key}]")
-            kwargs[key] = {k: _number(f"{table}.{key}", k, v) for k, v in value.items()}
+            kwargs[key] = {k: _number(f"{table}.{key}", _toml_key(k), v) for k, v in value.items()}
         elif kind == "axes":  # a string, or a list of strings (LogOptions checks the names)
             if not (isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))):
                 raise ConfigError(f'[{table}] {key} must be x, y or z, or a list such as ["x", "y"], got {value!r}')

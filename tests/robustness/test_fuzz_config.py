@@ -18,6 +18,7 @@ from click.testing import CliRunner
 from fuzzkit import ROBUST, ROBUST_FILES, SAMPLES
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
+from hypothesis.control import currently_in_test_context
 
 from stiffcli.cli import main
 from stiffcli.config import CANONICAL_SIGNALS, Config, config_from_tables
@@ -159,15 +160,16 @@ def _run_with_config(text: str) -> None:
         if result.exception is not None and not isinstance(result.exception, SystemExit):
             raise result.exception
         assert "Traceback" not in result.output
+        record = event if currently_in_test_context() else (lambda _: None)
         if result.exit_code == 0:
-            event("exit status 0")
+            record("exit status 0")
             assert (outdir / "estimates.csv").is_file()
             return
         assert result.exit_code == 1
         lines = result.stderr.strip().split("\n")
         assert len(lines) == 1 and lines[0].startswith("Error: "), result.stderr
         assert not outdir.exists()
-        event("exit status 1: " + re.sub(r"\S*/\S*", "FILE", lines[0])[7:45])
+        record("exit status 1: " + re.sub(r"\S*/\S*", "FILE", lines[0])[7:45])
 
 
 def test_a_wrong_type_names_table_key_and_value(tmp_path):
@@ -212,3 +214,21 @@ def test_the_unstable_gains_message_does_not_suggest_the_same_gains(tmp_path):
     assert result.exit_code == 1 and "unstable" in result.stderr
     failed = re.search(r"gains (\[[^\]]*\])", result.stderr).group(1)
     assert f"try gains = {failed}" not in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize(
+    "text",
+    ['["a\\nb"]\nx = 1\n', '[log.offsets]\n"force\\nx" = "soon"\n', '["\\u001b[31mred"]\n'],
+    ids=["table", "offset-value", "escape-sequence"],
+)
+def test_odd_names_from_the_file_stay_on_one_line(text):
+    _run_with_config(text)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="stiffcli/config.py LogOptions.__post_init__: '[log.offsets] {name}: not a signal' shows the "
+    "file's key raw, so a quoted key with a line break splits the error; show it with config._toml_key(name)",
+)
+def test_an_offset_for_an_odd_signal_name_stays_on_one_line():
+    _run_with_config('[log.offsets]\n"force\\nx" = 0.1\n')

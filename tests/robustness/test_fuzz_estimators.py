@@ -339,3 +339,33 @@ def test_rls_step_on_huge_positions_does_not_crash():
     est = make_estimator("rls", Config())
     for X in (0.0, 1e300, -1e300, 1e300):
         assert math.isfinite(est.step({"force": 1.0, "position": X}))
+
+
+@ROBUST
+@given(
+    k2=st.sampled_from([0.0, 1e-3, -1e-3, 0.05, 0.5]),
+    k1=st.sampled_from([1e-3, 0.01, 0.3, 1.0]),
+    compensate=st.booleans(),
+    initial_state=st.sampled_from(["first_sample", "zero"]),
+    g_min=st.sampled_from([0.0, 1e-4, 0.002]),
+    delay=st.integers(1, 3),
+    values=signal_sets(magnitude=well_scaled, max_len=40, bound=0.0),
+)
+def test_coba_run_equals_step_for_every_option(k2, k1, compensate, initial_state, g_min, delay, values):
+    """The batch path's variants (triangular or Schur form, compensation, delays) against the loop."""
+    model = ModelParams(delay=delay, q_noise=(1e-4, 1e-12) + (1e-12,) * delay + (1e-4,))
+    params = CobaParams(gains=(k1, k2), compensate=compensate, initial_state=initial_state, g_min=g_min)
+    try:
+        est = make_estimator("coba", Config(coba=params, model=model))
+    except ModelError:
+        return  # gains outside the stable region: refused, naming them
+    signals = _signals_for(est, values)
+    n = len(values["force"])
+    trace = est.run(signals)
+    stepped = _step_loop(est, signals, n)
+    q = trace.extra["quality"]
+    # the gate is a discontinuity; with g_min = 0 every G != 0 is accepted and tiny G are ill-conditioned
+    assume(not np.any(np.abs(q - g_min) <= 1e-7 * max(g_min, 1e-12)))
+    assume(g_min > 0 or not np.any((q > 0) & (q < 1e-6)))
+    scale = max(1.0, float(np.max(np.abs(stepped), initial=0.0)))
+    assert np.allclose(trace.estimate, stepped, rtol=1e-6, atol=1e-6 * scale), (trace.estimate, stepped)
