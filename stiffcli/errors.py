@@ -50,7 +50,7 @@ class UnavailableSignalError(MissingSignalError):
 
 
 class BadSamplesError(LogFormatError):
-    """A signal holds NaN or infinite samples."""
+    """A signal holds NaN, infinite or impossibly large samples."""
 
 
 class TimeStampError(LogFormatError):

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from stiffcli.errors import ConfigError, StiffcliError
-from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 
 __all__ = ["AnneNetwork", "AnneModel", "AnneParams", "Anne", "input_windows", "fuse", "MODEL_FORMAT"]
 
@@ -327,6 +327,8 @@ class Anne:
         return fuse(self.model.k_t, per_net, k_sn, order=self.params.order, neighbours=self.params.neighbours)
 
     def step(self, sample: Mapping[str, float]) -> float:
+        if abs(float(sample["force"])) > MAX_MAGNITUDE or abs(float(sample["command"])) > MAX_MAGNITUDE:
+            check_magnitudes(sample, self.required_signals, "anne")
         self._y.append(float(sample["force"]))
         self._u.append(float(sample["command"]))
         del self._y[: -self._size]
@@ -339,6 +341,7 @@ class Anne:
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         require_signals(signals, self.required_signals, "anne")
+        check_magnitudes(signals, self.required_signals, "anne")
         y = np.asarray(signals["force"], dtype=float)
         u = np.asarray(signals["command"], dtype=float)
         N = y.shape[0]

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.signal import oaconvolve
 
 from stiffcli.errors import ConfigError, StiffcliError
-from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
@@ -246,6 +246,8 @@ class Asba:
     def step(self, sample: Mapping[str, float]) -> float:
         """Take ``reference`` f_k [N], ``active_state`` and optionally ``nominal_stiffness``; return K_s,k."""
         p = self.params
+        if abs(float(sample["reference"])) > MAX_MAGNITUDE or abs(float(sample["active_state"])) > MAX_MAGNITUDE:
+            check_magnitudes(sample, self.required_signals, "asba")
         K_sn = float(sample.get("nominal_stiffness", self.model.nominal_stiffness))
         if self._K_sn_prev is not None and K_sn != self._K_sn_prev:
             self._last_retune = self._k
@@ -282,6 +284,7 @@ class Asba:
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         """Estimate over whole signals; equals a loop over ``step``."""
         require_signals(signals, self.required_signals, "asba")
+        check_magnitudes(signals, self.required_signals, "asba")
         p = self.params
         f = np.asarray(signals["reference"], dtype=float)
         a = np.asarray(signals["active_state"], dtype=float)
@@ -318,30 +321,34 @@ class Asba:
         ok = run_len >= p.t_lse
         stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
         starts = stops - run_len[stops - 1]
-        pos0 = np.concatenate([[0], np.cumsum(stops - starts)])  # where each run starts in err
-        err = np.empty((int(pos0[-1]), self.candidates.shape[0]))  # squared errors of the needed samples
+        T = p.t_lse
+        proposal = np.full(N, np.nan)
         cut = np.concatenate([[0], np.flatnonzero(np.diff(K_sn)) + 1, [N]])
-        for r, (s, t) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
+        for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
+            carry = np.empty((0, self.candidates.shape[0]))  # squared errors of the run's last T - 1 samples
             a0 = s
             while a0 < t:
                 a1 = min(a0 + _PIECE, t, int(cut[np.searchsorted(cut, a0, side="right")]))  # one K_sn per piece
                 taps = self.bank.row(float(K_sn[a0]))[:, : self.w + 1]
                 x0 = max(a0 - self.w, 0)
                 full = oaconvolve(dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
-                rows = slice(pos0[r] + a0 - s, pos0[r] + a1 - s)
-                np.subtract(a[a0:a1, None], full.T, out=err[rows])
-                np.square(err[rows], out=err[rows])
+                err = np.subtract(a[a0:a1, None], full.T)
+                np.square(err, out=err)
+                if carry.shape[0]:
+                    err = np.concatenate([carry, err])
+                base = a1 - err.shape[0]  # sample of err's first row
+                # least squares over the last T samples, newest first as in step(); differences of
+                # a cumulative sum would cancel catastrophically once a diverging candidate's errors
+                # were large. Only the samples of this piece are held: memory does not grow with N.
+                k_lo = max(a0, s + T - 1)
+                if k_lo < a1:
+                    rows = np.arange(k_lo - base, a1 - base)
+                    lse = err[rows]
+                    for lag in range(1, T):
+                        lse += err[rows - lag]
+                    proposal[k_lo:a1] = self.candidates[np.argmin(lse, axis=1)]
+                carry = err[max(0, err.shape[0] - (T - 1)) :] if T > 1 else err[:0]
                 a0 = a1
-        # least squares over the last t_lse samples, newest first as in step(); differences of a
-        # cumulative sum would cancel catastrophically once a diverging candidate's errors were large
-        ok_idx = np.flatnonzero(ok)
-        run_of = np.repeat(np.arange(stops.size), stops - starts - (p.t_lse - 1))
-        at = pos0[run_of] + (ok_idx - starts[run_of])  # row of each proposing sample in err
-        lse = err[at]
-        for lag in range(1, p.t_lse):
-            lse += err[at - lag]
-        proposal = np.full(N, np.nan)
-        proposal[ok_idx] = self.candidates[np.argmin(lse, axis=1)]
         estimate = self._accept(proposal, ok, K_sn)
         return EstimatorTrace(self.name, estimate, {"proposal": proposal})
 

@@ -9,9 +9,17 @@ from typing import Protocol
 
 import numpy as np
 
-from stiffcli.errors import UnavailableSignalError
+from stiffcli.errors import BadSamplesError, UnavailableSignalError
 
-__all__ = ["OPTIONAL_SIGNALS", "Estimator", "EstimatorTrace", "replay", "require_signals"]
+__all__ = [
+    "MAX_MAGNITUDE",
+    "OPTIONAL_SIGNALS",
+    "Estimator",
+    "EstimatorTrace",
+    "check_magnitudes",
+    "replay",
+    "require_signals",
+]
 
 
 @dataclass(frozen=True)
@@ -82,3 +90,24 @@ def replay(estimator: Estimator, signals: Mapping[str, np.ndarray]) -> np.ndarra
     for k, values in enumerate(zip(*columns, strict=True)):
         out[k] = step(dict(zip(names, values, strict=True)))
     return out
+
+
+# Larger than any force [N], command or position [m] a log can hold in SI units, and far enough from
+# the float limit (1.8e308) that squares and sums of such values do not overflow.
+MAX_MAGNITUDE = 1e100
+
+
+def check_magnitudes(signals: Mapping[str, object], names: tuple[str, ...], who: str) -> None:
+    """Raise BadSamplesError naming the first signal of ``names`` with a sample beyond
+    ``MAX_MAGNITUDE`` in magnitude (NaN is not checked here). ``signals`` may hold arrays or floats."""
+    for name in names:
+        values = np.asarray(signals[name], dtype=float)
+        big = np.abs(values) > MAX_MAGNITUDE
+        if big.any():
+            i = int(np.argmax(big.ravel()))
+            where = f" at sample {i}" if values.ndim else ""
+            raise BadSamplesError(
+                f"{who}: signal {name!r} has a sample of magnitude {abs(float(values.ravel()[i])):.3g}{where}; "
+                f"no force, command or position is beyond {MAX_MAGNITUDE:.0e} in SI units: check the log's units "
+                "and the signal map"
+            )

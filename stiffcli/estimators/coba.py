@@ -81,6 +81,15 @@ class CobaParams:
         object.__setattr__(self, "gains", gains)
 
 
+def _stable_gains_hint(gains: tuple[float, float], model: ModelParams) -> str:
+    """'; try gains = [...]' with the first of a few usual gain pairs that is stable for this model
+    and differs from ``gains`` (with K_D = 0 the force-derivative gain must be non-zero)."""
+    for trial in ((0.001, 0.0), (0.001, 0.001), (0.01, 0.01), (0.1, 0.1)):
+        if trial != tuple(gains) and np.max(np.abs(fob_eigenvalues(trial, K_D=model.kd, T_s=model.ts))) < 1.0:
+            return f"; try gains = [{trial[0]}, {trial[1]}]"
+    return ""
+
+
 def fob_eigenvalues(gains: tuple[float, float], *, K_D: float, T_s: float) -> np.ndarray:
     """Eigenvalues of the force block of the FOB error dynamics (I - K_c C) Phi.
 
@@ -106,7 +115,7 @@ class Coba:
             shown = ", ".join(f"{v:.4g}" for v in eig)
             raise ModelError(
                 f"[coba] gains {list(params.gains)} make the force-observer error unstable "
-                f"(eigenvalues {shown}; both need |lambda| < 1); try gains = [0.001, 0.0]"
+                f"(eigenvalues {shown}; both need |lambda| < 1){_stable_gains_hint(params.gains, model)}"
             )
         self.params = params
         self.model = model

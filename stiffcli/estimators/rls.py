@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stiffcli.errors import ConfigError
-from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 
 __all__ = ["RlsParams", "Rls", "RlsJoint"]
 
@@ -75,6 +75,7 @@ def _signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str
             raise ValueError(
                 f"signal {name!r} has shape {values.shape}; signals must share one shape (N,), {names[0]!r} has {shape}"
             )
+    check_magnitudes(dict(zip(names, arrays, strict=True)), names, who)
     return arrays
 
 
@@ -124,6 +125,8 @@ class Rls:
         """Take one sample (``force`` F_k [N], ``position`` X_k [m]); return K_k [N/m]."""
         F = float(sample["force"])
         X = float(sample["position"])
+        if abs(F) > MAX_MAGNITUDE or abs(X) > MAX_MAGNITUDE:
+            check_magnitudes(sample, self.required_signals, self.name)
         lam = self.params.forgetting
         if not abs(F) > self.params.threshold:  # free space (also a NaN force)
             self.contact = False
@@ -202,6 +205,8 @@ class RlsJoint:
         """Take one sample (``force`` F_k [N], ``position`` X_k [m]); return K_k [N/m]."""
         F = float(sample["force"])
         X = float(sample["position"])
+        if abs(F) > MAX_MAGNITUDE or abs(X) > MAX_MAGNITUDE:
+            check_magnitudes(sample, self.required_signals, self.name)
         if not abs(F) > self.params.threshold:
             return self._K  # skipped: estimate held
         if self._X_r is None:

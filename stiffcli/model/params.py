@@ -44,6 +44,11 @@ class ModelParams:
                 raise ModelError(f"[model] {name} must be a positive number, got {value!r}")
         if not isinstance(self.kd, (int, float)) or not math.isfinite(self.kd) or self.kd < 0:
             raise ModelError(f"[model] kd must be a non-negative number, got {self.kd!r}")
+        if self.kd * self.ts > 700.0:  # e^(-K_D T_s) underflows: no discrete plant left to model
+            raise ModelError(
+                f"[model] kd * ts must be at most 700, got {self.kd!r} 1/s * {self.ts!r} s; "
+                "kd is the damping gain K_D in 1/s (the thesis: 10 to 15), ts the sampling time in s"
+            )
         if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
             raise ModelError(f"[model] delay must be a whole number of samples >= 1, got {self.delay!r}")
         q = tuple(float(v) for v in self.q_noise)

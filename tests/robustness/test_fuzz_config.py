@@ -190,25 +190,14 @@ def _estimate_with(tmp_path, text):
     return CliRunner().invoke(main, ["estimate", str(SAMPLE), "-c", str(cfg), "-o", str(tmp_path / "o"), "--no-plots"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="stiffcli/model/plant.py _input_column: K_D**2 overflows (math OverflowError) for kd > ~1.3e154, which "
-    "ModelParams accepts; compute (x + expm1(-x)) / K_D / K_D, or bound kd * ts in ModelParams.__post_init__",
-)
 def test_a_huge_damping_gain_is_an_error_line_not_a_traceback(tmp_path):
     result = _estimate_with(tmp_path, "[model]\nkd = 1e200\n")
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
-    assert result.exit_code in (0, 1)
+    assert result.exit_code == 1 and "kd * ts must be at most 700" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="stiffcli/estimators/coba.py Coba.__init__: with kd = 0 (allowed by ModelParams) the default gains "
-    "[0.001, 0.0] leave the eigenvalue c = 1, and the message advises 'try gains = [0.001, 0.0]', the gains that "
-    "just failed; suggest a non-zero 2K_c (e.g. [0.001, 0.001]) when 2K_c = 0 is the cause",
-)
 def test_the_unstable_gains_message_does_not_suggest_the_same_gains(tmp_path):
     result = _estimate_with(tmp_path, "[model]\nkd = 0.0\n")
     assert result.exit_code == 1 and "unstable" in result.stderr

@@ -25,7 +25,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from stiffcli.config import Config
-from stiffcli.errors import ConfigError, ModelError, StiffcliError
+from stiffcli.errors import BadSamplesError, ConfigError, ModelError, StiffcliError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
@@ -103,22 +103,11 @@ def _check_trace(name, trace, n):
             assert not np.isnan(values).any(), f"{name}.{key} holds NaN"
 
 
-# COBA and RLS overflow silently on magnitudes near the float limit (see the xfail reasons);
+# Magnitudes near the float limit are refused with BadSamplesError (beyond MAX_MAGNITUDE = 1e100);
 # the same properties must hold for every physically possible magnitude.
 physical = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_subnormal=True)
 
-ARBITRARY_XFAIL = {
-    "rls": "Rls.run/step: x*x and x*F overflow to inf for positions ~1e154+ and the estimate becomes NaN "
-    "(stiffcli/estimators/rls.py, _rls_kernels.py); scale x by the episode's max |x|, or refuse such samples",
-    "asba": "Asba.run: (a - full) ** 2 and the t_lse sums overflow to inf for active states ~1e154+ (all candidates "
-    "tie at inf, argmin picks the first, which is accepted), and np.cumsum(|r|) overflows for references ~1e308 "
-    "(stiffcli/estimators/asba.py, Asba.run); scale residuals and |r| by their max before squaring and summing",
-    "anne": "Anne.run: the first layer's matmul overflows (a RuntimeWarning escapes to the user) for forces ~1e300, "
-    "and force differences overflow to +-inf in input_windows (stiffcli/estimators/anne.py); clip the scaled "
-    "inputs before the hidden layer, where tanh saturates anyway",
-    "rls-joint": "RlsJoint.run/step: the sums of x*x and x*F overflow to inf for positions ~1e154+ and the estimate "
-    "becomes NaN (stiffcli/estimators/rls.py, _rls_kernels.py)",
-}
+ARBITRARY_XFAIL: dict[str, str] = {}  # none left: huge magnitudes give BadSamplesError
 
 
 @pytest.mark.parametrize(
@@ -249,9 +238,10 @@ def coba_params(draw):
 @st.composite
 def model_params(draw):
     delay = draw(st.integers(1, 4))
+    ts = draw(st.floats(1e-6, 1.0))
     return ModelParams(
-        ts=draw(st.floats(1e-6, 1.0)),
-        kd=draw(st.floats(0, 1e4)),
+        ts=ts,
+        kd=draw(st.floats(0, min(1e4, 700.0 / ts))),  # ModelParams refuses kd * ts > 700
         tau_f=draw(st.floats(1e-4, 10.0)),
         nominal_stiffness=draw(st.floats(1e-3, 1e8)),
         r_noise=draw(st.floats(1e-9, 1e3)),
@@ -337,8 +327,10 @@ def test_asba_with_any_valid_parameters_works_or_raises_our_error(
 
 def test_rls_step_on_huge_positions_does_not_crash():
     est = make_estimator("rls", Config())
-    for X in (0.0, 1e300, -1e300, 1e300):
-        assert math.isfinite(est.step({"force": 1.0, "position": X}))
+    assert math.isfinite(est.step({"force": 1.0, "position": 0.0}))
+    for X in (1e300, -1e300):
+        with pytest.raises(BadSamplesError, match="position"):
+            est.step({"force": 1.0, "position": X})
 
 
 @ROBUST

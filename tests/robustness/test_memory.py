@@ -82,15 +82,7 @@ def realistic_anne(tmp_path_factory):
         "rls",
         "rls-joint",
         "anne",
-        pytest.param(
-            "asba",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="Asba.run allocates err = np.empty((N, candidates)) and lse = err[...].copy(), 2 x 60 arrays "
-                "of N with the default 60 candidates (~160 x 8N; 4 GB for an hour-long log) "
-                "(stiffcli/estimators/asba.py, Asba.run); take the argmin over candidates in blocks of samples",
-            ),
-        ),
+        "asba",
     ],
 )
 def test_batch_memory_does_not_grow_with_candidates_or_networks(name, realistic_anne):
