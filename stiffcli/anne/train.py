@@ -10,8 +10,9 @@ network is fitted full-batch with L-BFGS (a quasi-Newton method) in float64, sto
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -192,19 +193,35 @@ def _fit_network(
     return AnneNetwork(**{**network.__dict__, "train_rmse": train_rmse, "val_rmse": val_rmse}), epoch
 
 
+@contextlib.contextmanager
+def _one_thread() -> Iterator[None]:
+    """Run torch on one thread: a parallel reduction sums in an order that depends on the thread
+    count, so the weights (and the model file) would differ between machines. For networks this
+    small one thread is also faster than several competing for the cores."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def train_bank(
     datasets: dict[float, tuple[np.ndarray, np.ndarray]],
     options: TrainOptions,
     report: TrainReport | None = None,
     progress: Callable[[float, int, float], None] | None = None,
 ) -> AnneModel:
-    """Fit one network per K_T; deterministic on the CPU for a given seed."""
+    """Fit one network per K_T; deterministic for a given seed, on any CPU and thread count."""
     report = report or TrainReport()
     networks = []
     k_all = np.concatenate([y for _, y in datasets.values()])
     for j, k_t in enumerate(sorted(datasets)):
         X, y = datasets[k_t]
-        network, epochs = _fit_network(float(k_t), X, y, options, j, progress)
+        with _one_thread():
+            network, epochs = _fit_network(float(k_t), X, y, options, j, progress)
         networks.append(network)
         report.epochs[float(k_t)] = epochs
         report.train_rmse[float(k_t)] = network.train_rmse
