@@ -6,7 +6,7 @@ relative names, and every file they write is compared byte for byte. The process
 what must not matter: the hash seed (set and dict order), the time zone, the wall clock,
 compare's --jobs, and whether ASBA's curve bank is computed (first run) or read from its cache
 (the second run warms its cache up first, into a folder left out of the comparison). The thread
-count is the same in both; its effect on train-anne is documented by a strict xfail below.
+count is the same in both; train-anne is also checked under two thread counts below.
 """
 
 from __future__ import annotations
@@ -146,13 +146,6 @@ def test_reports_carry_no_date(two_runs):
         assert not any(d in text for d in today), name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="stiffcli/anne/train.py _fit_network: torch's parallel reductions sum in an order that depends on "
-    "torch.get_num_threads(), so the weights differ between machines; training under torch.set_num_threads(1) "
-    "fixes it (and is ~3x faster here) but moves the thesis 6.6.2 figure of tests/estimators/test_anne.py to "
-    "-4.3 %, past its 3 % bound: re-measure that figure and docs/anne.md together with the fix",
-)
 def test_train_anne_does_not_depend_on_the_thread_count(tmp_path):
     commands = [c for c in _commands(1, warm_up=False) if c[0] == "simulate" and c[1].startswith("runs/")]
     commands.append(_commands(1, warm_up=False)[-1])
