@@ -75,7 +75,7 @@ class LogOptions:
         for name, value in self.offsets.items():
             if name not in CANONICAL_SIGNALS[1:]:
                 raise ConfigError(
-                    f"[log.offsets] {name}: not a signal; signals are: {', '.join(CANONICAL_SIGNALS[1:])}"
+                    f"[log.offsets] {_toml_key(name)}: not a signal; signals are: {', '.join(CANONICAL_SIGNALS[1:])}"
                 )
             _number("log.offsets", name, value)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv as _csv
 import io
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -109,6 +110,12 @@ def _columns_for_axis(table: _Table, signal_map: Mapping[str, str], axis: str, s
     return out
 
 
+def _names(columns: Sequence[str]) -> str:
+    """Column names for an error message, on one line: a name with a control character (a quoted
+    header cell may hold a line break) is shown quoted and escaped."""
+    return ", ".join(c if c.isprintable() else json.dumps(c) for c in columns)
+
+
 def _axes_in(columns: Sequence[str]) -> list[str]:
     return [a for a in ("x", "y", "z") if f"force_{a}" in columns]
 
@@ -135,7 +142,7 @@ def read_csv_axes(
     time_col = signal_map.get("t", "t")
     if time_col not in columns:
         raise MissingSignalError(
-            f"{path} has no time column {time_col!r} (columns: {', '.join(columns)}); "
+            f"{path} has no time column {time_col!r} (columns: {_names(columns)}); "
             f'name it with [signals] t = "COLUMN" or --signal t=COLUMN'
         )
     several = len(axes) > 1
@@ -147,7 +154,7 @@ def read_csv_axes(
                 raise MissingSignalError(
                     f"{path} has no column {column!r} (mapped to {name!r}"
                     + (f" on axis {axis}" if AXIS_PLACEHOLDER in signal_map.get(name, "") else "")
-                    + f"); columns: {', '.join(columns)}"
+                    + f"); columns: {_names(columns)}"
                 )
         if "force" not in found and (several or _axes_in(columns)):
             have = _axes_in(columns)

@@ -19,7 +19,7 @@ from stiffcli import __version__
 from stiffcli.config import dump_toml
 from stiffcli.errors import ConfigError, LogNotFoundError, StiffcliError, UnavailableSignalError
 from stiffcli.io.atomic import staged_dir
-from stiffcli.report.colours import ESTIMATOR_COLOURS
+from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 
 __all__ = ["LogComparison", "Comparison", "find_logs", "compare_logs", "write_comparison"]
 
@@ -327,7 +327,7 @@ def _plot_log(path: Path, lc: LogComparison) -> None:
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=PNG_METADATA)
     plt.close(fig)
 
 
@@ -364,7 +364,7 @@ def _plot_tracking(path: Path, logs: Sequence[LogComparison]) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, frameon=False, loc="best")
     axes[-1, 0].set_xlabel("time [s]")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=PNG_METADATA)
     plt.close(fig)
 
 
@@ -406,7 +406,7 @@ def _plot_scatter(path: Path, comp: Comparison) -> bool:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, frameon=False, loc="upper left")
     ax.set_title("estimated against true stiffness", fontsize=10, loc="left")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=PNG_METADATA)
     plt.close(fig)
     return True
 
@@ -443,7 +443,7 @@ def _plot_consistency(path: Path, comp: Comparison) -> bool:
     ax.set_ylabel("episode median estimate [N/m]")
     ax.set_title("consistency across contact episodes (one bar per episode)", fontsize=10, loc="left")
     ax.grid(alpha=0.3, axis="y")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=PNG_METADATA)
     plt.close(fig)
     return True
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stiffcli.report.colours import ESTIMATOR_COLOURS
+from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 from stiffcli.report.summary import Episode
 
 __all__ = ["AxisPanel", "envelope", "plot_stiffness", "plot_axes"]
@@ -98,7 +98,7 @@ def plot_axes(path: Path, *, title: str, t: np.ndarray, panels: Sequence[AxisPan
         _draw_axis(axes[0, j], axes[1, j], t, panel, columns)
         heading = title if n == 1 else (f"{title}\naxis {panel.label}" if j == 0 else f"\naxis {panel.label}")
         axes[0, j].set_title(heading, fontsize=10, loc="left")
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, metadata=PNG_METADATA)
     plt.close(fig)
 
 

@@ -214,10 +214,5 @@ def test_odd_names_from_the_file_stay_on_one_line(text):
     _run_with_config(text)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="stiffcli/config.py LogOptions.__post_init__: '[log.offsets] {name}: not a signal' shows the "
-    "file's key raw, so a quoted key with a line break splits the error; show it with config._toml_key(name)",
-)
 def test_an_offset_for_an_odd_signal_name_stays_on_one_line():
     _run_with_config('[log.offsets]\n"force\\nx" = 0.1\n')

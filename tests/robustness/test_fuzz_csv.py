@@ -309,12 +309,6 @@ def test_no_command_overwrites_without_force(tmp_path, monkeypatch, command, exi
     assert tree_digest(tmp_path) == before
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="stiffcli/io/csv.py read_csv_log: the missing-column messages join the column names raw "
-    "(', '.join(columns)), so a quoted header cell holding a line break splits the error over two lines; "
-    "show the names with repr() or escape control characters",
-)
 def test_a_header_cell_with_a_line_break_still_gives_one_error_line(tmp_path):
     path = tmp_path / "run.csv"
     path.write_text('"time\nstamp",force,command\n0,1,2\n0.0012,1,2\n')
