@@ -31,8 +31,9 @@ def coba_fused(
     estimate: np.ndarray,
     quality: np.ndarray,
 ) -> None:
-    """Fill ``estimate`` and ``quality`` (shape (N,)) for samples k >= head, given the force error
-    filter's state ``z_e`` after sample head - 1 (the samples before ``head`` have g = 0).
+    """Fill ``estimate`` and ``quality`` (shape (N,)); ``z_e`` is the force error filter's initial
+    state (-p h_{-1}), and the samples before ``head`` have g = 0 (the command has not yet passed
+    the delay).
 
     e_k = p (y_k - y_{k-1}) + p e_{k-1}        (b = [p, -p], a = [1, -p])
     s_k = b_s0 v_j + b_s1 v_{j-1} + c s_{k-1}   (a = [1, -c]), j = k - head
@@ -41,7 +42,11 @@ def coba_fused(
     """
     N = y.shape[0]
     held = initial
-    for k in range(head):
+    for k in range(min(head, N)):
+        x = y[k]
+        e = z_e + p * x
+        z_e = -p * x - (-p) * e
+        quality[k] = 0.0
         estimate[k] = held
     z_s = 0.0
     z_g = 0.0

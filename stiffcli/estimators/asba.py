@@ -25,7 +25,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import oaconvolve
 
 from stiffcli.errors import ConfigError, StiffcliError
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
@@ -321,6 +320,8 @@ class Asba:
         ok = run_len >= p.t_lse
         stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
         starts = stops - run_len[stops - 1]
+        from scipy.signal import oaconvolve  # imported here: scipy.signal takes most of a second
+
         T = p.t_lse
         proposal = np.full(N, np.nan)
         cut = np.concatenate([[0], np.flatnonzero(np.diff(K_sn)) + 1, [N]])

@@ -21,8 +21,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import schur
-from scipy.signal import lfilter
 
 from stiffcli.errors import ConfigError, ModelError
 from stiffcli.estimators.base import EstimatorTrace, require_signals
@@ -192,6 +190,8 @@ class Coba:
         # v_k = u_c[k-1-d] for k > d: the delayed command that drives the force state into sample k.
         v = np.asarray(signals["command"], dtype=np.float64)[:tail]
         if self.params.compensate and tail:
+            from scipy.signal import lfilter  # imported here: scipy.signal takes most of a second
+
             p = np.asarray(signals["active_state"], dtype=np.float64)[:tail]
             a = self._alpha
             # p_bar_k = p_bar_{k-1} + a (p_k - p_bar_{k-1}) from p_bar_{-1} = p_0, so p_bar_0 = p_0 (eq. 4.26)
@@ -213,10 +213,8 @@ class Coba:
             # e_k = y_k - h_k = p (y_k - y_{k-1}) + p e_{k-1}, one pass without the cancellation y - h.
             # g: the second state first (pole c), folded into the numerator of the first (pole p).
             p_ = M[0, 0]
-            b_e, a_e = [p_, -p_], [1.0, -p_]
             # s: numerator [b_s0, b_s1], pole c = M[1, 1]; then g: pole p
             b_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]]
-            z_e0 = float(lfilter(b_e, a_e, y[:head], zi=[-p_ * h_init])[1][0]) if N else 0.0
             from stiffcli.estimators._coba_kernels import coba_fused
 
             # the three first-order passes, the gate (eq. 4.15) and the held estimate in one loop
@@ -228,7 +226,7 @@ class Coba:
                 float(b_s[0]),
                 float(b_s[1]),
                 float(M[1, 1]),
-                z_e0,
+                -p_ * h_init,  # the force error filter starts from h_{-1} = h_init
                 float(self.params.g_min),
                 float(self._initial_estimate),
                 estimate,
@@ -257,6 +255,9 @@ def _linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarra
     conditioned than one second-order section when both poles are close to 1, and stay valid for
     repeated poles.
     """
+    from scipy.linalg import schur
+    from scipy.signal import lfilter
+
     if M[1, 0] == 0.0:
         T, U = M, None
         bw, w0 = b, z0

@@ -43,18 +43,69 @@ def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
     return values
 
 
+_CHUNK_ROWS = 1 << 16  # rows parsed at a time by the chunked path (about 8 MB of text)
+# Files up to this size are parsed in one go: pandas' fastest path, peaking at about 3.8 times the
+# log's float arrays (text, tokens and columns at once). Larger files are parsed in chunks of rows,
+# about 1.6 times slower, peaking at about 1.7 times the arrays: a long log cannot exhaust memory.
+WHOLE_FILE_BYTES = 1 << 30
+
+
 class _Table:
     """The columns of a CSV file, converted to float arrays on demand.
 
-    The file is read with pandas' default C parser (multi-threaded on large files). A used column
-    that this read did not give as numbers (e.g. ``nan`` after a space) sends the reading to a
-    second pass with ``skipinitialspace``, whose values and errors define the format.
+    The file is parsed with pandas' default C parser: in one go up to ``WHOLE_FILE_BYTES``, else in
+    chunks of rows with each numeric column kept as float64 pieces, so memory stays near the size
+    of the arrays themselves on long logs. A used column that did not parse as numbers (in every
+    chunk) sends the reading to the whole-file path with ``skipinitialspace``, whose values and
+    errors (naming the value and its row) define the format.
     """
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self._spaced = False
-        self._read(skipinitialspace=False)
+        self._frame: Any = None
+        self._pieces: dict[str, list[np.ndarray] | np.ndarray | None] = {}
+        try:
+            size = path.stat().st_size
+        except OSError:
+            size = 0  # the reading says what is wrong
+        if size > WHOLE_FILE_BYTES:
+            self._read_chunks()
+        else:
+            self._read(skipinitialspace=False)
+
+    def _read_chunks(self) -> None:
+        import pandas as pd
+
+        columns: list[str] | None = None
+        rows = 0
+        try:
+            for chunk in pd.read_csv(self.path, chunksize=_CHUNK_ROWS):
+                if columns is None:
+                    columns = [str(c).strip() for c in chunk.columns]
+                    self._pieces = {c: [] for c in columns}
+                for raw_name, name in zip(chunk.columns, columns, strict=True):
+                    pieces = self._pieces[name]
+                    if not isinstance(pieces, list):
+                        continue
+                    col = chunk[raw_name]
+                    if pd.api.types.is_bool_dtype(col) or not (
+                        pd.api.types.is_float_dtype(col) or pd.api.types.is_integer_dtype(col)
+                    ):
+                        self._pieces[name] = None  # not numbers throughout: the whole-file path decides
+                        continue
+                    pieces.append(col.to_numpy(dtype=float))
+                rows += len(chunk)
+        except pd.errors.EmptyDataError as err:
+            raise LogFormatError(f"{self.path} has no CSV header line") from err
+        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise LogFormatError(f"{self.path} is not a readable CSV log: {first}") from err
+        if columns is None:  # a header and no rows: the whole-file path gives the columns
+            self._read(skipinitialspace=False)
+            return
+        self.columns: list[str] = columns
+        self.rows = rows
 
     def _read(self, *, skipinitialspace: bool) -> None:
         import pandas as pd
@@ -69,7 +120,7 @@ class _Table:
         frame.columns = [str(c).strip() for c in frame.columns]
         self._frame = frame
         self._spaced = skipinitialspace
-        self.columns: list[str] = list(frame.columns)
+        self.columns = list(frame.columns)
         self.rows = len(frame)
 
     def values(self, column: str) -> np.ndarray:
@@ -80,6 +131,15 @@ class _Table:
         """
         import pandas as pd
 
+        pieces = self._pieces.get(column)
+        if self._frame is None and pieces is not None:
+            if isinstance(pieces, list):
+                pieces = np.concatenate(pieces) if pieces else np.empty(0)
+                self._pieces[column] = pieces  # the pieces are freed
+            return pieces
+        if self._frame is None:
+            self._pieces = {}
+            self._read(skipinitialspace=False)
         raw = self._frame[column]
         if not self._spaced and not (pd.api.types.is_float_dtype(raw) or pd.api.types.is_integer_dtype(raw)):
             self._read(skipinitialspace=True)

@@ -9,8 +9,6 @@ model [[Phi_sn, Gamma_sn], [0, 1]] (see ForceLoopDesign.Phi_a).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import schur
-from scipy.signal import lfilter
 
 from stiffcli.model.controller import ForceLoopDesign, design_force_loop
 from stiffcli.model.params import ModelParams
@@ -208,6 +206,9 @@ def _replay_settled(
     xi_i,k = T_ii xi_i,k-1 + sum_{j>i} T_ij xi_j,k-1 + beta_i u_{k-1} + kappa_i y_k: one first-order
     pass per state, from the last up, over blocks of samples with the filter states carried over.
     """
+    from scipy.linalg import schur  # imported here: scipy.signal takes most of a second
+    from scipy.signal import lfilter
+
     m = K.shape[0]
     IKC = np.eye(m) - np.outer(K, design.C_a)
     A = IKC @ design.Phi_a

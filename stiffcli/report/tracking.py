@@ -18,7 +18,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter, ss2tf
 
 from stiffcli.errors import MissingSignalError
 from stiffcli.model.controller import design_force_loop
@@ -29,6 +28,8 @@ __all__ = ["TrackingMetrics", "designed_response", "tracking_metrics"]
 
 def designed_response(reference: np.ndarray, params: ModelParams) -> np.ndarray:
     """The designed force response [N] to the input force ``reference`` f_k [N], shape (N,)."""
+    from scipy.signal import lfilter, ss2tf  # imported here: scipy.signal takes most of a second
+
     f = np.asarray(reference, dtype=float)
     if f.shape[0] == 0:
         return f.copy()

@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, sosfilt
 
 from stiffcli.errors import ConfigError
 
@@ -79,6 +78,8 @@ class TeleopInput:
         nyquist = 0.5 / ts
         if self.bandwidth >= nyquist:
             raise ConfigError(f"the teleoperation bandwidth must be below {nyquist:g} Hz")
+        from scipy.signal import butter, sosfilt  # imported here: scipy.signal takes most of a second
+
         sos = butter(4, self.bandwidth / nyquist, output="sos")
         warm = int(round(5.0 / self.bandwidth / ts))  # let the filter forget its zero start
         w = sosfilt(sos, rng.standard_normal(n + warm))[warm:]

@@ -99,7 +99,10 @@ MEASURE = textwrap.dedent(
     """
     import sys
     from pathlib import Path
+    import stiffcli.io.csv
     from stiffcli.pipeline import estimate_log, write_estimate_outputs
+
+    stiffcli.io.csv.WHOLE_FILE_BYTES = 0  # the path of logs above 1 GiB: parsed in chunks of rows
 
     def status(key):
         for line in open("/proc/self/status"):
@@ -122,15 +125,9 @@ MEASURE = textwrap.dedent(
 )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="stiffcli/io/csv.py read_csv_log: pandas.read_csv holds the file's text and a pointer per cell "
-    "besides the arrays, ~3.7 x 8NC at its peak (the pyarrow engine ~5 x); read in blocks of rows into "
-    "preallocated arrays",
-)
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the peak resident size from /proc")
 def test_estimate_peaks_at_twice_the_log(tmp_path):
-    n, rng = 300_000, np.random.default_rng(2)
+    n, rng = 1_000_000, np.random.default_rng(2)  # long enough that a chunk of rows is a small buffer
     t = np.arange(n) * TS
     columns = {
         "force": -5 + np.sin(t) + 0.04 * rng.normal(size=n),
