@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _timing import best
 
 BOUND = 6.0
 
@@ -51,15 +52,6 @@ def _write_log(path: Path, rows: int) -> None:
     path.with_suffix(".toml").write_text(dump_toml(_sim_tables(config, "teleop")))
 
 
-def _best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", type=int, default=3_000_000)
@@ -75,7 +67,7 @@ def main() -> None:
         _write_log(log, args.rows)
         print(f"log: {args.rows} rows, {log.stat().st_size / 1e6:.0f} MB (written in {time.perf_counter() - t0:.1f} s)")
 
-        t_pandas = _best(lambda: pd.read_csv(log), args.repeat)
+        t_pandas = best(lambda: pd.read_csv(log), args.repeat)
 
         cli = [sys.executable, "-m", "stiffcli", "estimate", "-e", "coba", str(log), "-q", "--force"]
         if args.no_plots:
@@ -85,7 +77,7 @@ def main() -> None:
         def run_cli() -> None:
             subprocess.run([*cli, "-o", str(out)], check=True, env={**os.environ, "MPLBACKEND": "Agg"})
 
-        t_cli = _best(run_cli, args.repeat)
+        t_cli = best(run_cli, args.repeat)
         written = sorted(p.name for p in out.iterdir())
 
     ratio = t_cli / t_pandas

@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from _timing import best
 from scipy.signal import lfilter
 
 from stiffcli.estimators import Coba, CobaParams
@@ -41,15 +40,6 @@ from stiffcli.sim import SimConfig, TeleopInput, simulate
 
 STEP_BOUND = 50.0
 LFILTER_BOUND = 4.0
-
-
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def _anne_model(seed: int = 0, hidden: int = 10, lags: int = 9) -> AnneModel:
@@ -108,9 +98,9 @@ def main() -> None:
         print(f"{'estimator':10s} {'run() samples/s':>16s} {'step() samples/s':>17s} {'ratio':>8s}  bound")
         for name, est in estimators.items():
             est.run({k: v[:2000] for k, v in signals.items()})  # warm up; builds ASBA's curve bank
-            t_run = _best(lambda est=est: est.run(signals), args.repeat)
+            t_run = best(lambda est=est: est.run(signals), args.repeat)
             prefix = {k: v[:m] for k, v in signals.items()}
-            t_step = _best(lambda est=est, prefix=prefix: replay(est, prefix), 1) * n / m
+            t_step = best(lambda est=est, prefix=prefix: replay(est, prefix), 1) * n / m
             ratio = t_step / t_run
             print(
                 f"{name:10s} {n / t_run:16,.0f} {n / t_step:17,.0f} {ratio:7,.0f}x  "
@@ -121,8 +111,8 @@ def main() -> None:
     coba = Coba(CobaParams(), model)
     t_coba = t_lf = float("inf")
     for _ in range(max(5, 3 * args.repeat)):
-        t_coba = min(t_coba, _best(lambda: coba.run(signals), 1))
-        t_lf = min(t_lf, _best(lambda: lfilter([1.0, 0.5], [1.0, -1.9, 0.9], signals["force"]), 1))
+        t_coba = min(t_coba, best(lambda: coba.run(signals), 1))
+        t_lf = min(t_lf, best(lambda: lfilter([1.0, 0.5], [1.0, -1.9, 0.9], signals["force"]), 1))
     ratio = t_coba / t_lf
     print(
         f"coba run() {t_coba * 1e3:.1f} ms, one lfilter pass {t_lf * 1e3:.1f} ms: "
@@ -131,7 +121,7 @@ def main() -> None:
 
     # the AOB replay that ASBA uses when a log has no active_state
     y, u = signals["force"], signals["command"]
-    t_replay = _best(lambda: replay_active_state(model, y, u), args.repeat)
+    t_replay = best(lambda: replay_active_state(model, y, u), args.repeat)
     observer = ActiveObserver(design_force_loop(model), model)
 
     def replay_loop() -> None:
@@ -141,7 +131,7 @@ def main() -> None:
             observer.step(y_k, u_prev)
             u_prev = u_k
 
-    t_replay_loop = _best(replay_loop, 1) * n / m
+    t_replay_loop = best(replay_loop, 1) * n / m
     print(
         f"AOB replay {n / t_replay:,.0f} samples/s, stepped {n / t_replay_loop:,.0f} samples/s: "
         f"ratio {t_replay_loop / t_replay:,.0f}x (no bound)"

@@ -228,3 +228,14 @@ def simulate_all_formats(root: Path) -> tuple[dict[str, Path], Any]:
         result = simulate_to_file(config, root / name, scenario="step", fmt=fmt, storage=storage)
         paths[stem] = root / name
     return paths, result
+
+
+def leaf(msg: Any, field_path: str) -> Any:
+    """``wrench.force.x`` or ``data[3]`` of a deserialised message, by plain attribute access."""
+    obj = msg
+    for part in field_path.split("."):
+        name, _, index = part.partition("[")
+        obj = getattr(obj, name)
+        if index:
+            obj = obj[int(index.rstrip("]"))]
+    return obj

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from anne_models import tiny_anne_model
 
 from stiffcli.anne.train import TrainOptions, TrainReport, train_bank
 from stiffcli.errors import ConfigError, StiffcliError
-from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams, fuse, input_windows
+from stiffcli.estimators.anne import Anne, AnneModel, AnneParams, fuse, input_windows
 from stiffcli.model import ModelParams
 from stiffcli.sim import SimConfig, simulate
 from stiffcli.sim.suites import ANNE_TELEOP
@@ -55,24 +56,7 @@ def test_fusion_of_order_two_through_three_networks_is_exact_for_a_parabola():
 
 
 def _tiny_model(seed=0, k_t=(400.0, 800.0), lags=8, stride=3):
-    rng = np.random.default_rng(seed)
-    nets = tuple(
-        AnneNetwork(
-            k_t=k,
-            W1=rng.normal(size=(4, 2 * lags)),
-            b1=rng.normal(size=4),
-            W2=rng.normal(size=4),
-            b2=float(rng.normal()),
-            x_mean=rng.normal(size=2 * lags),
-            x_std=1 + rng.random(2 * lags),
-            y_mean=700.0,
-            y_std=200.0,
-        )
-        for k in k_t
-    )
-    return AnneModel(
-        networks=nets, lags_y=lags, lags_u=lags, representation="diff", stride=stride, k_s_range=(100.0, 1600.0)
-    )
+    return tiny_anne_model(seed, k_t, lags=lags, hidden=4, stride=stride, k_s_range=(100.0, 1600.0))
 
 
 def test_model_file_round_trip(tmp_path):

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from anne_models import tiny_anne_model
 
 from stiffcli.errors import MissingSignalError
-from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams
+from stiffcli.estimators.anne import Anne, AnneParams
 from stiffcli.estimators.asba import Asba, AsbaParams
 from stiffcli.estimators.base import replay
 from stiffcli.estimators.coba import Coba, CobaParams
@@ -14,25 +15,6 @@ from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
 from stiffcli.model.params import ModelParams
 from stiffcli.sim import ScenarioOptions, build_scenario, simulate
-
-
-def _anne_model() -> AnneModel:
-    rng = np.random.default_rng(11)
-    nets = tuple(
-        AnneNetwork(
-            k_t=k,
-            W1=rng.normal(scale=0.3, size=(6, 8)),
-            b1=rng.normal(size=6),
-            W2=rng.normal(size=6),
-            b2=0.1,
-            x_mean=np.zeros(8),
-            x_std=np.full(8, 0.01),
-            y_mean=k,
-            y_std=100.0,
-        )
-        for k in (400.0, 800.0, 1200.0)
-    )
-    return AnneModel(networks=nets, lags_y=4, lags_u=4, representation="diff", stride=2)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +33,7 @@ def _estimators(tmp_path_factory):
         Asba(AsbaParams(candidates=(300.0, 600.0, 800.0, 1000.0), t_lse=4, t_u=2, t_o=5), model, cache_dir=cache),
         Rls(RlsParams()),
         RlsJoint(RlsParams()),
-        Anne(AnneParams(), _anne_model(), 600.0),
+        Anne(AnneParams(), tiny_anne_model(11), 600.0),
     ]
 
 

@@ -24,6 +24,7 @@ from message_logs import (
     TS_NS,
     float64,
     invoke,
+    leaf,
     multiarray,
     ok,
     one_line_error,
@@ -659,16 +660,6 @@ def _joints(store, t, v):
     return joint_state(store, t, ["a", "b"], v[:2], v[2:])
 
 
-def _leaf(msg, field_path):
-    obj = msg
-    for part in field_path.split("."):
-        name, _, index = part.partition("[")
-        obj = getattr(obj, name)
-        if index:
-            obj = obj[int(index.rstrip("]"))]
-    return obj
-
-
 def _agrees_with(mlog, expected, deserialize):
     """Every topic of ``mlog``: the library's (log_ns, payload) list, and fast columns equal to the
     library's decoded fields."""
@@ -681,7 +672,7 @@ def _agrees_with(mlog, expected, deserialize):
         if topic in ("/ft", "/cmd", "/pose"):
             assert got.fixed is not None, topic
             for f in got.fixed.fields():
-                assert np.array_equal(got.fixed.column(f), [float(_leaf(m, f)) for m in msgs]), (topic, f)
+                assert np.array_equal(got.fixed.column(f), [float(leaf(m, f)) for m in msgs]), (topic, f)
         if topic == "/ft":
             assert len(got.fixed.groups) > 1  # the frame_ids give several layouts
         if topic in ("/arr", "/js"):  # arrays of several lengths, JointState: message by message

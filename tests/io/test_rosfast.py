@@ -11,7 +11,7 @@ import zlib
 
 import numpy as np
 import pytest
-from message_logs import ROS1, ROS2, float64, multiarray, pose_stamped, wrench_stamped
+from message_logs import ROS1, ROS2, float64, leaf, multiarray, pose_stamped, wrench_stamped
 
 from stiffcli.errors import LogFormatError, MissingSignalError
 from stiffcli.io.paths import parse_path
@@ -36,17 +36,6 @@ def serialize(encoding, msg, msgtype):
 def deserialize(encoding, data, msgtype):
     store = STORES[encoding]
     return store.deserialize_cdr(data, msgtype) if encoding == "cdr" else store.deserialize_ros1(data, msgtype)
-
-
-def leaf(msg, field_path):
-    """``wrench.force.x`` or ``data[3]`` of a deserialised message, by plain attribute access."""
-    obj = msg
-    for part in field_path.split("."):
-        name, _, index = part.partition("[")
-        obj = getattr(obj, name)
-        if index:
-            obj = obj[int(index.rstrip("]"))]
-    return obj
 
 
 def topic(name, msgtype, encoding, payloads, *, decode_as=None):

@@ -44,7 +44,7 @@ settings.register_profile(
 @pytest.fixture(scope="session")
 def anne_model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("anne") / "tiny.pt"
-    from fuzzkit import tiny_anne_model
+    from anne_models import tiny_anne_model
 
     tiny_anne_model().save(path)
     return path

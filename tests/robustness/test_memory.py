@@ -25,7 +25,8 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from fuzzkit import SAMPLES, tiny_anne_model
+from anne_models import tiny_anne_model
+from fuzzkit import SAMPLES
 
 from stiffcli.config import Config
 from stiffcli.estimators.anne import AnneParams
