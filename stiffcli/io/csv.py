@@ -34,7 +34,7 @@ def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
 
     raw = frame[column]
     if pd.api.types.is_numeric_dtype(raw) and not pd.api.types.is_bool_dtype(raw):
-        return raw.to_numpy(dtype=float)
+        return raw.to_numpy(dtype=float, copy=False)
     values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
     bad = np.isnan(values) & raw.notna().to_numpy()
     if bad.any():
@@ -43,6 +43,7 @@ def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
     return values
 
 
+_PARALLEL_ROWS = 1 << 20  # tables at least this long are formatted in two halves at once
 _CHUNK_ROWS = 1 << 16  # rows parsed at a time by the chunked path (about 8 MB of text)
 # Files up to this size are parsed in one go: pandas' fastest path, peaking at about 3.8 times the
 # log's float arrays (text, tokens and columns at once). Larger files are parsed in chunks of rows,
@@ -272,13 +273,31 @@ def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray
     arrays = [np.asarray(t, dtype=np.float64), *(np.asarray(v, dtype=np.float64) for v in columns.values())]
     table = pa.table({str(i): pa.array(a, from_pandas=True) for i, a in enumerate(arrays)})  # NaN -> null
     options = pacsv.WriteOptions(include_header=False, batch_size=1 << 16)
+    rows = table.num_rows
+    parts = 2 if rows >= _PARALLEL_ROWS else 1
+
+    def text(i: int) -> Any:
+        out = pa.BufferOutputStream()
+        lo, hi = rows * i // parts, rows * (i + 1) // parts
+        pacsv.write_csv(table.slice(lo, hi - lo), out, options)
+        return out.getvalue()
+
+    if parts > 1:  # formatting floats is most of the cost; the writer releases the GIL
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(parts) as pool:
+            chunks = list(pool.map(text, range(parts)))
+    else:
+        chunks = [text(0)]
     if isinstance(sink, (str, Path)):
         with open(sink, "wb") as fh:
             fh.write(_header(names))
-            pacsv.write_csv(table, fh, options)
+            for chunk in chunks:
+                fh.write(chunk)
     else:
         sink.write(_header(names))
-        pacsv.write_csv(table, sink, options)
+        for chunk in chunks:
+            sink.write(chunk)
 
 
 def csv_text(t: np.ndarray, columns: Mapping[str, np.ndarray]) -> str:

@@ -91,7 +91,11 @@ def plot_axes(path: Path, *, title: str, t: np.ndarray, panels: Sequence[AxisPan
         squeeze=False,
         figsize=(_WIDTH_IN if n == 1 else 5.0 * n, 6.2),
         height_ratios=[1, 1.3],
-        constrained_layout=True,
+    )
+    # fixed margins rather than a layout engine, which would draw the whole figure twice
+    width = _WIDTH_IN if n == 1 else 5.0 * n
+    fig.subplots_adjust(
+        left=0.8 / width, right=1 - 0.15 / width, bottom=0.085, top=0.95 if n == 1 else 0.92, hspace=0.06, wspace=0.2
     )
     columns = max(200, ENVELOPE_COLUMNS // n)
     for j, panel in enumerate(panels):
