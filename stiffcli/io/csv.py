@@ -43,7 +43,8 @@ def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
     return values
 
 
-_PARALLEL_ROWS = 1 << 20  # tables at least this long are formatted in two halves at once
+_PARALLEL_ROWS = 1 << 20  # tables at least this long are formatted two pieces at a time
+_PIECE_ROWS = 1 << 18
 _CHUNK_ROWS = 1 << 16  # rows parsed at a time by the chunked path (about 8 MB of text)
 # Files up to this size are parsed in one go: pandas' fastest path, peaking at about 3.8 times the
 # log's float arrays (text, tokens and columns at once). Larger files are parsed in chunks of rows,
@@ -273,31 +274,42 @@ def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray
     arrays = [np.asarray(t, dtype=np.float64), *(np.asarray(v, dtype=np.float64) for v in columns.values())]
     table = pa.table({str(i): pa.array(a, from_pandas=True) for i, a in enumerate(arrays)})  # NaN -> null
     options = pacsv.WriteOptions(include_header=False, batch_size=1 << 16)
-    rows = table.num_rows
-    parts = 2 if rows >= _PARALLEL_ROWS else 1
-
-    def text(i: int) -> Any:
-        out = pa.BufferOutputStream()
-        lo, hi = rows * i // parts, rows * (i + 1) // parts
-        pacsv.write_csv(table.slice(lo, hi - lo), out, options)
-        return out.getvalue()
-
-    if parts > 1:  # formatting floats is most of the cost; the writer releases the GIL
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(parts) as pool:
-            chunks = list(pool.map(text, range(parts)))
-    else:
-        chunks = [text(0)]
     if isinstance(sink, (str, Path)):
         with open(sink, "wb") as fh:
-            fh.write(_header(names))
-            for chunk in chunks:
-                fh.write(chunk)
+            _write_rows(fh, _header(names), table, options)
     else:
-        sink.write(_header(names))
-        for chunk in chunks:
-            sink.write(chunk)
+        _write_rows(sink, _header(names), table, options)
+
+
+def _write_rows(sink: Any, header: bytes, table: Any, options: Any) -> None:
+    """The header, then the table's rows as CSV text. A long table is formatted in pieces two at a
+    time (formatting floats is most of the cost, and the writer releases the GIL) and written in
+    order, so at most a few pieces of text are held at once."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    sink.write(header)
+    rows = table.num_rows
+    if rows < _PARALLEL_ROWS:
+        pacsv.write_csv(table, sink, options)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    def text(lo: int) -> Any:
+        out = pa.BufferOutputStream()
+        pacsv.write_csv(table.slice(lo, min(_PIECE_ROWS, rows - lo)), out, options)
+        return out.getvalue()
+
+    starts = iter(range(0, rows, _PIECE_ROWS))
+    with ThreadPoolExecutor(2) as pool:
+        pending = deque(pool.submit(text, lo) for _, lo in zip(range(2), starts, strict=False))
+        while pending:
+            piece = pending.popleft().result()
+            nxt = next(starts, None)
+            if nxt is not None:
+                pending.append(pool.submit(text, nxt))
+            sink.write(piece)
 
 
 def csv_text(t: np.ndarray, columns: Mapping[str, np.ndarray]) -> str:

@@ -182,3 +182,24 @@ def test_read_log_without_sidecar_has_no_meta(tmp_path, sim):
     write_csv_log(path, sim.t, sim.signals)
     log = read_log(path)
     assert log.meta == {} and log.notes == ()
+
+
+def test_long_tables_are_written_in_pieces_with_the_same_bytes(monkeypatch):
+    """Long tables are formatted two pieces at a time: the text must not depend on it."""
+    import io as _io
+
+    import stiffcli.io.csv as csv_module
+
+    rng = np.random.default_rng(8)
+    n = 1000
+    t = np.arange(n) * 0.0012
+    columns = {"coba": 1000 + rng.standard_normal(n), "coba.quality": np.abs(rng.standard_normal(n))}
+    columns["coba"][[0, 77, 999]] = np.nan
+    whole = _io.BytesIO()
+    csv_module.write_csv_columns(whole, t, columns)
+    monkeypatch.setattr(csv_module, "_PARALLEL_ROWS", 10)
+    monkeypatch.setattr(csv_module, "_PIECE_ROWS", 37)
+    pieces = _io.BytesIO()
+    csv_module.write_csv_columns(pieces, t, columns)
+    assert pieces.getvalue() == whole.getvalue()
+    assert whole.getvalue().count(b"\n") == n + 1
