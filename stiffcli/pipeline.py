@@ -488,13 +488,12 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
         table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.log.t, estimate_columns(result))
         (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2, allow_nan=False) + "\n")
         if plots:
-            from stiffcli.report.plot import AxisPanel, plot_axes
+            from stiffcli.report.plot import AxisPanel, draw_figure, prepare_figure
 
             axes = result.axes or (
                 AxisEstimate("z", result.log, result.config, result.time, result.traces, result.episodes),
             )
-            plot_axes(
-                tmp / "stiffness.png",
+            spec = prepare_figure(
                 title=f"{result.log.path.name} — stiffness estimate",
                 t=result.log.t,
                 panels=[
@@ -502,6 +501,7 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
                     for r in axes
                 ],
             )
+            draw_figure(spec, tmp / "stiffness.png")
         table.result()
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 from stiffcli.report.summary import Episode
 
-__all__ = ["AxisPanel", "envelope", "plot_stiffness", "plot_axes"]
+__all__ = ["AxisPanel", "FigureSpec", "draw_figure", "envelope", "plot_stiffness", "plot_axes", "prepare_figure"]
 
 _COLOURS = ESTIMATOR_COLOURS
 _WIDTH_IN, _DPI = 9.0, 130
@@ -78,68 +78,110 @@ def plot_stiffness(
 
 def plot_axes(path: Path, *, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) -> None:
     """Write the figure to ``path`` (PNG): per axis a column, force above, stiffness below."""
+    draw_figure(prepare_figure(title=title, t=t, panels=panels), path)
+
+
+@dataclass(frozen=True)
+class _Line:
+    t: np.ndarray
+    y: np.ndarray
+    style: dict[str, object]
+
+
+@dataclass(frozen=True)
+class _Column:
+    """One axis's column: its label, contact spans (start, width) [s], the lines of the force and
+    the stiffness panels, and the stiffness panel's limits [N/m]."""
+
+    label: str
+    spans: list[tuple[float, float]]
+    force: list[_Line]
+    stiffness: list[_Line]
+    limits: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """Everything the figure shows, decimated: small enough to hand to another process."""
+
+    title: str
+    columns: list[_Column]
+
+
+def prepare_figure(*, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) -> FigureSpec:
+    """The figure's content: each line through its min/max envelope, the contact spans and the
+    stiffness axis limits (numpy only; ``draw_figure`` does the drawing)."""
+    columns = max(200, ENVELOPE_COLUMNS // max(len(panels), 1))
+    out = []
+    for panel in panels:
+        signals, episodes = panel.signals, panel.episodes
+
+        def line(y: np.ndarray, **style: object) -> _Line:
+            tt, yy = envelope(t, y, columns)
+            return _Line(np.array(tt), np.array(yy), style)
+
+        force = []
+        if "reference" in signals:
+            force.append(line(signals["reference"], color="0.45", lw=1.2, ls="--", label="input force $f_k$"))
+        force.append(line(signals["force"], color="#ff7f0e", lw=0.9, label="measured force $y_k$"))
+        stiffness = [
+            line(k, lw=1.2, color=_COLOURS.get(name), label=name.upper() if len(name) <= 4 else name)
+            for name, k in panel.estimates.items()
+        ]
+        shown = list(panel.estimates.values())
+        if "stiffness" in signals:
+            stiffness.append(line(signals["stiffness"], color="k", lw=1.2, ls="--", label="true $K_s$"))
+            shown.append(signals["stiffness"])
+        if "nominal_stiffness" in signals:
+            stiffness.append(line(signals["nominal_stiffness"], color="0.5", lw=1.0, ls=":", label="nominal $K_{sn}$"))
+        spans = [(float(t[e.start]), float(t[e.stop - 1] - t[e.start])) for e in episodes]
+        out.append(_Column(panel.label, spans, force, stiffness, _robust_limits(shown)))
+    return FigureSpec(title=title, columns=out)
+
+
+def draw_figure(spec: FigureSpec, path: Path) -> None:
+    """Draw ``spec`` (see ``prepare_figure``) and write it to ``path`` as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(panels)
-    fig, axes = plt.subplots(
-        2,
-        n,
-        sharex=True,
-        squeeze=False,
-        figsize=(_WIDTH_IN if n == 1 else 5.0 * n, 6.2),
-        height_ratios=[1, 1.3],
-    )
-    # fixed margins rather than a layout engine, which would draw the whole figure twice
+    n = len(spec.columns)
     width = _WIDTH_IN if n == 1 else 5.0 * n
+    fig, axes = plt.subplots(2, n, sharex=True, squeeze=False, figsize=(width, 6.2), height_ratios=[1, 1.3])
+    # fixed margins rather than a layout engine, which would draw the whole figure twice
     fig.subplots_adjust(
         left=0.8 / width, right=1 - 0.15 / width, bottom=0.085, top=0.95 if n == 1 else 0.92, hspace=0.06, wspace=0.2
     )
-    columns = max(200, ENVELOPE_COLUMNS // n)
-    for j, panel in enumerate(panels):
-        _draw_axis(axes[0, j], axes[1, j], t, panel, columns)
-        heading = title if n == 1 else (f"{title}\naxis {panel.label}" if j == 0 else f"\naxis {panel.label}")
+    for j, column in enumerate(spec.columns):
+        _draw_axis(axes[0, j], axes[1, j], column)
+        label = column.label
+        heading = spec.title if n == 1 else (f"{spec.title}\naxis {label}" if j == 0 else f"\naxis {label}")
         axes[0, j].set_title(heading, fontsize=10, loc="left")
     fig.savefig(path, dpi=_DPI, metadata=PNG_METADATA)
     plt.close(fig)
 
 
-def _draw_axis(ax_f, ax_k, t: np.ndarray, panel: AxisPanel, columns: int) -> None:  # type: ignore[no-untyped-def]
-    signals, episodes = panel.signals, panel.episodes
-
-    def line(ax, y: np.ndarray, **kw) -> None:  # type: ignore[no-untyped-def]
-        ax.plot(*envelope(t, y, columns), **kw)
-
+def _draw_axis(ax_f, ax_k, column: _Column) -> None:  # type: ignore[no-untyped-def]
+    spans = column.spans
     # "best" weighs every shaded span at every candidate place: with many episodes, pick a corner
-    where = "best" if len(episodes) <= 20 else "upper right"
-    if episodes:
-        spans = [(float(t[e.start]), float(t[e.stop - 1] - t[e.start])) for e in episodes]
+    where = "best" if len(spans) <= 20 else "upper right"
+    if spans:
         for ax in (ax_f, ax_k):
             ax.broken_barh(spans, (0, 1), transform=ax.get_xaxis_transform(), color="0.93", zorder=0, lw=0)
-    if "reference" in signals:
-        line(ax_f, signals["reference"], color="0.45", lw=1.2, ls="--", label="input force $f_k$")
-    line(ax_f, signals["force"], color="#ff7f0e", lw=0.9, label="measured force $y_k$")
+    for ax, lines in ((ax_f, column.force), (ax_k, column.stiffness)):
+        for ln in lines:
+            ax.plot(ln.t, ln.y, **ln.style)
     ax_f.set_ylabel("force [N]")
     ax_f.legend(loc=where, fontsize=8, frameon=False)
     ax_f.grid(alpha=0.3)
-
-    shown = list(panel.estimates.values())
-    for name, k in panel.estimates.items():
-        line(ax_k, k, lw=1.2, color=_COLOURS.get(name), label=name.upper() if len(name) <= 4 else name)
-    if "stiffness" in signals:
-        line(ax_k, signals["stiffness"], color="k", lw=1.2, ls="--", label="true $K_s$")
-        shown.append(signals["stiffness"])
-    if "nominal_stiffness" in signals:
-        line(ax_k, signals["nominal_stiffness"], color="0.5", lw=1.0, ls=":", label="nominal $K_{sn}$")
-    lo, hi = _robust_limits(shown)
+    lo, hi = column.limits
     ax_k.set_ylim(lo, hi)
     ax_k.set_ylabel("stiffness [N/m]")
     ax_k.set_xlabel("time [s]")
     ax_k.grid(alpha=0.3)
     ax_k.legend(loc=where, fontsize=8, frameon=False)
-    if episodes:
+    if spans:
         ax_k.text(
             0.995,
             0.02,
