@@ -80,9 +80,22 @@ def main() -> None:
         t_cli = best(run_cli, args.repeat)
         written = sorted(p.name for p in out.iterdir())
 
+        # what does not depend on the log's length: start-up, imports, the first figure
+        small = Path(tmp) / "small.csv"
+        _write_log(small, 2000)
+        small_cli = [str(small) if arg == str(log) else arg for arg in cli]
+
+        def run_small() -> None:
+            subprocess.run(
+                [*small_cli, "-o", str(Path(tmp) / "small-out")], check=True, env={**os.environ, "MPLBACKEND": "Agg"}
+            )
+
+        t_small = best(run_small, args.repeat)
+
     ratio = t_cli / t_pandas
     print(f"pandas read_csv (C engine)            {t_pandas:7.2f} s")
     print(f"stiffcli estimate -e coba (subprocess) {t_cli:7.2f} s   wrote {', '.join(written)}")
+    print(f"  of which fixed (the same command on a 2000-row log): {t_small:.2f} s")
     print(f"ratio estimate / read_csv: {ratio:.2f}x (bound {BOUND:g}x): {'PASS' if ratio <= BOUND else 'FAIL'}")
 
 
