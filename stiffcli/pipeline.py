@@ -24,7 +24,7 @@ from stiffcli.errors import (
     UnavailableSignalError,
 )
 from stiffcli.estimators import Coba, Estimator, EstimatorTrace
-from stiffcli.estimators.base import OPTIONAL_SIGNALS, require_signals
+from stiffcli.estimators.base import replay, require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase, csv_text, read_log, read_log_axes, sidecar_path
 from stiffcli.io.atomic import staged_dir, write_files_atomically
 from stiffcli.io.csv import write_csv_columns
@@ -383,19 +383,9 @@ def _estimate_axis(
 
 def _replay_online(est: Estimator, signals: Mapping[str, np.ndarray], batch: np.ndarray) -> OnlineReplay:
     """Feed the log through ``est.step`` one sample at a time, timing every call."""
-    import time
-
-    names = est.required_signals + tuple(n for n in OPTIONAL_SIGNALS if n in signals and n not in est.required_signals)
-    columns = [np.asarray(signals[n], dtype=float).tolist() for n in names]
     N = batch.shape[0]
-    out = np.empty(N)
     took = np.empty(N)
-    clock = time.perf_counter
-    est.reset()
-    for k, values in enumerate(zip(*columns, strict=True)):
-        t0 = clock()
-        out[k] = est.step(dict(zip(names, values, strict=True)))
-        took[k] = clock() - t0
+    out = replay(est, signals, timings=took)
     scale = np.maximum(np.abs(batch), 1.0)
     with np.errstate(invalid="ignore"):
         diff = np.abs(out - batch) / scale

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -69,12 +70,13 @@ def require_signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], w
 OPTIONAL_SIGNALS = ("nominal_stiffness",)
 
 
-def replay(estimator: Estimator, signals: Mapping[str, np.ndarray]) -> np.ndarray:
+def replay(estimator: Estimator, signals: Mapping[str, np.ndarray], *, timings: np.ndarray | None = None) -> np.ndarray:
     """The estimates of feeding ``signals`` (arrays of shape (N,)) sample by sample through
     ``estimator.step`` after ``reset()``, as a controller would online; shape (N,).
 
     Equals ``estimator.run(signals).estimate`` (each estimator's tests check it). Each sample is
     a mapping of the estimator's required signals, and of ``nominal_stiffness`` when the log has it.
+    With ``timings`` (shape (N,)), the wall time of each ``step`` call [s] is written into it.
 
     Raises:
         UnavailableSignalError: if a required signal is missing.
@@ -87,8 +89,15 @@ def replay(estimator: Estimator, signals: Mapping[str, np.ndarray]) -> np.ndarra
     out = np.empty(len(columns[0]) if columns else 0)
     estimator.reset()
     step = estimator.step
+    if timings is None:
+        for k, values in enumerate(zip(*columns, strict=True)):
+            out[k] = step(dict(zip(names, values, strict=True)))
+        return out
+    clock = time.perf_counter
     for k, values in enumerate(zip(*columns, strict=True)):
+        t0 = clock()
         out[k] = step(dict(zip(names, values, strict=True)))
+        timings[k] = clock() - t0
     return out
 
 
