@@ -324,13 +324,12 @@ class Asba:
 
         T = p.t_lse
         proposal = np.full(N, np.nan)
-        cut = np.concatenate([[0], np.flatnonzero(np.diff(K_sn)) + 1, [N]])
         for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
             carry = np.empty((0, self.candidates.shape[0]))  # squared errors of the run's last T - 1 samples
             a0 = s
             while a0 < t:
-                a1 = min(a0 + _PIECE, t, int(cut[np.searchsorted(cut, a0, side="right")]))  # one K_sn per piece
-                taps = self.bank.row(float(K_sn[a0]))[:, : self.w + 1]
+                a1 = min(a0 + _PIECE, t)
+                taps = self.bank.row(float(K_sn[s]))[:, : self.w + 1]  # K_sn is constant over a valid run
                 x0 = max(a0 - self.w, 0)
                 full = oaconvolve(dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
                 err = np.subtract(a[a0:a1, None], full.T)
