@@ -538,8 +538,6 @@ def compare(
     from stiffcli.report.compare import compare_logs, find_logs, write_comparison
 
     overrides = _signal_overrides(signals)
-    if axis is not None and "," in axis:
-        _fail(StiffcliError(f"compare takes one axis at a time (got --axis {axis}); run it once per axis"))
     options = {
         "config_path": config_path,
         "signal_overrides": overrides,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -208,3 +209,20 @@ def test_picture_has_a_column_per_axis(tmp_path, csv_log):
     wide = Image.open(tmp_path / "a" / "stiffness.png").size
     one = Image.open(tmp_path / "b" / "stiffness.png").size
     assert wide[0] > 1.5 * one[0] and wide[1] == one[1]
+
+
+def test_compare_reports_every_axis_as_its_own_entry(mcap_log, tmp_path):
+    """compare --axis x,y,z: one metrics row per log, axis and estimator, each against its axis's truth."""
+    from click.testing import CliRunner
+
+    from stiffcli.cli import main
+
+    out = tmp_path / "cmp"
+    result = CliRunner().invoke(main, ["compare", str(mcap_log), "--axis", "x,y,z", "-e", "coba", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = {r["log"]: r for r in csv.DictReader((out / "metrics.csv").open())}
+    assert set(rows) == {"xyz-x", "xyz-y", "xyz-z"}
+    for axis, k in STIFFNESS.items():
+        medians = [float(v) for v in rows[f"xyz-{axis}"]["episode_medians"].split(";")]
+        assert abs(np.median(medians) / k - 1.0) < 0.05, (axis, medians)
+    assert {p.name for p in out.glob("xyz-*.png")} == {"xyz-x.png", "xyz-y.png", "xyz-z.png"}

@@ -109,12 +109,14 @@ def _labels(paths: Sequence[Path]) -> list[str]:
     return out
 
 
-def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> LogComparison:
+def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> list[LogComparison]:
+    """One log's comparison; with several axes (``--axis x,y,z``) one entry per axis, labelled
+    ``<log>-<axis>``."""
     from stiffcli.pipeline import estimate_log
     from stiffcli.report.metrics import estimator_metrics
 
     path, label, names, options = args
-    out = LogComparison(path=path, label=label)
+    unavailable: dict[str, str] = {}
     try:  # one reading of the log serves every estimator ...
         results = [estimate_log(path, estimators=names, **options)]
     except UnavailableSignalError:  # ... unless one of them lacks a signal: then each on its own
@@ -123,27 +125,36 @@ def _compare_one(args: tuple[Path, str, tuple[str, ...], dict[str, Any]]) -> Log
             try:
                 results.append(estimate_log(path, estimators=(name,), **options))
             except UnavailableSignalError as err:  # the log is fine, this estimator cannot run on it
-                out.unavailable[name] = str(err)
+                unavailable[name] = str(err)
+    if results:
+        axes = [r.axis for r in results[0].axes]
+    else:
+        axes = [a.strip() for a in str(options.get("axis") or "z").split(",")]
+    several = len(axes) > 1
+    outs = {ax: LogComparison(path=path, label=f"{label}-{ax}" if several else label) for ax in axes}
+    for out in outs.values():
+        out.unavailable.update(unavailable)
     for result in results:
-        log = result.log
-        truth = log.signals.get("stiffness")
-        if truth is not None and not np.isfinite(truth).all():
-            truth = None
-        if out.force is None:
-            out.force_t, out.force = log.t, log.signals["force"]
-            out.reference = log.signals.get("reference")
-            out.truth = truth
-            out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in result.episodes]
-            out.notes = list(log.notes)
-            out.config = result.config.tables()
-            out.designed, out.tracking = _tracking(log, result.config)
-        for trace in result.traces:
-            out.t[trace.name] = log.t
-            out.estimates[trace.name] = trace.estimate
-            out.metrics[trace.name] = estimator_metrics(
-                log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=result.episodes
-            )
-    return out
+        for on_axis in result.axes:
+            out, log = outs[on_axis.axis], on_axis.log
+            truth = log.signals.get("stiffness")
+            if truth is not None and not np.isfinite(truth).all():
+                truth = None
+            if out.force is None:
+                out.force_t, out.force = log.t, log.signals["force"]
+                out.reference = log.signals.get("reference")
+                out.truth = truth
+                out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in on_axis.episodes]
+                out.notes = list(log.notes)
+                out.config = on_axis.config.tables()
+                out.designed, out.tracking = _tracking(log, on_axis.config)
+            for trace in on_axis.traces:
+                out.t[trace.name] = log.t
+                out.estimates[trace.name] = trace.estimate
+                out.metrics[trace.name] = estimator_metrics(
+                    log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=on_axis.episodes
+                )
+    return list(outs.values())
 
 
 def _tracking(log: Any, config: Any) -> tuple[np.ndarray | None, dict[str, Any] | None]:
@@ -198,9 +209,9 @@ def compare_logs(
     results: list[LogComparison] = []
     skipped: dict[str, str] = {}
 
-    def take(task: tuple[Path, str, tuple[str, ...], dict[str, Any]], run: Callable[[], LogComparison]) -> None:
+    def take(task: tuple[Path, str, tuple[str, ...], dict[str, Any]], run: Callable[[], list[LogComparison]]) -> None:
         try:
-            results.append(run())
+            results.extend(run())
         except StiffcliError as err:
             if not skip_bad:
                 raise
