@@ -8,12 +8,11 @@ file:
 
     python benchmarks/bench_memory.py [--rows 3000000] [-e coba]
 
-(Linux: the peak is the child's VmHWM from /proc.) Measured on a 2-CPU machine: ``-e coba``
-peaks 722 MB above a small log, 3.8 x the log's 192 MB of arrays, nearly all of it in
-``pandas.read_csv``; ``-e asba`` peaks 3.2 GB above it, 17 x, in ASBA's (N, candidates) matrices.
-
-The design needs the log once, the traces and a bounded read buffer: about 2 x the log's arrays
-(tests/robustness/test_memory.py holds the bound).
+(Linux: the peak is the child's VmHWM from /proc.) It runs the command twice: as it reads this
+file (parsed in one go, since it is below 1 GiB: pandas' fastest path, about 3 x the log's arrays at
+its peak), and as it reads a log above 1 GiB (parsed in chunks of rows). The design needs the log
+once, the traces and a bounded read buffer: about 2 x the log's arrays, the bound of the second run
+(tests/robustness/test_memory.py holds it too). Figures: docs/performance.md.
 """
 
 from __future__ import annotations
@@ -33,12 +32,14 @@ SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs" / "under_ks2000_ksn
 TS = 0.0012
 
 
-def _peak_rss(args: list[str], cwd: Path) -> tuple[int, float]:
-    """Peak resident size [bytes] and wall time [s] of ``stiffcli ARGS`` in a fresh process."""
+def _peak_rss(args: list[str], cwd: Path, *, chunked: bool = False) -> tuple[int, float]:
+    """Peak resident size [bytes] and wall time [s] of ``stiffcli ARGS`` in a fresh process
+    (``chunked``: reading CSV files as it reads those above 1 GiB)."""
     # VmHWM belongs to the new process image; ru_maxrss would keep this parent's peak across exec
     code = (
         "import resource, sys\n"
-        "from stiffcli.cli import main\n"
+        + ("import stiffcli.io.csv\nstiffcli.io.csv.WHOLE_FILE_BYTES = 0\n" if chunked else "")
+        + "from stiffcli.cli import main\n"
         "try:\n"
         f"    main({args!r}, prog_name='stiffcli')\n"
         "except SystemExit as end:\n"
@@ -80,12 +81,18 @@ def main() -> None:
         est = ["-e", args.estimator, "--no-plots", "-q"]
         base, _ = _peak_rss(["estimate", str(SAMPLE), *est, "-o", str(root / "small")], root)
         peak, wall = _peak_rss(["estimate", str(log), *est, "-o", str(root / "hour")], root)
+        peak_c, wall_c = _peak_rss(["estimate", str(log), *est, "-o", str(root / "hour-c")], root, chunked=True)
     arrays = 8 * n * 8  # t and seven signals
-    grown = peak - base
     print(f"log: {n} rows, {size / 1e6:.0f} MB of CSV, {arrays / 1e6:.0f} MB as float64 arrays")
     name = args.estimator
-    print(f"estimate -e {name}: peak {peak / 1e6:.0f} MB, {grown / 1e6:.0f} MB above a small log, {wall:.0f} s")
-    print(f"ratio to the log's arrays: {grown / arrays:.2f} (bound 2.0); to the file: {grown / size:.2f}")
+    for how, p, w, bound in (("in one go", peak, wall, None), ("in chunks (logs above 1 GiB)", peak_c, wall_c, 2.0)):
+        grown = p - base
+        verdict = f" (bound {bound}: {'PASS' if grown / arrays <= bound else 'FAIL'})" if bound else ""
+        print(
+            f"estimate -e {name}, CSV parsed {how}: peak {p / 1e6:.0f} MB, "
+            f"{grown / 1e6:.0f} MB above a small log, {w:.0f} s"
+        )
+        print(f"  ratio to the log's arrays: {grown / arrays:.2f}{verdict}; to the file: {grown / size:.2f}")
 
 
 if __name__ == "__main__":
