@@ -163,7 +163,8 @@ def _tracking(log: Any, config: Any) -> tuple[np.ndarray | None, dict[str, Any] 
 
     if "reference" not in log.signals or not np.isfinite(log.signals["reference"]).all():
         return None, None
-    metrics = tracking_metrics(log.signals, config.model)
+    designed = designed_response(log.signals["reference"], config.model)
+    metrics = tracking_metrics(log.signals, config.model, designed=designed)
     ksn = log.signals.get("nominal_stiffness")
     adapt = log.meta.get("simulate", {}).get("adapt") if isinstance(log.meta.get("simulate"), dict) else None
     table = {
@@ -174,7 +175,7 @@ def _tracking(log: Any, config: Any) -> tuple[np.ndarray | None, dict[str, Any] 
         "rms_error_N": metrics.rms_error,
         "max_error_N": metrics.max_error,
     }
-    return designed_response(log.signals["reference"], config.model), table
+    return designed, table
 
 
 def compare_logs(

@@ -60,9 +60,11 @@ class TrackingMetrics:
     n_retunes: int
 
 
-def tracking_metrics(signals: Mapping[str, np.ndarray], params: ModelParams) -> TrackingMetrics:
+def tracking_metrics(
+    signals: Mapping[str, np.ndarray], params: ModelParams, *, designed: np.ndarray | None = None
+) -> TrackingMetrics:
     """Tracking error of a log's measured ``force`` against the designed response to its
-    ``reference`` (the input force).
+    ``reference`` (the input force); ``designed`` is that response when the caller has it already.
 
     Raises:
         MissingSignalError: if the log has no ``reference`` or ``force``.
@@ -74,7 +76,9 @@ def tracking_metrics(signals: Mapping[str, np.ndarray], params: ModelParams) -> 
                 f'map it with [signals] {name} = "COLUMN"'
             )
     y = np.asarray(signals["force"], dtype=float)
-    err = y - designed_response(signals["reference"], params)
+    if designed is None:
+        designed = designed_response(signals["reference"], params)
+    err = y - designed
     ksn = signals.get("nominal_stiffness")
     n_retunes = int(np.count_nonzero(np.diff(np.asarray(ksn, dtype=float)))) if ksn is not None else 0
     if err.shape[0] == 0:
