@@ -4,8 +4,10 @@
 e = y - h, and the unit-stiffness response g through its two poles; see ``Coba.run``). Run as three
 ``lfilter`` passes they cost three passes over the log plus the element-wise work; here they run
 fused in one loop with the gate and the held estimate, each recursion written as ``lfilter``'s
-transposed direct form II computes it, so the numbers are those of the three passes. Imported
-only when COBA runs, so the command line does not pay numba's start-up otherwise.
+transposed direct form II computes it, so the numbers are those of the three passes.
+
+The install compiles the same loop in C (``_coba_c.c``), which starts without numba's ~0.3 s; this
+kernel is what COBA runs where no C compiler was there. Imported only then.
 """
 
 from __future__ import annotations

@@ -215,8 +215,7 @@ class Coba:
             p_ = M[0, 0]
             # s: numerator [b_s0, b_s1], pole c = M[1, 1]; then g: pole p
             b_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]]
-            from stiffcli.estimators._coba_kernels import coba_fused
-
+            coba_fused = _fused_kernel()
             # the three first-order passes, the gate (eq. 4.15) and the held estimate in one loop
             coba_fused(
                 np.ascontiguousarray(y),
@@ -244,6 +243,16 @@ class Coba:
         accept = quality >= self.params.g_min if self.params.g_min > 0.0 else quality > 0.0
         _fill_held(estimate, accept, self._initial_estimate)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
+
+
+def _fused_kernel():  # type: ignore[no-untyped-def]
+    """COBA's fused loop: the compiled C module when the install built it, else the numba kernel
+    (the same arithmetic, so the same numbers; numba only takes ~0.3 s longer to start)."""
+    try:
+        from stiffcli.estimators._coba_c import coba_fused
+    except ImportError:
+        from stiffcli.estimators._coba_kernels import coba_fused
+    return coba_fused
 
 
 def _linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarray) -> np.ndarray:

@@ -572,3 +572,69 @@ def test_run_equals_step_on_logs_shorter_than_the_delay(N, delay):
         coba = Coba(params, model)
         est_step, _ = _step_trace(coba, signals)
         np.testing.assert_allclose(coba.run(signals).estimate, est_step, rtol=1e-12)
+
+
+def _kernels():
+    from stiffcli.estimators import _coba_kernels
+
+    kernels = [pytest.param(_coba_kernels.coba_fused, id="numba")]
+    try:
+        from stiffcli.estimators import _coba_c
+    except ImportError:
+        kernels.append(pytest.param(None, id="c", marks=pytest.mark.skip(reason="the C kernel was not built")))
+    else:
+        kernels.append(pytest.param(_coba_c.coba_fused, id="c"))
+    return kernels
+
+
+@pytest.mark.parametrize("kernel", _kernels())
+@pytest.mark.parametrize("g_min", [0.0, 9e-8])
+@pytest.mark.parametrize("N, head", [(0, 2), (1, 2), (3, 3), (5000, 2), (5000, 4)])
+def test_each_fused_kernel_gives_the_bits_of_the_three_passes(kernel, g_min, N, head):
+    """The C and the numba kernels run the same arithmetic: bit for bit the three lfilter passes,
+    the gate and the held estimate, on white noise that flips the gate at random (and NaN samples)."""
+    rng = np.random.default_rng(N + head)
+    y, v = rng.normal(size=N), rng.normal(size=N)
+    if N > 100:
+        y[100] = np.nan
+    p, b0, b1, c_, h0, initial = 0.1, 3e-7, -1e-7, 0.6, 0.25, 800.0
+    estimate, quality = np.full(N, -1.0), np.full(N, -1.0)
+    kernel(y, v, head, p, b0, b1, c_, -p * h0, g_min, initial, estimate, quality)
+    e = lfilter([p, -p], [1.0, -p], y, zi=[-p * h0])[0]
+    g = np.concatenate(
+        [np.zeros(min(head, N)), lfilter([1.0], [1.0, -p], lfilter([b0, b1], [1.0, -c_], v[: N - head]))]
+    )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        accept = np.abs(g) >= g_min if g_min > 0 else np.abs(g) > 0
+        want = _hold_last_loop(e / g, accept, initial)
+    np.testing.assert_array_equal(quality, np.abs(g))
+    np.testing.assert_array_equal(estimate, want)
+    if N == 5000 and g_min > 0:
+        assert 0 < np.count_nonzero(accept) < N - head  # the gate both accepts and rejects
+
+
+def test_the_c_kernel_checks_its_arrays():
+    _coba_c = pytest.importorskip("stiffcli.estimators._coba_c", reason="the C kernel was not built")
+    y, out = np.zeros(10), np.zeros(10)
+    args = (2, 0.5, 1.0, 1.0, 0.5, 0.0, 0.0, 1.0)
+    with pytest.raises(TypeError, match="float64"):
+        _coba_c.coba_fused(y.astype(np.float32), y, *args, out, out.copy())
+    with pytest.raises(TypeError, match="one-dimensional"):
+        _coba_c.coba_fused(y.reshape(2, 5), y, *args, out, out.copy())
+    with pytest.raises(ValueError, match="len"):
+        _coba_c.coba_fused(y, y[:3], *args, out, out.copy())
+    with pytest.raises(ValueError, match="len"):
+        _coba_c.coba_fused(y, y, *args, out[:5], out.copy())
+    with pytest.raises((BufferError, ValueError), match="contiguous"):
+        _coba_c.coba_fused(y, y, *args, np.zeros(20)[::2], out.copy())
+    frozen = out.copy()
+    frozen.flags.writeable = False
+    with pytest.raises((BufferError, ValueError)):
+        _coba_c.coba_fused(y, y, *args, frozen, out.copy())
+
+
+def test_coba_runs_the_compiled_kernel_when_it_is_built():
+    from stiffcli.estimators.coba import _fused_kernel
+
+    _coba_c = pytest.importorskip("stiffcli.estimators._coba_c", reason="the C kernel was not built")
+    assert _fused_kernel() is _coba_c.coba_fused
