@@ -7,6 +7,7 @@ same as drawing every sample — a one-sample spike still shows — at a fractio
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,14 +17,34 @@ import numpy as np
 from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 from stiffcli.report.summary import Episode
 
-__all__ = ["AxisPanel", "FigureSpec", "draw_figure", "envelope", "plot_stiffness", "plot_axes", "prepare_figure"]
+__all__ = [
+    "AxisPanel",
+    "FigureSpec",
+    "draw_figure",
+    "envelope",
+    "panel_pixels",
+    "plot_stiffness",
+    "plot_axes",
+    "prepare_figure",
+]
 
 _COLOURS = ESTIMATOR_COLOURS
-_WIDTH_IN, _DPI = 9.0, 130
-ENVELOPE_COLUMNS = 2000  # envelope buckets per panel: above the panel's width in pixels
+_WIDTH_IN, _DPI = 9.0, 130  # one axis; several axes take 5 in each
+_LEFT_IN, _RIGHT_IN, _WSPACE = 0.8, 0.15, 0.2  # fixed margins [in], gap between columns (of a panel's width)
 
 
-def envelope(t: np.ndarray, y: np.ndarray, columns: int = ENVELOPE_COLUMNS) -> tuple[np.ndarray, np.ndarray]:
+def _figure_width(columns: int) -> float:
+    return _WIDTH_IN if columns == 1 else 5.0 * columns
+
+
+def panel_pixels(columns: int) -> int:
+    """Width in pixels of one panel of a figure with ``columns`` axis columns: the envelope takes
+    one bucket per pixel column, so the decimated line has every pixel's extremes."""
+    inches = (_figure_width(columns) - _LEFT_IN - _RIGHT_IN) / (columns + (columns - 1) * _WSPACE)
+    return math.ceil(inches * _DPI)
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
     """Decimate ``y(t)`` for drawing: the minimum and the maximum of each of ``columns`` equal
     slices of the samples, in time order (2 points per slice). NaN samples are skipped; a slice of
     NaNs gives NaN (a gap in the line). Short signals are returned as they are."""
@@ -111,7 +132,7 @@ class FigureSpec:
 def prepare_figure(*, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) -> FigureSpec:
     """The figure's content: each line through its min/max envelope, the contact spans and the
     stiffness axis limits (numpy only; ``draw_figure`` does the drawing)."""
-    columns = max(200, ENVELOPE_COLUMNS // max(len(panels), 1))
+    columns = panel_pixels(max(len(panels), 1))
     out = []
     for panel in panels:
         signals, episodes = panel.signals, panel.episodes
@@ -147,11 +168,16 @@ def draw_figure(spec: FigureSpec, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     n = len(spec.columns)
-    width = _WIDTH_IN if n == 1 else 5.0 * n
+    width = _figure_width(n)
     fig, axes = plt.subplots(2, n, sharex=True, squeeze=False, figsize=(width, 6.2), height_ratios=[1, 1.3])
     # fixed margins rather than a layout engine, which would draw the whole figure twice
     fig.subplots_adjust(
-        left=0.8 / width, right=1 - 0.15 / width, bottom=0.085, top=0.95 if n == 1 else 0.92, hspace=0.06, wspace=0.2
+        left=_LEFT_IN / width,
+        right=1 - _RIGHT_IN / width,
+        bottom=0.085,
+        top=0.95 if n == 1 else 0.92,
+        hspace=0.06,
+        wspace=_WSPACE,
     )
     for j, column in enumerate(spec.columns):
         _draw_axis(axes[0, j], axes[1, j], column)
