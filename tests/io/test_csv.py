@@ -203,3 +203,42 @@ def test_long_tables_are_written_in_pieces_with_the_same_bytes(monkeypatch):
     csv_module.write_csv_columns(pieces, t, columns)
     assert pieces.getvalue() == whole.getvalue()
     assert whole.getvalue().count(b"\n") == n + 1
+
+
+@pytest.mark.parametrize("piece_rows", [None, 1000])
+def test_held_values_are_written_as_pyarrow_writes_every_float(monkeypatch, piece_rows):
+    """Columns that repeat their values (held estimates, constant set-points) are formatted once per
+    run: the bytes must be those of pyarrow's writer formatting every float, including runs that
+    cross pieces, NaN runs, 0.0 beside -0.0 and infinities."""
+    import io as _io
+
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    import stiffcli.io.csv as csv_module
+
+    if piece_rows:
+        monkeypatch.setattr(csv_module, "_PIECE_ROWS", piece_rows)
+        monkeypatch.setattr(csv_module, "_PARALLEL_ROWS", 3 * piece_rows)
+    rng = np.random.default_rng(17)
+    n = 20_000
+    levels = rng.standard_normal(40) * 10.0 ** rng.uniform(-300, 300, 40)
+    held = np.repeat(levels, n // 40)
+    held[100:350] = np.nan
+    held[2000:2500:2] = -0.0
+    held[2001:2500:2] = 0.0
+    held[4000:4500], held[4500:5000] = np.inf, -np.inf
+    constant = np.full(n, 1000.0)
+    noise = rng.standard_normal(n)
+    t = np.arange(n) * TS
+    got = _io.BytesIO()
+    csv_module.write_csv_columns(got, t, {"held": held, "constant": constant, "noise": noise})
+    want = _io.BytesIO()
+    want.write(b"t,held,constant,noise\n")
+    table = pa.table(
+        {k: pa.array(v, from_pandas=True) for k, v in zip("abcd", (t, held, constant, noise), strict=True)}
+    )
+    pacsv.write_csv(table, want, pacsv.WriteOptions(include_header=False))
+    assert got.getvalue() == want.getvalue()
+    lines = got.getvalue().decode().splitlines()
+    assert lines[2001].split(",")[1] == "-0" and lines[2002].split(",")[1] == "0"

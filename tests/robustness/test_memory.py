@@ -90,8 +90,8 @@ def test_batch_memory_does_not_grow_with_candidates_or_networks(name, realistic_
     n = 200_000
     est = make_estimator(name, Config(anne=AnneParams(model=str(realistic_anne))))
     signals = {k: v for k, v in _signals(n).items() if k in est.required_signals}
-    if name == "asba":
-        est.run({k: v[:3000] for k, v in signals.items()})  # the curve bank: computed once, not per log
+    # first-call set-up is not the log's: ASBA's curve bank, a compiled kernel's loading
+    est.run({k: v[:3000] for k, v in signals.items()})
     peak = _peak_of_run(est, signals)
     assert peak < K_ESTIMATOR * 8 * n, f"{name} peak {peak / (8 * n):.1f} arrays of N"
 
