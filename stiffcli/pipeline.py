@@ -156,7 +156,7 @@ def _check_finite(log: Log, names: Sequence[str]) -> None:
         bad = ~np.isfinite(values)
         if bad.any():
             i = int(np.argmax(bad))
-            where = f"row {i + 2}" if log.kind == "csv" else f"force sample {i}"
+            where = f"row {i + log.first_row}" if log.kind == "csv" else f"force sample {i}"
             source = log.sources.get(name, name)
             raise BadSamplesError(
                 f"{log.path}: signal {name!r} ({'column' if log.kind == 'csv' else 'from'} {source!r}) has "
@@ -355,7 +355,7 @@ def _estimate_axis(
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
         log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
     try:
-        time = check_timebase(log.t, config.model.ts, rows=log.kind == "csv")
+        time = check_timebase(log.t, config.model.ts, rows=log.kind == "csv", first_row=log.first_row)
     except TimeStampError as err:
         raise TimeStampError(f"{path}: {err}") from None
     _check_finite(log, needed)

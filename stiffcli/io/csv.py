@@ -29,7 +29,24 @@ SHARED_SIGNALS = ("nominal_stiffness", "stiffness")
 AXIS_PLACEHOLDER = "{axis}"
 
 
-def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
+def _leading_comments(path: Path) -> int:
+    """How many lines before the header start with ``#`` (comments that many loggers write first:
+    the robot, the date, the units). Looks at the first 1 MiB only."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 20)
+    except OSError:
+        return 0  # the reading says what is wrong
+    lines = head.removeprefix(b"\xef\xbb\xbf").split(b"\n")[:-1]  # whole lines only
+    n = 0
+    for line in lines:
+        if not line.lstrip().startswith(b"#"):
+            break
+        n += 1
+    return n
+
+
+def _numeric(frame: Any, column: str, path: Path, first_row: int = 2) -> np.ndarray:
     import pandas as pd
 
     raw = frame[column]
@@ -39,7 +56,9 @@ def _numeric(frame: Any, column: str, path: Path) -> np.ndarray:
     bad = np.isnan(values) & raw.notna().to_numpy()
     if bad.any():
         i = int(np.argmax(bad))
-        raise LogFormatError(f"{path}: column {column!r} is not numeric: {str(raw.iloc[i])[:40]!r} at row {i + 2}")
+        raise LogFormatError(
+            f"{path}: column {column!r} is not numeric: {str(raw.iloc[i])[:40]!r} at row {i + first_row}"
+        )
     return values
 
 
@@ -64,6 +83,8 @@ class _Table:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self.comments = _leading_comments(path)
+        self.first_row = self.comments + 2  # the file line of the first sample, for messages
         self._spaced = False
         self._frame: Any = None
         self._pieces: dict[str, list[np.ndarray] | np.ndarray | None] = {}
@@ -82,7 +103,7 @@ class _Table:
         columns: list[str] | None = None
         rows = 0
         try:
-            for chunk in pd.read_csv(self.path, chunksize=_CHUNK_ROWS):
+            for chunk in pd.read_csv(self.path, chunksize=_CHUNK_ROWS, skiprows=self.comments or None):
                 if columns is None:
                     columns = [str(c).strip() for c in chunk.columns]
                     self._pieces = {c: [] for c in columns}
@@ -113,7 +134,7 @@ class _Table:
         import pandas as pd
 
         try:
-            frame = pd.read_csv(self.path, skipinitialspace=skipinitialspace)
+            frame = pd.read_csv(self.path, skipinitialspace=skipinitialspace, skiprows=self.comments or None)
         except pd.errors.EmptyDataError as err:
             raise LogFormatError(f"{self.path} has no CSV header line") from err
         except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
@@ -145,7 +166,7 @@ class _Table:
         raw = self._frame[column]
         if not self._spaced and not (pd.api.types.is_float_dtype(raw) or pd.api.types.is_integer_dtype(raw)):
             self._read(skipinitialspace=True)
-        return _numeric(self._frame, column, self.path)
+        return _numeric(self._frame, column, self.path, self.first_row)
 
 
 def _columns_for_axis(table: _Table, signal_map: Mapping[str, str], axis: str, several: bool) -> dict[str, str]:
@@ -237,7 +258,8 @@ def read_csv_axes(
                 cache[column] = table.values(column)
             signals[name] = cache[column]
         sources = {"t": time_col, **found}
-        logs[axis] = Log(path=path, t=t, signals=signals, sources=sources)
+        notes = (f"skipped {table.comments} comment line(s) before the header",) if table.comments else ()
+        logs[axis] = Log(path=path, t=t, signals=signals, sources=sources, notes=notes, first_row=table.first_row)
     return logs
 
 

@@ -28,6 +28,8 @@ class Log:
         kind: "csv", "mcap", "rosbag1" or "rosbag2".
         meta_sources: where ``meta`` came from (a metadata record, a sidecar), lowest first.
         unresolved: for signals the log lacks, why and how to map them (message logs).
+        first_row: CSV logs: the file line (counted from 1) of the first sample, for messages that
+            name a row; 2 below a header line, more after comment lines.
     """
 
     path: Path
@@ -41,6 +43,7 @@ class Log:
     kind: str = "csv"
     meta_sources: tuple[str, ...] = ()
     unresolved: dict[str, str] = field(default_factory=dict)
+    first_row: int = 2
 
     @property
     def name(self) -> str:

@@ -31,16 +31,17 @@ class TimeInfo:
     jittered: int
 
 
-def _at(t: np.ndarray, i: int, rows: bool) -> str:
+def _at(t: np.ndarray, i: int, rows: bool, first_row: int = 2) -> str:
     if rows:
-        return f"row {i + 2} (t = {t[i]:.6g} s)"  # +2: one header line, rows counted from 1
+        return f"row {i + first_row} (t = {t[i]:.6g} s)"
     return f"force sample {i} (t = {t[i]:.6g} s)"
 
 
-def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
+def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True, first_row: int = 2) -> TimeInfo:
     """Check that ``t`` [s] increases uniformly at ``ts`` [s]; tolerate and count small jitter.
 
-    ``rows``: name places as CSV rows (else as force samples of a message log).
+    ``rows``: name places as CSV rows, sample 0 being file line ``first_row`` (2 below a header
+    line; lines counted from 1), else as force samples of a message log.
 
     Raises:
         TimeStampError: non-finite stamps, stamps that repeat or go backwards, gaps, a rate that
@@ -50,7 +51,7 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
         raise TimeStampError(f"the log has {t.shape[0]} sample(s); at least 2 are needed")
     if not np.isfinite(t).all():
         i = int(np.argmax(~np.isfinite(t)))
-        where = f"row {i + 2}" if rows else f"force sample {i}"
+        where = f"row {i + first_row}" if rows else f"force sample {i}"
         raise TimeStampError(f"time stamp at {where} is {t[i]}; every time stamp must be a finite number")
     dt = np.diff(t)
     if dt.min() >= (1 - JITTER_TOLERANCE) * ts and dt.max() <= (1 + JITTER_TOLERANCE) * ts:
@@ -61,14 +62,14 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
     if back.any():
         i = int(np.argmax(back)) + 1
         raise TimeStampError(
-            f"time goes backwards at {_at(t, i, rows)}: {t[i - 1]:.6g} s before it; "
+            f"time goes backwards at {_at(t, i, rows, first_row)}: {t[i - 1]:.6g} s before it; "
             "sort the log by time, or pass --resample"
         )
     same = dt == 0
     if same.any():
         i = int(np.argmax(same)) + 1
         raise TimeStampError(
-            f"duplicate time stamp at {_at(t, i, rows)} ({int(same.sum())} in all); "
+            f"duplicate time stamp at {_at(t, i, rows, first_row)} ({int(same.sum())} in all); "
             "remove repeated samples, or pass --resample"
         )
     median = float(np.median(dt))
@@ -77,7 +78,7 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
     if irregular.any():
         i = int(np.argmax(irregular)) + 1
         raise TimeStampError(
-            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i, rows)} "
+            f"irregular time stamps: a period of {dt[i - 1]:.6g} s before {_at(t, i, rows, first_row)} "
             f"where {ts:.6g} s is expected; pass --resample to interpolate onto a uniform grid"
         )
     gaps = dt >= 1.5 * ts
@@ -85,7 +86,7 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True) -> TimeInfo:
         i = int(np.argmax(gaps)) + 1
         missing = round(dt[i - 1] / ts) - 1
         raise TimeStampError(
-            f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i, rows)}; "
+            f"gap of {dt[i - 1]:.6g} s (about {missing} missing sample(s)) before {_at(t, i, rows, first_row)}; "
             f"the estimators need a sample every {ts:.6g} s (--resample interpolates across it)"
         )
     return _info(dt, ts, median)

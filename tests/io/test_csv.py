@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stiffcli.config import CANONICAL_SIGNALS
-from stiffcli.errors import LogFormatError, MissingSignalError
+from stiffcli.errors import BadSamplesError, LogFormatError, MissingSignalError
 from stiffcli.io import csv_text, read_log, write_csv_log
 from stiffcli.io.csv import read_csv_log
 from stiffcli.sim import SimConfig, StepInput, simulate
@@ -242,3 +242,51 @@ def test_held_values_are_written_as_pyarrow_writes_every_float(monkeypatch, piec
     assert got.getvalue() == want.getvalue()
     lines = got.getvalue().decode().splitlines()
     assert lines[2001].split(",")[1] == "-0" and lines[2002].split(",")[1] == "0"
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+@pytest.mark.parametrize("bom", [b"", b"\xef\xbb\xbf"])
+def test_comment_lines_before_the_header_are_skipped(tmp_path, monkeypatch, sim, chunked, bom):
+    import stiffcli.io.csv as csv_module
+
+    if chunked:
+        monkeypatch.setattr(csv_module, "WHOLE_FILE_BYTES", 0)
+    body = tmp_path / "body.csv"
+    write_csv_log(body, sim.t, sim.signals)
+    path = tmp_path / "commented.csv"
+    path.write_bytes(bom + b"# robot: ur5e, wrist F/T sensor\n  # units: N, m, s\n#\n" + body.read_bytes())
+    log = read_csv_log(path)
+    assert np.array_equal(log.t, sim.t)
+    for name, values in sim.signals.items():
+        assert np.array_equal(log.signals[name], values), name
+    assert log.first_row == 5
+    assert any("3 comment line(s)" in note for note in log.notes)
+    plain = read_csv_log(body)
+    assert plain.first_row == 2 and plain.notes == ()
+
+
+def test_rows_named_in_errors_count_the_comment_lines(tmp_path):
+    """Row numbers are file lines: the user opens the file at the line the message names."""
+    from stiffcli.errors import TimeStampError
+    from stiffcli.pipeline import estimate_log
+
+    head = "# exported by a logger\n# second comment\nt,force,command\n"  # the first sample is line 4
+    rows = [f"{k * TS!r},-1.0,0.0\n" for k in range(10)]
+    bad = _small_csv(tmp_path / "text.csv", head.rstrip("\n"), [r.rstrip("\n") for r in rows])
+    lines = bad.read_text().splitlines()
+    lines[8] = lines[8].replace("-1.0", "oops")  # file line 9
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(LogFormatError, match=r"'oops' at row 9\b"):
+        read_csv_log(bad)
+    back = tmp_path / "back.csv"
+    lines = (head + "".join(rows)).splitlines()
+    lines[6], lines[7] = lines[7], lines[6]  # file lines 7 and 8: time goes backwards at line 8
+    back.write_text("\n".join(lines) + "\n")
+    with pytest.raises(TimeStampError, match=r"backwards at row 8 "):
+        estimate_log(back)
+    nan = tmp_path / "nan.csv"
+    lines = (head + "".join(rows)).splitlines()
+    lines[9] = lines[9].replace("-1.0", "nan")  # file line 10
+    nan.write_text("\n".join(lines) + "\n")
+    with pytest.raises(BadSamplesError, match=r"the first at row 10 "):
+        estimate_log(nan)
