@@ -702,6 +702,8 @@ def _inspect_text(info: dict) -> str:
         lines.append(f"{info['log']}: CSV, {info['samples']} samples at {rate}, {info['duration_s']:.4g} s")
         lines.append(f"time: {info['time_source']}")
         lines.append("columns: " + ", ".join(info["columns"]))
+        if info.get("comment_lines"):
+            lines.append(f"comments: {info['comment_lines']} line(s) before the header, skipped")
     else:
         lines.append(
             f"{info['log']}: {info['format']}, {len(info['topics'])} topics, {info['messages']} messages, "

@@ -638,9 +638,9 @@ def inspect_log(
     info: dict[str, Any] = {"log": str(path), "format": kind, "sidecar": str(side) if side.is_file() else None}
     if kind == "csv":
         log = read_log(path, reading.signals)
-        import pandas as pd
+        from stiffcli.io.csv import csv_columns
 
-        columns = list(pd.read_csv(path, nrows=0).columns)
+        columns = csv_columns(path)
         dt = np.diff(log.t)
         info.update(
             {
@@ -649,6 +649,7 @@ def inspect_log(
                 "rate_hz": float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None,
                 "time_source": f"column {log.sources['t']!r}",
                 "columns": columns,
+                "comment_lines": log.first_row - 2,
                 "signal_map": dict(log.sources),
                 "missing": [s for s in CANONICAL_SIGNALS[1:] if s not in log.signals],
             }

@@ -287,3 +287,14 @@ def test_mcap_with_ros1_channels(tmp_path):
     assert topic["type"] == WRENCH and topic["encoding"] == "ros1" and topic["fast_decoding"] is True
     assert topic["numeric_fields"][0] == "/ft_sensor/wrench.header.seq"
     assert info["signal_map"] == {"force": "/ft_sensor/wrench.wrench.force.z"}
+
+
+def test_csv_log_with_comment_lines_lists_its_real_columns(logs, tmp_path):
+    path = tmp_path / "commented.csv"
+    path.write_bytes(b"# robot: ur5e\n# date: 2026-12-12\n" + logs["run_csv"].read_bytes())
+    info = inspect_json(path)
+    assert info["columns"] == ["t", *SIM_MAP] and info["comment_lines"] == 2
+    assert info["samples"] == 501
+    text = ok(invoke("inspect", path)).stdout
+    assert "columns: t, force, command" in text and "comments: 2 line(s) before the header, skipped" in text
+    assert inspect_json(logs["run_csv"])["comment_lines"] == 0

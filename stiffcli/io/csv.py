@@ -22,7 +22,15 @@ from stiffcli.config import CANONICAL_SIGNALS
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError
 from stiffcli.io.log import Log
 
-__all__ = ["read_csv_log", "read_csv_axes", "write_csv_log", "write_csv_columns", "csv_text", "SHARED_SIGNALS"]
+__all__ = [
+    "read_csv_log",
+    "read_csv_axes",
+    "write_csv_log",
+    "write_csv_columns",
+    "csv_columns",
+    "csv_text",
+    "SHARED_SIGNALS",
+]
 
 # In a run of several axes these may come from one column for every axis; the others are per axis.
 SHARED_SIGNALS = ("nominal_stiffness", "stiffness")
@@ -44,6 +52,14 @@ def _leading_comments(path: Path) -> int:
             break
         n += 1
     return n
+
+
+def csv_columns(path: Path) -> list[str]:
+    """The column names of a CSV log's header (after any comment lines), as written."""
+    import pandas as pd
+
+    comments = _leading_comments(path)
+    return [str(c) for c in pd.read_csv(path, nrows=0, skiprows=comments or None).columns]
 
 
 def _numeric(frame: Any, column: str, path: Path, first_row: int = 2) -> np.ndarray:
