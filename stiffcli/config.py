@@ -1,38 +1,44 @@
-"""Configuration: TOML files with [model], [coba] and [signals] tables.
+"""Configuration: TOML tables, the resolved ``Config`` of a run, and the one resolver that layers
+them.
 
-Precedence, lowest first: built-in defaults (thesis Tables 7.1/7.2), the log's sidecar
-``<log stem>.toml`` (written by ``stiffcli simulate``), the file given with ``-c``, and
-``--signal`` options on the command line.
+Precedence, lowest first (docs/configuration.md): built-in defaults (thesis Tables 7.1/7.2), an
+MCAP log's metadata record, the log's sidecar ``<log stem>.toml`` (written by ``stiffcli
+simulate``), the file given with ``-c``, and the command line (``--signal``, ``--axis``,
+``--time``, ``--resample``, ``--model``). ``Resolver`` reads each file once.
 """
 
 from __future__ import annotations
 
-import difflib
+import collections.abc
+import functools
 import json
 import math
 import tomllib
+import types
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from stiffcli.errors import ConfigError
-from stiffcli.estimators.anne import AnneParams
-from stiffcli.estimators.asba import AsbaParams
-from stiffcli.estimators.coba import CobaParams
-from stiffcli.estimators.coba_window import CobaWindowParams
-from stiffcli.estimators.rls import RlsParams
+from stiffcli.errors import ConfigError, did_you_mean
+from stiffcli.estimators import registry
+from stiffcli.estimators.base import Estimator
+from stiffcli.estimators.registry import PARAMETER_TABLES
 from stiffcli.model.params import ModelParams
 
 __all__ = [
     "CANONICAL_SIGNALS",
+    "CommandLine",
     "Config",
     "LogOptions",
+    "Reading",
+    "Resolver",
+    "UserConfig",
     "config_from_tables",
     "dump_toml",
     "load_toml",
     "merge_tables",
-    "with_signals",
 ]
 
 CANONICAL_SIGNALS = (
@@ -47,7 +53,7 @@ CANONICAL_SIGNALS = (
 )
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", "coba", "coba-window", "asba", "rls", "anne", "signals", "log", "simulate")
+_TABLES = ("model", *PARAMETER_TABLES, "signals", "log", "simulate")
 
 
 @dataclass(frozen=True)
@@ -104,28 +110,61 @@ def _axes(value: Any) -> str | tuple[str, ...]:
 
 @dataclass(frozen=True)
 class Config:
-    """The resolved configuration of one estimation run."""
+    """The resolved configuration of one estimation run.
+
+    Attributes:
+        model: the controller's parameters ([model]).
+        params: per estimator table (``PARAMETER_TABLES``: coba, coba-window, asba, rls, anne) its
+            parameters; a table not given has its defaults.
+        signals: the signal map ([signals]); log: how the log is read ([log]).
+        sources: the files the values came from, lowest precedence first.
+    """
 
     model: ModelParams = field(default_factory=ModelParams)
-    coba: CobaParams = field(default_factory=CobaParams)
-    coba_window: CobaWindowParams = field(default_factory=CobaWindowParams)
-    asba: AsbaParams = field(default_factory=AsbaParams)
-    rls: RlsParams = field(default_factory=RlsParams)
-    anne: AnneParams = field(default_factory=AnneParams)
+    params: Mapping[str, Any] = field(default_factory=dict)
     signals: Mapping[str, str] = field(default_factory=dict)
     log: LogOptions = field(default_factory=LogOptions)
     sources: tuple[str, ...] = ()
 
+    def __post_init__(self) -> None:
+        for table in self.params:
+            if table not in PARAMETER_TABLES:
+                raise ConfigError(f"no estimator table [{_toml_key(table)}]; tables: {', '.join(PARAMETER_TABLES)}")
+        full = {t: self.params.get(t) or cls() for t, cls in PARAMETER_TABLES.items()}
+        for table, value in full.items():
+            if not isinstance(value, PARAMETER_TABLES[table]):
+                raise ConfigError(f"[{table}] must be {PARAMETER_TABLES[table].__name__}, got {type(value).__name__}")
+        object.__setattr__(self, "params", full)
+
+    def of(self, table: str) -> Any:
+        """The parameters of estimator table ``table`` (``"coba"``, ``"rls"``, ...)."""
+        return self.params[table]
+
+    def with_params(self, table: str, params: Any) -> Config:
+        """This config with the parameters of ``table`` replaced."""
+        return replace(self, params={**self.params, table: params})
+
+    def estimator(self, name: str) -> Estimator:
+        """Build estimator ``name`` from its table and the model.
+
+        Raises:
+            ConfigError: for an unknown name (with the closest known one) or a missing ANNE model.
+        """
+        return registry.build(name, self.of(registry.spec(name).table), self.model)
+
+    def starting_from(self, k0: float) -> Config:
+        """Every estimator without an initial estimate of its own starts from ``k0`` [N/m] (the
+        controller's K_sn)."""
+        params = {
+            t: replace(p, initial_estimate=k0) if getattr(p, "initial_estimate", 0.0) is None else p
+            for t, p in self.params.items()
+        }
+        return replace(self, params=params)
+
     def tables(self) -> dict[str, dict[str, Any]]:
         """The configuration as TOML tables (what ``dump_toml`` writes)."""
-        out: dict[str, dict[str, Any]] = {
-            "model": _as_table(self.model),
-            "coba": _as_table(self.coba),
-            "coba-window": _as_table(self.coba_window),
-            "asba": _as_table(self.asba),
-            "rls": _as_table(self.rls),
-            "anne": _as_table(self.anne),
-        }
+        out: dict[str, dict[str, Any]] = {"model": _as_table(self.model)}
+        out.update({table: _as_table(p) for table, p in self.params.items()})
         if self.signals:
             out["signals"] = dict(self.signals)
         axis = self.log.axis if isinstance(self.log.axis, str) else list(self.log.axis)
@@ -162,7 +201,7 @@ def load_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read config file {path}: {err}") from err
     for name, value in data.items():
         if name not in _TABLES:
-            raise ConfigError(f"{path}: unknown table [{_toml_key(name)}]{_suggest(name, _TABLES)}")
+            raise ConfigError(f"{path}: unknown table [{_toml_key(name)}]{did_you_mean(name, _TABLES)}")
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: {name!r} must be a table ([{name}])")
     return data
@@ -183,11 +222,6 @@ def _toml_key(name: str) -> str:
     return name if name and all(c.isascii() and (c.isalnum() or c in "-_") for c in name) else json.dumps(name)
 
 
-def _suggest(word: str, choices: tuple[str, ...] | list[str]) -> str:
-    close = difflib.get_close_matches(word, list(choices), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
-
-
 def _number(table: str, key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"[{table}] {key} must be a number, got {value!r}")
@@ -202,52 +236,86 @@ def _numbers(table: str, key: str, value: Any) -> tuple[float, ...]:
     return tuple(_number(table, key, v) for v in value)
 
 
-def _build(cls: type, table: str, values: Mapping[str, Any], kinds: Mapping[str, str]) -> Any:
-    known = [f.name for f in fields(cls)]
+def _kind(hint: Any) -> str:
+    """The TOML kind of a parameter field, from its type: number, numbers, int, bool, string,
+    table (a mapping of numbers) or axes (a name or a list of names)."""
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and len(args) == 1:
+        return _kind(args[0])  # X | None: TOML has no None, so the key is an X
+    if hint is bool:
+        return "bool"
+    if hint is int:
+        return "int"
+    if hint is str:
+        return "string"
+    if hint is float:
+        return "number"
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        return "numbers"
+    if origin in (Mapping, dict, collections.abc.Mapping):
+        return "table"
+    if str in args:
+        return "axes"
+    raise TypeError(f"no TOML kind for {hint!r}")
+
+
+@functools.cache
+def _kinds(cls: type) -> dict[str, str]:
+    """Field name -> TOML kind for a parameter dataclass."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: _kind(hints[f.name]) for f in fields(cls)}
+
+
+def _value(table: str, key: str, value: Any, kind: str) -> Any:
+    if kind == "number":
+        return _number(table, key, value)
+    if kind == "numbers":
+        return _numbers(table, key, value)
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"[{table}] {key} must be a whole number, got {value!r}")
+        return value
+    if kind == "table":
+        if not isinstance(value, dict):
+            raise ConfigError(f"[{table}] {key} must be a table, e.g. [{table}.{key}]")
+        return {k: _number(f"{table}.{key}", _toml_key(k), v) for k, v in value.items()}
+    if kind == "axes":  # a string, or a list of strings (LogOptions checks the names)
+        if not (isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))):
+            raise ConfigError(f'[{table}] {key} must be x, y or z, or a list such as ["x", "y"], got {value!r}')
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"[{table}] {key} must be true or false, got {value!r}")
+        return value
+    if not isinstance(value, str):
+        raise ConfigError(f"[{table}] {key} must be a string, got {value!r}")
+    return value
+
+
+def _build(cls: type, table: str, values: Mapping[str, Any]) -> Any:
+    kinds = _kinds(cls)
+    known = list(kinds)
     kwargs: dict[str, Any] = {}
     for key, value in values.items():
-        if key not in known:
-            raise ConfigError(f"unknown key {key!r} in [{table}]{_suggest(key, known)}; known keys: {', '.join(known)}")
-        kind = kinds.get(key, "number")
-        if kind == "number":
-            kwargs[key] = _number(table, key, value)
-        elif kind == "numbers":
-            kwargs[key] = _numbers(table, key, value)
-        elif kind == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"[{table}] {key} must be a whole number, got {value!r}")
-            kwargs[key] = value
-        elif kind == "table":
-            if not isinstance(value, dict):
-                raise ConfigError(f"[{table}] {key} must be a table, e.g. [{table}.{key}]")
-            kwargs[key] = {k: _number(f"{table}.{key}", _toml_key(k), v) for k, v in value.items()}
-        elif kind == "axes":  # a string, or a list of strings (LogOptions checks the names)
-            if not (isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))):
-                raise ConfigError(f'[{table}] {key} must be x, y or z, or a list such as ["x", "y"], got {value!r}')
-            kwargs[key] = value
-        elif kind == "bool":
-            if not isinstance(value, bool):
-                raise ConfigError(f"[{table}] {key} must be true or false, got {value!r}")
-            kwargs[key] = value
-        else:  # string
-            if not isinstance(value, str):
-                raise ConfigError(f"[{table}] {key} must be a string, got {value!r}")
-            kwargs[key] = value
+        if key not in kinds:
+            raise ConfigError(f"unknown key {key!r} in [{table}]{did_you_mean(key, known)}; known keys: {', '.join(known)}")
+        kwargs[key] = _value(table, key, value, kinds[key])
     return cls(**kwargs)
 
 
-_MODEL_KINDS = {"q_noise": "numbers", "delay": "int"}
-_COBA_KINDS = {"candidates": "numbers", "gains": "numbers", "compensate": "bool", "initial_state": "string"}
-_LOG_KINDS = {"axis": "axes", "time": "string", "offsets": "table", "resample": "bool"}
-_ASBA_KINDS = {
-    "candidates": "numbers",
-    "w": "int",
-    "w2": "int",
-    "t_lse": "int",
-    "t_u": "int",
-    "t_o": "int",
-    "cache": "bool",
-}
+def _signal_map(values: Mapping[str, Any]) -> dict[str, str]:
+    signals: dict[str, str] = {}
+    for key, value in values.items():
+        if key not in CANONICAL_SIGNALS:
+            raise ConfigError(
+                f"unknown signal {key!r} in [signals]{did_you_mean(key, CANONICAL_SIGNALS)}; "
+                f"signals are: {', '.join(CANONICAL_SIGNALS)}"
+            )
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
+        signals[key] = value
+    return signals
 
 
 def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[str, ...] = ()) -> Config:
@@ -256,39 +324,98 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
     Raises:
         ConfigError, ModelError: naming the bad key.
     """
-    model = _build(ModelParams, "model", tables.get("model", {}), _MODEL_KINDS)
-    coba = _build(CobaParams, "coba", tables.get("coba", {}), _COBA_KINDS)
-    coba_window = _build(CobaWindowParams, "coba-window", tables.get("coba-window", {}), {})
-    asba = _build(AsbaParams, "asba", tables.get("asba", {}), _ASBA_KINDS)
-    rls = _build(RlsParams, "rls", tables.get("rls", {}), {})
-    anne = _build(AnneParams, "anne", tables.get("anne", {}), {"model": "string", "order": "int", "neighbours": "int"})
-    signals: dict[str, str] = {}
-    for key, value in tables.get("signals", {}).items():
-        if key not in CANONICAL_SIGNALS:
-            raise ConfigError(
-                f"unknown signal {key!r} in [signals]{_suggest(key, CANONICAL_SIGNALS)}; "
-                f"signals are: {', '.join(CANONICAL_SIGNALS)}"
-            )
-        if not isinstance(value, str) or not value:
-            raise ConfigError(f"[signals] {key} must be a column name, got {value!r}")
-        signals[key] = value
-    log = _build(LogOptions, "log", tables.get("log", {}), _LOG_KINDS)
-    return Config(
-        model=model,
-        coba=coba,
-        coba_window=coba_window,
-        asba=asba,
-        rls=rls,
-        anne=anne,
-        signals=signals,
-        log=log,
-        sources=sources,
-    )
+    model = _build(ModelParams, "model", tables.get("model", {}))
+    params = {table: _build(cls, table, tables.get(table, {})) for table, cls in PARAMETER_TABLES.items()}
+    signals = _signal_map(tables.get("signals", {}))
+    log = _build(LogOptions, "log", tables.get("log", {}))
+    return Config(model=model, params=params, signals=signals, log=log, sources=sources)
 
 
-def with_signals(config: Config, overrides: Mapping[str, str]) -> Config:
-    """Return config with signal-map entries replaced by ``overrides``."""
-    return replace(config, signals={**config.signals, **overrides})
+@dataclass(frozen=True)
+class CommandLine:
+    """What the command line says about a run: the top layer of the configuration.
+
+    Attributes:
+        signals: ``--signal NAME=PATH`` entries ([signals]).
+        axis, time, resample: ``--axis``, ``--time``, ``--resample`` ([log]); None: not given.
+        anne_model: ``--model`` ([anne] model).
+    """
+
+    signals: Mapping[str, str] = field(default_factory=dict)
+    axis: str | None = None
+    time: str | None = None
+    resample: bool | None = None
+    anne_model: Path | None = None
+
+    def tables(self) -> dict[str, dict[str, Any]]:
+        log = {k: v for k, v in (("axis", self.axis), ("time", self.time), ("resample", self.resample)) if v is not None}
+        out: dict[str, dict[str, Any]] = {"signals": dict(self.signals), "log": log}
+        if self.anne_model is not None:
+            out["anne"] = {"model": str(self.anne_model)}
+        return out
+
+
+@dataclass(frozen=True)
+class UserConfig:
+    """The file given with ``-c``, read once for every log of a command."""
+
+    path: Path | None = None
+    tables: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, path: Path | None) -> UserConfig:
+        """Raises ConfigError as ``load_toml`` does."""
+        return cls(path, load_toml(path)) if path is not None else cls()
+
+
+@dataclass(frozen=True)
+class Reading:
+    """How a log is read: the signal map ([signals]) and the [log] options."""
+
+    signals: Mapping[str, str]
+    log: LogOptions
+
+
+# the tables of the layers below the command line that configure the estimators (not the reading)
+_ESTIMATION_TABLES = ("model", *PARAMETER_TABLES)
+
+
+class Resolver:
+    """The configuration of one log, from (the log, the user's file, the command line).
+
+    ``reading`` is what the log is read with: the sidecar's, the user's and the command line's
+    [signals] and [log]. ``config(meta, meta_sources)``, once the log is read, adds the model and
+    estimator tables of the log's own metadata record (``meta``) under the sidecar's. The sidecar
+    is read once, here.
+
+    Raises:
+        ConfigError: a sidecar or option that is not valid.
+    """
+
+    def __init__(self, log: Path, user: UserConfig, cli: CommandLine) -> None:
+        from stiffcli.io import sidecar_path
+
+        side = sidecar_path(log) if log.exists() else None
+        self.sidecar = side if side is not None and side.is_file() and side != log else None
+        self.side_tables: dict[str, Any] = load_toml(self.sidecar) if self.sidecar is not None else {}
+        self.user, self.cli = user, cli
+        layers = [{k: v for k, v in t.items() if k in ("signals", "log")} for t in (self.side_tables, user.tables)]
+        cli_tables = cli.tables()
+        read = config_from_tables(merge_tables(*layers, {"signals": cli_tables["signals"], "log": cli_tables["log"]}))
+        self.reading = Reading(signals=read.signals, log=read.log)
+
+    def meta(self, record: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+        """The tables that came with the log: its metadata record's, under its sidecar's."""
+        return merge_tables(record, self.side_tables)
+
+    def config(self, meta: Mapping[str, Mapping[str, Any]], meta_sources: tuple[str, ...]) -> Config:
+        """The resolved Config of the log whose own tables are ``meta`` (see ``meta``)."""
+        own = {k: v for k, v in meta.items() if k in _ESTIMATION_TABLES}
+        cli = self.cli.tables()
+        tables = merge_tables(own, self.user.tables, {k: v for k, v in cli.items() if k != "log"})
+        sources = meta_sources + ((str(self.user.path),) if self.user.path is not None else ())
+        config = config_from_tables(tables, sources)
+        return replace(config, signals=self.reading.signals, log=self.reading.log)
 
 
 def _toml_value(value: Any) -> str:

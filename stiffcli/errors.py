@@ -7,7 +7,11 @@ traceback.
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Sequence
+
 __all__ = [
+    "did_you_mean",
     "StiffcliError",
     "ConfigError",
     "ModelError",
@@ -59,3 +63,10 @@ class TimeStampError(LogFormatError):
 
 class OutputError(StiffcliError, OSError):
     """Outputs cannot be written where asked (for example a non-empty folder without --force)."""
+
+
+def did_you_mean(word: str, choices: Sequence[str]) -> str:
+    """`` (did you mean 'coba'?)`` naming the closest of ``choices``, or an empty string: the tail of
+    an error message about an unknown name."""
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +22,7 @@ from stiffcli import __version__
 from stiffcli.errors import ConfigError, StiffcliError
 from stiffcli.estimators.anne import AnneModel, AnneNetwork, input_windows
 
-__all__ = ["TrainOptions", "TrainReport", "build_datasets", "train_bank", "train_anne"]
+__all__ = ["TrainOptions", "TrainReport", "TrainingRun", "build_datasets", "train_bank"]
 
 
 @dataclass(frozen=True)
@@ -79,46 +79,47 @@ class TrainReport:
     notes: list[str] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class TrainingRun:
+    """One labelled run, as read from its log.
+
+    Attributes:
+        path: the log (for messages).
+        k_sn: the nominal stiffness the run was controlled with [N/m]: the network it trains.
+        force, command: y_k [N] and u_k [m/s^2], shape (N,).
+        labels: the stiffness to learn per sample [N/m], shape (N,).
+        usable: the samples whose label may be learnt, shape (N,).
+    """
+
+    path: Path
+    k_sn: float
+    force: np.ndarray
+    command: np.ndarray
+    labels: np.ndarray
+    usable: np.ndarray
+
+
 def build_datasets(
-    paths: Sequence[Path], options: TrainOptions, *, config_path: Path | None = None
+    runs: Iterable[TrainingRun], options: TrainOptions
 ) -> tuple[dict[float, tuple[np.ndarray, np.ndarray]], TrainReport]:
-    """Input windows and labels per training nominal stiffness K_T.
+    """Input windows and labels per training nominal stiffness K_T: ``options.samples_per_run``
+    random usable instants of each run, drawn in the order of ``runs``.
 
     Raises:
-        StiffcliError: unreadable runs, runs without labels, no usable samples.
+        StiffcliError: no usable samples in any run.
     """
-    from stiffcli.pipeline import estimate_log
-    from stiffcli.report.compare import find_logs
-
     rng = np.random.default_rng(options.seed)
     report = TrainReport()
     parts: dict[float, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for path in find_logs(paths):
-        names = ("coba",)
-        result = estimate_log(path, estimators=names, config_path=config_path)
-        log = result.log
-        k_sn_signal = log.signals.get("nominal_stiffness")
-        k_sn = float(k_sn_signal[0]) if k_sn_signal is not None else result.config.model.nominal_stiffness
-        if k_sn_signal is not None and not np.all(k_sn_signal == k_sn):
-            raise StiffcliError(f"{path}: the nominal stiffness changes during the run; a run must train one network")
-        if options.labels == "truth":
-            if "stiffness" not in log.signals:
-                raise StiffcliError(f"{path} has no stiffness signal to train on; use --labels coba")
-            labels = log.signals["stiffness"]
-            usable = np.isfinite(labels) & (labels > 0)
-        else:
-            trace = result.traces[0]
-            labels = trace.estimate
-            accepted = np.cumsum(trace.extra["quality"] >= result.config.coba.g_min) > 0
-            usable = accepted & np.isfinite(labels) & (labels > 0)
-        X, first = options.windows(log.signals["force"], log.signals["command"])
-        rows = np.flatnonzero(usable[first:])
+    for run in runs:
+        X, first = options.windows(run.force, run.command)
+        rows = np.flatnonzero(run.usable[first:])
         if rows.size == 0:
-            report.notes.append(f"{path}: no usable samples")
+            report.notes.append(f"{run.path}: no usable samples")
             continue
         pick = rng.choice(rows, size=min(options.samples_per_run, rows.size), replace=False)
-        parts.setdefault(k_sn, []).append((X[pick], labels[first + pick]))
-        report.runs[k_sn] = report.runs.get(k_sn, 0) + 1
+        parts.setdefault(run.k_sn, []).append((X[pick], run.labels[first + pick]))
+        report.runs[run.k_sn] = report.runs.get(run.k_sn, 0) + 1
     if not parts:
         raise StiffcliError("no training samples in the runs given")
     datasets = {k: (np.concatenate([p[0] for p in v]), np.concatenate([p[1] for p in v])) for k, v in parts.items()}
@@ -243,38 +244,3 @@ def train_bank(
             "patience": options.patience,
         },
     )
-
-
-def train_anne(
-    paths: Sequence[Path],
-    out: Path,
-    options: TrainOptions,
-    *,
-    config_path: Path | None = None,
-    force: bool = False,
-    progress: Callable[[float, int, float], None] | None = None,
-) -> tuple[AnneModel, TrainReport]:
-    """Build the data sets, train the bank and write the model file (whole or not at all).
-
-    Raises:
-        StiffcliError: see build_datasets; OutputError if ``out`` exists and ``force`` is False.
-    """
-    import os
-    import tempfile
-
-    from stiffcli.errors import OutputError
-
-    if out.exists() and not force:
-        raise OutputError(f"{out} exists; pass --force to overwrite it")
-    datasets, report = build_datasets(paths, options, config_path=config_path)
-    model = train_bank(datasets, options, report, progress)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    os.close(fd)
-    try:
-        model.save(Path(tmp))
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return model, report

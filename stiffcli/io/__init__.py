@@ -6,10 +6,10 @@ from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 
-from stiffcli.config import load_toml, merge_tables
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
 from stiffcli.io.detect import sniff
+from stiffcli.io.discover import find_logs
 from stiffcli.io.log import Log
 from stiffcli.io.mcap import read_mcap
 from stiffcli.io.messages import LogOptions, MessageLog, assemble_axes
@@ -24,6 +24,7 @@ __all__ = [
     "TimeInfo",
     "check_timebase",
     "csv_text",
+    "find_logs",
     "read_log",
     "read_log_axes",
     "sidecar_path",
@@ -91,13 +92,4 @@ def read_log_axes(
         logs = assemble_axes(open_message_log(path, kind), signal_map or {}, options)
     first = next(iter(logs.values()))
     meta_sources: tuple[str, ...] = (f"{path} (metadata record)",) if first.meta else ()
-    meta = first.meta
-    side = sidecar_path(path)
-    if side.is_file() and side != path:
-        meta = merge_tables(meta, load_toml(side))
-        meta_sources += (str(side),)
-    notes: tuple[str, ...] = ()
-    if meta_sources:
-        names = " and ".join(Path(s).name for s in meta_sources)
-        notes = (f"model parameters from {names}",)
-    return {a: replace(log, meta=meta, meta_sources=meta_sources, notes=log.notes + notes) for a, log in logs.items()}
+    return {a: replace(log, meta_sources=meta_sources) for a, log in logs.items()}

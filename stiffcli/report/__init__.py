@@ -1,5 +1,2 @@
-"""Reports: summaries, contact episodes and pictures."""
-
-from stiffcli.report.summary import Episode, contact_episodes, settling_time, summarize_estimate
-
-__all__ = ["Episode", "contact_episodes", "settling_time", "summarize_estimate"]
+"""Renderers: the files, pictures and terminal text of every command, from the application's
+typed results. Nothing here estimates; ``stiffcli.analysis`` has the numbers."""

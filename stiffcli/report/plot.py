@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
-from stiffcli.report.summary import Episode
+from stiffcli.analysis.summary import Episode
 
 __all__ = [
     "AxisPanel",

@@ -2,6 +2,7 @@
 
 from stiffcli.sim.inputs import InputForce, SineInput, StepInput, TeleopInput
 from stiffcli.sim.scenarios import SCENARIOS, ScenarioOptions, build_scenario
+from stiffcli.sim.files import simulate_to_file
 from stiffcli.sim.simulate import SIGNALS, Disturbance, SimConfig, SimResult, simulate
 from stiffcli.sim.suites import SUITES, SuiteResult, SuiteRun, write_anne_suite
 
@@ -21,5 +22,6 @@ __all__ = [
     "SuiteRun",
     "TeleopInput",
     "simulate",
+    "simulate_to_file",
     "write_anne_suite",
 ]

@@ -134,7 +134,7 @@ def write_anne_suite(
     ``outdir/train/kt<K_T>_ks<K_s>.csv`` is one run per K_T in ``k_t`` and K_s in ``k_s``, with
     the controller designed for K_sn = K_T; ``outdir/test/ksn<K_sn>_ks<K_s>.csv`` one per K_sn in
     ``test_k_sn`` and K_s in ``test_k_s``. Each log has its sidecar ``.toml`` (written by
-    :func:`stiffcli.pipeline.simulate_to_file`, as ``stiffcli simulate --scenario teleop`` would
+    :func:`stiffcli.sim.files.simulate_to_file`, as ``stiffcli simulate --scenario teleop`` would
     write it) and ``outdir/suite.json`` lists every run with its path, split, K_sn, K_s and seed.
 
     Every run is a spring environment (always in contact, from rest), ``duration`` [s] long, under
@@ -186,7 +186,7 @@ def write_anne_suite(
         raise OutputError(f"folder {outdir} is not empty; pass --force to replace its suite or choose another folder")
 
     from stiffcli.io.atomic import staged_dir  # the writers load only when a suite is written
-    from stiffcli.pipeline import simulate_to_file
+    from stiffcli.sim.files import simulate_to_file
 
     runs: list[SuiteRun] = []
     used: set[int] = set()

@@ -19,10 +19,10 @@ import pytest
 from stiffcli.errors import ConfigError, LogNotFoundError, OutputError, StiffcliError
 from stiffcli.io import csv_text
 from stiffcli.pipeline import ESTIMATORS, estimate_log, simulate_to_file
-from stiffcli.report import compare as compare_module
+from stiffcli.analysis import compare as compare_module
 from stiffcli.report.compare import Comparison, compare_logs, find_logs, write_comparison
-from stiffcli.report.metrics import estimator_metrics
-from stiffcli.report.summary import contact_episodes
+from stiffcli.analysis.metrics import estimator_metrics
+from stiffcli.analysis.summary import contact_episodes
 from stiffcli.sim import ScenarioOptions, build_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

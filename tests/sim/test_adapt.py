@@ -12,7 +12,7 @@ from stiffcli.config import config_from_tables
 from stiffcli.errors import ConfigError
 from stiffcli.model.params import ModelParams
 from stiffcli.pipeline import adapting_estimator
-from stiffcli.report.tracking import designed_response, tracking_metrics
+from stiffcli.analysis.tracking import designed_response, tracking_metrics
 from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, simulate
 from stiffcli.sim.adapt import Adapter, AdaptRule
 

@@ -8,7 +8,7 @@ import pytest
 from stiffcli.errors import MissingSignalError
 from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
-from stiffcli.report.tracking import designed_response, tracking_metrics
+from stiffcli.analysis.tracking import designed_response, tracking_metrics
 from stiffcli.sim import SimConfig, SineInput, StepInput, simulate
 
 

@@ -7,7 +7,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Episode", "contact_episodes", "settling_time", "summarize_estimate"]
+__all__ = [
+    "Episode",
+    "EpisodeMedian",
+    "EstimateSummary",
+    "TruthScore",
+    "contact_episodes",
+    "settling_time",
+    "summarize_estimate",
+]
 
 CONTACT_ENTER = 0.5  # |force| [N] above which a contact episode starts (reporting only)
 CONTACT_EXIT = 0.25  # |force| [N] below which it ends
@@ -80,34 +88,82 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+@dataclass(frozen=True)
+class EpisodeMedian:
+    """One contact episode of a log: its first and last sample times [s] and the median estimate
+    over it [N/m] (None without a finite one)."""
+
+    start_s: float
+    end_s: float
+    median: float | None
+
+
+@dataclass(frozen=True)
+class TruthScore:
+    """How an estimate compares with the log's true stiffness.
+
+    Attributes:
+        within_5_percent_from_s: log time [s] from which the estimate stays within +-5 % of the
+            truth, judged from the first contact on; None if never.
+        median_relative_error_in_contact: median |K_hat - K| / K over contact samples with K > 0;
+            None where it is not finite.
+        judged: whether the log has contact samples with a positive truth at all (if not, the
+            median error is not defined and not reported).
+    """
+
+    within_5_percent_from_s: float | None
+    median_relative_error_in_contact: float | None
+    judged: bool
+
+
+@dataclass(frozen=True)
+class EstimateSummary:
+    """What one estimator gave on one log.
+
+    Attributes:
+        final: the last estimate [N/m] (None if not finite).
+        median_in_contact: the median over every contact episode [N/m] (None without one).
+        episodes: per contact episode, its median.
+        truth: the comparison with the truth, where the log has it; None otherwise.
+    """
+
+    final: float | None
+    median_in_contact: float | None
+    episodes: tuple[EpisodeMedian, ...]
+    truth: TruthScore | None = None
+
+
 def summarize_estimate(
     t: np.ndarray, estimate: np.ndarray, episodes: list[Episode], truth: np.ndarray | None
-) -> dict[str, object]:
+) -> EstimateSummary:
     """Final value, median in contact, per-episode medians and, with the truth, settling time."""
-    out: dict[str, object] = {"final": _finite_or_none(float(estimate[-1]))}
+    median_in_contact = None
     if episodes:
         in_contact = np.concatenate([estimate[e.start : e.stop] for e in episodes])
-        out["median_in_contact"] = _finite_or_none(float(np.median(in_contact, overwrite_input=True)))
-    else:
-        out["median_in_contact"] = None
-    out["episodes"] = [
-        {
-            "start_s": float(t[e.start]),
-            "end_s": float(t[e.stop - 1]),
-            "median": _finite_or_none(float(np.median(estimate[e.start : e.stop]))),
-        }
+        median_in_contact = _finite_or_none(float(np.median(in_contact, overwrite_input=True)))
+    medians = tuple(
+        EpisodeMedian(
+            start_s=float(t[e.start]),
+            end_s=float(t[e.stop - 1]),
+            median=_finite_or_none(float(np.median(estimate[e.start : e.stop]))),
+        )
         for e in episodes
-    ]
-    if truth is not None:
-        # judged from the first contact on: before it an estimator can only hold its initial value
-        first = episodes[0].start if episodes else 0
-        out["within_5_percent_from_s"] = settling_time(t, estimate, truth, start=first)
-        # judged where the robot pushes; elsewhere an estimator can only hold a value
-        judged = np.zeros(truth.shape[0], dtype=bool)
-        for e in episodes:
-            judged[e.start : e.stop] = True
-        judged &= truth > 0
-        if judged.any():
-            rel = np.abs(estimate[judged] - truth[judged]) / truth[judged]
-            out["median_relative_error_in_contact"] = _finite_or_none(float(np.median(rel)))
-    return out
+    )
+    score = None if truth is None else _truth_score(t, estimate, episodes, truth)
+    return EstimateSummary(_finite_or_none(float(estimate[-1])), median_in_contact, medians, score)
+
+
+def _truth_score(t: np.ndarray, estimate: np.ndarray, episodes: list[Episode], truth: np.ndarray) -> TruthScore:
+    # judged from the first contact on: before it an estimator can only hold its initial value
+    first = episodes[0].start if episodes else 0
+    within = settling_time(t, estimate, truth, start=first)
+    # judged where the robot pushes; elsewhere an estimator can only hold a value
+    judged = np.zeros(truth.shape[0], dtype=bool)
+    for e in episodes:
+        judged[e.start : e.stop] = True
+    judged &= truth > 0
+    error = None
+    if judged.any():
+        rel = np.abs(estimate[judged] - truth[judged]) / truth[judged]
+        error = _finite_or_none(float(np.median(rel)))
+    return TruthScore(within, error, judged=bool(judged.any()))

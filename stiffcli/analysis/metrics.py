@@ -2,7 +2,7 @@
 
 Inputs are per-sample arrays of shape (N,): time stamps ``t`` [s], the estimate K_hat [N/m], the
 measured force and, where the log has it, the true stiffness K [N/m] (0 in free space). The
-contact episodes come from :func:`stiffcli.report.summary.contact_episodes`; "contact samples" are
+contact episodes come from :func:`stiffcli.analysis.summary.contact_episodes`; "contact samples" are
 the samples inside an episode, "free-space samples" all others. A NaN (or infinite) estimate is
 no estimate: it is outside every band and left out of medians, spreads and errors.
 
@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from stiffcli.report.summary import Episode, settling_time
+from stiffcli.analysis.summary import Episode, settling_time
 
 __all__ = ["STEADY_STATE_FRACTION", "estimator_metrics"]
 

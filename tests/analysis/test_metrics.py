@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from stiffcli.report.metrics import estimator_metrics
-from stiffcli.report.summary import Episode, contact_episodes
+from stiffcli.analysis.metrics import estimator_metrics
+from stiffcli.analysis.summary import Episode, contact_episodes
 
 TS = 0.01
 KEYS = {

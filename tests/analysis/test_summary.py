@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stiffcli.report.summary import Episode, contact_episodes, settling_time, summarize_estimate
+from stiffcli.analysis.summary import (
+    Episode,
+    EpisodeMedian,
+    EstimateSummary,
+    contact_episodes,
+    settling_time,
+    summarize_estimate,
+)
 
 TS = 0.001
 
@@ -172,17 +179,18 @@ def test_summarize_estimate():
     estimate[episodes[1].start :] = 1200.0
     truth = np.where(force != 0, 1000.0, 0.0)
     s = summarize_estimate(t, estimate, episodes, truth)
-    assert s["final"] == 1200.0
+    assert s.final == 1200.0
     in_contact = np.concatenate([estimate[e.start : e.stop] for e in episodes])
-    assert s["median_in_contact"] == float(np.median(in_contact))
-    assert s["episodes"] == [
-        {"start_s": t[episodes[0].start], "end_s": t[episodes[0].stop - 1], "median": 1000.0},
-        {"start_s": t[episodes[1].start], "end_s": t[-1], "median": 1200.0},
-    ]
-    assert s["within_5_percent_from_s"] is None  # 1200 is 20 % off in the second push
+    assert s.median_in_contact == float(np.median(in_contact))
+    assert s.episodes == (
+        EpisodeMedian(t[episodes[0].start], t[episodes[0].stop - 1], 1000.0),
+        EpisodeMedian(t[episodes[1].start], t[-1], 1200.0),
+    )
+    assert s.truth is not None and s.truth.judged
+    assert s.truth.within_5_percent_from_s is None  # 1200 is 20 % off in the second push
 
 
 def test_summarize_estimate_without_truth_or_episodes():
     t = np.arange(10) * TS
     s = summarize_estimate(t, np.full(10, np.inf), [], None)
-    assert s == {"final": None, "median_in_contact": None, "episodes": []}
+    assert s == EstimateSummary(final=None, median_in_contact=None, episodes=(), truth=None)

@@ -1,0 +1,225 @@
+"""``stiffcli compare``: every estimator and a baseline on every log, with their metrics.
+
+Nothing is written here: ``stiffcli.report.compare_files`` writes the tables, pictures and report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stiffcli.analysis.metrics import estimator_metrics
+from stiffcli.analysis.tracking import designed_response, tracking_metrics
+from stiffcli.app.estimate import AxisEstimate, EstimateResult, estimate_log, estimator_names
+from stiffcli.config import CommandLine, Config, UserConfig, config_from_tables
+from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
+from stiffcli.io import find_logs
+
+__all__ = ["Comparison", "LogComparison", "compare_logs"]
+
+
+@dataclass
+class LogComparison:
+    """One log (one axis of it with ``--axis x,y,z``): every estimator's trace, or why it could
+    not run, and its metrics."""
+
+    path: Path
+    label: str
+    t: dict[str, np.ndarray] = field(default_factory=dict)
+    estimates: dict[str, np.ndarray] = field(default_factory=dict)
+    force: np.ndarray | None = None
+    force_t: np.ndarray | None = None
+    truth: np.ndarray | None = None
+    reference: np.ndarray | None = None
+    episodes: list[tuple[float, float]] = field(default_factory=list)
+    metrics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    unavailable: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    config: dict[str, Any] = field(default_factory=dict)
+    designed: np.ndarray | None = None
+    tracking: dict[str, Any] | None = None
+
+
+@dataclass
+class Comparison:
+    """Every log compared, in the order given; the estimators (baseline last) and the logs left out."""
+
+    logs: list[LogComparison]
+    estimators: list[str]
+    baseline: str | None
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+_RESERVED = {"estimated_vs_true", "consistency", "report", "metrics", "summary", "tracking"}
+
+
+def _labels(paths: Sequence[Path]) -> list[str]:
+    """Short unique names for the logs: the stem; with the format where stems repeat; with the
+    folder where that still repeats; never the name of a summary file."""
+
+    def fmt(p: Path) -> str:
+        return p.suffix.lstrip(".").lower() if p.suffix else "rosbag2"
+
+    stems = [p.stem if p.suffix else p.name for p in paths]
+    labels = [f"{s}-log" if s in _RESERVED else s for s in stems]
+    labels = [f"{lab}-{fmt(p)}" if labels.count(lab) > 1 else lab for lab, p in zip(labels, paths, strict=True)]
+    labels = [
+        f"{p.resolve().parent.name}-{lab}" if labels.count(lab) > 1 else lab
+        for lab, p in zip(labels, paths, strict=True)
+    ]
+    seen: dict[str, int] = {}
+    out = []
+    for lab in labels:
+        seen[lab] = seen.get(lab, 0) + 1
+        out.append(lab if labels.count(lab) == 1 else f"{lab}-{seen[lab]}")
+    return out
+
+
+@dataclass(frozen=True)
+class _Task:
+    path: Path
+    label: str
+    names: tuple[str, ...]
+    user: UserConfig
+    cli: CommandLine
+
+
+def _estimate_each(task: _Task) -> tuple[list[EstimateResult], dict[str, str]]:
+    """One reading of the log for every estimator, unless one of them lacks a signal: then each on
+    its own, and those that cannot run on this log are reported."""
+    try:
+        return [estimate_log(task.path, estimators=task.names, user=task.user, cli=task.cli)], {}
+    except UnavailableSignalError:
+        pass
+    results, unavailable = [], {}
+    for name in task.names:
+        try:
+            results.append(estimate_log(task.path, estimators=(name,), user=task.user, cli=task.cli))
+        except UnavailableSignalError as err:  # the log is fine, this estimator cannot run on it
+            unavailable[name] = str(err)
+    return results, unavailable
+
+
+def _compare_one(task: _Task) -> list[LogComparison]:
+    """One log's comparison; with several axes one entry per axis, labelled ``<log>-<axis>``."""
+    results, unavailable = _estimate_each(task)
+    if results:
+        axes = [a.axis for a in results[0].axes]
+    else:
+        axes = [a.strip() for a in str(task.cli.axis or "z").split(",")]
+    several = len(axes) > 1
+    outs = {ax: LogComparison(path=task.path, label=f"{task.label}-{ax}" if several else task.label) for ax in axes}
+    for out in outs.values():
+        out.unavailable.update(unavailable)
+    for result in results:
+        for on_axis in result.axes:
+            _take_axis(outs[on_axis.axis], on_axis)
+    return list(outs.values())
+
+
+def _take_axis(out: LogComparison, on_axis: AxisEstimate) -> None:
+    """Add one estimate of an axis to its comparison entry (the log's signals from the first)."""
+    log = on_axis.log
+    truth = on_axis.truth
+    if out.force is None:
+        out.force_t, out.force = log.t, log.signals["force"]
+        out.reference = log.signals.get("reference")
+        out.truth = truth
+        out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in on_axis.episodes]
+        out.notes = list(log.notes)
+        out.config = on_axis.config.tables()
+        out.designed, out.tracking = _tracking(log.signals, log.meta, on_axis.config)
+    for trace in on_axis.traces:
+        out.t[trace.name] = log.t
+        out.estimates[trace.name] = trace.estimate
+        out.metrics[trace.name] = estimator_metrics(
+            log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=on_axis.episodes
+        )
+
+
+def _tracking(signals: dict[str, np.ndarray], meta: dict[str, Any], config: Config) -> tuple[Any, Any]:
+    """Force tracking against the designed response, for logs with the input force."""
+    if "reference" not in signals or not np.isfinite(signals["reference"]).all():
+        return None, None
+    designed = designed_response(signals["reference"], config.model)
+    metrics = tracking_metrics(signals, config.model, designed=designed)
+    ksn = signals.get("nominal_stiffness")
+    adapt = meta.get("simulate", {}).get("adapt") if isinstance(meta.get("simulate"), dict) else None
+    table = {
+        "adapted_by": str(adapt) if metrics.adapted and adapt else ("yes" if metrics.adapted else "no"),
+        "n_retunes": metrics.n_retunes,
+        "K_sn_start": float(ksn[0]) if ksn is not None and ksn.shape[0] else config.model.nominal_stiffness,
+        "K_sn_end": float(ksn[-1]) if ksn is not None and ksn.shape[0] else config.model.nominal_stiffness,
+        "rms_error_N": metrics.rms_error,
+        "max_error_N": metrics.max_error,
+    }
+    return designed, table
+
+
+def compare_logs(
+    paths: Sequence[Path],
+    *,
+    estimators: Sequence[str],
+    baseline: str | None,
+    user: UserConfig | None = None,
+    cli: CommandLine | None = None,
+    jobs: int = 1,
+    skip_bad: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> Comparison:
+    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes.
+
+    An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
+    read stops the comparison, or with ``skip_bad`` is left out and reported.
+
+    Raises:
+        StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
+    """
+    names = estimator_names([*estimators, *([baseline] if baseline else [])])
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    user, cli = user or UserConfig(), cli or CommandLine()
+    _check_estimators(names, user, cli)
+    logs = find_logs(paths)
+    tasks = [_Task(p, label, names, user, cli) for p, label in zip(logs, _labels(logs), strict=True)]
+    results: list[LogComparison] = []
+    skipped: dict[str, str] = {}
+
+    def take(task: _Task, run: Callable[[], list[LogComparison]]) -> None:
+        try:
+            results.extend(run())
+        except StiffcliError as err:
+            if not skip_bad:
+                raise
+            skipped[str(task.path)] = str(err)
+        if progress:
+            progress(task.label)
+
+    if jobs == 1 or len(tasks) == 1:
+        for task in tasks:
+            take(task, lambda task=task: _compare_one(task))  # type: ignore[misc]
+    else:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            futures = [pool.submit(_compare_one, task) for task in tasks]
+            for task, future in zip(tasks, futures, strict=True):
+                take(task, future.result)
+    order = {str(t.path): i for i, t in enumerate(tasks)}
+    results.sort(key=lambda r: order[str(r.path)])
+    if not results:
+        raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
+    return Comparison(logs=results, estimators=list(names), baseline=baseline, skipped=skipped)
+
+
+def _check_estimators(names: Sequence[str], user: UserConfig, cli: CommandLine) -> None:
+    """Build every estimator once from the config alone, so a bad parameter or a missing ANNE model
+    stops the comparison before any log is read (instead of failing on every log)."""
+    config = config_from_tables(user.tables)
+    if cli.anne_model is not None:
+        config = config.with_params("anne", replace(config.of("anne"), model=str(cli.anne_model)))
+    for name in names:
+        config.estimator(name)

@@ -1,0 +1,213 @@
+"""``stiffcli estimate``: read one log, check it, run every estimator asked for over each task axis.
+
+The way of one log: the resolver gives the reading options (sidecar, ``-c``, command line), the
+log is read once for every axis, its own tables decide the model, each axis gets its estimators,
+a shared start and time base, and every trace is summarised. Nothing is written here:
+``stiffcli.report.estimate_files`` writes the result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stiffcli.analysis.summary import Episode, EstimateSummary, contact_episodes, summarize_estimate
+from stiffcli.app.prepare import (
+    check_finite,
+    check_signals,
+    finite_truth,
+    on_time_base,
+    trim_leading,
+    with_active_state,
+    with_extrapolation_notes,
+    with_meta,
+)
+from stiffcli.config import CommandLine, Config, Resolver, UserConfig
+from stiffcli.errors import StiffcliError, TimeStampError
+from stiffcli.estimators import registry
+from stiffcli.estimators.base import Estimator, EstimatorTrace, replay
+from stiffcli.io import Log, TimeInfo, read_log_axes
+
+__all__ = ["AxisEstimate", "EstimateResult", "OnlineReplay", "estimate_log", "estimator_names"]
+
+
+@dataclass(frozen=True)
+class OnlineReplay:
+    """An estimator replayed sample by sample (``estimate --online``), against its batch path.
+
+    Attributes:
+        seconds_per_sample: mean wall time of one ``step()`` [s], building the sample included.
+        max_seconds: the slowest sample [s].
+        max_difference: largest |replay - run()| over the log, relative to max(|run()|, 1 N/m).
+    """
+
+    seconds_per_sample: float
+    max_seconds: float
+    max_difference: float
+
+
+@dataclass(frozen=True)
+class AxisEstimate:
+    """What ``stiffcli estimate`` learns about one task axis of a log.
+
+    Attributes:
+        axis: "x", "y" or "z".
+        log: the log of this axis as the estimators saw it (trimmed, resampled, repaired).
+        config: its resolved configuration (initial estimates from the log's K_sn).
+        time: its time base.
+        traces: one per estimator, in the order asked.
+        episodes: contact episodes (from the force).
+        summaries: per estimator name, what it gave.
+        online: per estimator name, its sample-by-sample replay (``--online`` only).
+    """
+
+    axis: str
+    log: Log
+    config: Config
+    time: TimeInfo
+    traces: list[EstimatorTrace]
+    episodes: list[Episode]
+    summaries: dict[str, EstimateSummary]
+    online: dict[str, OnlineReplay] = field(default_factory=dict)
+
+    @property
+    def truth(self) -> np.ndarray | None:
+        """The true stiffness per sample, where the log has it everywhere (finite)."""
+        return finite_truth(self.log)
+
+
+@dataclass(frozen=True)
+class EstimateResult:
+    """Everything ``stiffcli estimate`` learns about one log: one entry per task axis, in the order
+    asked (usually one)."""
+
+    path: Path
+    config: Config
+    axes: tuple[AxisEstimate, ...]
+
+    @property
+    def several(self) -> bool:
+        return len(self.axes) > 1
+
+    @property
+    def t(self) -> np.ndarray:
+        """The time stamps every axis shares [s]."""
+        return self.axes[0].log.t
+
+
+def estimator_names(names: Sequence[str]) -> tuple[str, ...]:
+    """``names`` without repeats, each checked against the registry.
+
+    Raises:
+        ConfigError: for an unknown name (with the closest known one).
+    """
+    for name in names:
+        registry.spec(name)
+    return tuple(dict.fromkeys(names))
+
+
+def estimate_log(
+    path: Path,
+    *,
+    estimators: Sequence[str] = ("coba",),
+    user: UserConfig | None = None,
+    cli: CommandLine | None = None,
+    online: bool = False,
+) -> EstimateResult:
+    """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
+
+    ``user`` is the ``-c`` file, ``cli`` the command line's options (see ``stiffcli.config``).
+    With ``online``, every estimator is also replayed sample by sample through ``step()``, as a
+    controller would run it, and timed (``AxisEstimate.online``).
+
+    Raises:
+        StiffcliError: (subclasses) for every problem with the log, the config or the signals.
+    """
+    names = estimator_names(estimators)
+    resolver = Resolver(path, user or UserConfig(), cli or CommandLine())
+    logs = with_meta(read_log_axes(path, resolver.reading.signals, resolver.reading.log), resolver)
+    first = next(iter(logs.values()))
+    base = resolver.config(first.meta, first.meta_sources)
+    several = len(logs) > 1
+    prepared: dict[str, tuple[Log, Config, list[Estimator]]] = {}
+    for ax, log in logs.items():
+        with _on_axis(ax, several):
+            prepared[ax] = _prepare_axis(log, base, names)
+    # every axis starts where the last of them has all its signals, so that they share one time base
+    needed = {ax: sorted({n for est in built for n in est.required_signals}) for ax, (_, _, built) in prepared.items()}
+    start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
+    results = []
+    for ax, (log, config, built) in prepared.items():
+        with _on_axis(ax, several):
+            trimmed = trim_leading(log, needed[ax], start)
+            results.append(_estimate_axis(path, ax, trimmed, config, built, needed[ax], online=online))
+    if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
+        raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
+    return EstimateResult(path=path, config=base if several else results[0].config, axes=tuple(results))
+
+
+@contextlib.contextmanager
+def _on_axis(axis: str, several: bool) -> Iterator[None]:
+    """With several axes, say which one a problem is on."""
+    try:
+        yield
+    except StiffcliError as err:
+        if not several or str(err).startswith(f"axis {axis}"):
+            raise
+        raise type(err)(f"axis {axis}: {err}") from None
+
+
+def _prepare_axis(log: Log, base: Config, names: Sequence[str]) -> tuple[Log, Config, list[Estimator]]:
+    """The axis's config (estimates start from the log's own K_sn), its estimators, and the log
+    with what they need (a replayed active state)."""
+    config = base
+    if "nominal_stiffness" in log.signals:
+        k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
+        if math.isfinite(k0) and k0 > 0:
+            config = base.starting_from(k0)
+    built = [config.estimator(name) for name in names]
+    if any("active_state" in est.required_signals for est in built):
+        log = with_active_state(log, config)
+    check_signals(log, built)
+    return log, config, built
+
+
+def _estimate_axis(
+    path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str], *, online: bool
+) -> AxisEstimate:
+    log, time = on_time_base(path, log, config)
+    check_finite(log, needed)
+    traces = [est.run(log.signals) for est in built]
+    log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
+    force = log.signals.get("force")
+    episodes = contact_episodes(log.t, force) if force is not None and np.isfinite(force).all() else []
+    truth = finite_truth(log)
+    summaries = {tr.name: summarize_estimate(log.t, tr.estimate, episodes, truth) for tr in traces}
+    replays = (
+        {est.name: _replay_online(est, log.signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
+        if online
+        else {}
+    )
+    return AxisEstimate(axis, log, config, time, traces, episodes, summaries, online=replays)
+
+
+def _replay_online(est: Estimator, signals: Mapping[str, np.ndarray], batch: np.ndarray) -> OnlineReplay:
+    """Feed the log through ``est.step`` one sample at a time, timing every call."""
+    N = batch.shape[0]
+    took = np.empty(N)
+    out = replay(est, signals, timings=took)
+    scale = np.maximum(np.abs(batch), 1.0)
+    with np.errstate(invalid="ignore"):
+        diff = np.abs(out - batch) / scale
+    both_nan = np.isnan(out) & np.isnan(batch)
+    worst = float(np.max(np.where(both_nan, 0.0, diff), initial=0.0))
+    return OnlineReplay(
+        seconds_per_sample=float(took.mean()) if N else 0.0,
+        max_seconds=float(took.max(initial=0.0)),
+        max_difference=worst if np.isfinite(worst) else math.inf,
+    )

@@ -1,0 +1,150 @@
+"""``stiffcli inspect``: what a log holds and the signal map stiffcli would use."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stiffcli.config import CANONICAL_SIGNALS, CommandLine, Resolver, UserConfig
+from stiffcli.errors import MissingSignalError, StiffcliError
+from stiffcli.io import open_message_log, read_log, sidecar_path, sniff
+from stiffcli.io.csv import csv_columns
+from stiffcli.io.messages import MessageLog, resolve_signal_map
+from stiffcli.io.topics import TopicData, numeric_fields
+
+__all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_log"]
+
+
+@dataclass(frozen=True)
+class CsvInspection:
+    """A CSV log: its rows, rate, columns and the signal map (``missing``: canonical signals the
+    log does not have)."""
+
+    log: str
+    format: str
+    sidecar: str | None
+    samples: int
+    duration_s: float
+    rate_hz: float | None
+    time_source: str
+    columns: list[str]
+    comment_lines: int
+    signal_map: dict[str, str]
+    missing: list[str]
+
+
+@dataclass(frozen=True)
+class TopicInspection:
+    """One topic of a message log (``stamps``: "header" or "log", the stamps its rate is from)."""
+
+    topic: str
+    type: str
+    encoding: str
+    count: int
+    rate_hz: float | None
+    stamps: str
+    fast_decoding: bool
+    numeric_fields: list[str]
+
+
+@dataclass(frozen=True)
+class MessageLogInspection:
+    """An MCAP file or ROS bag: its topics, and the signal map for the first axis asked for
+    (``problem``: why a signal could not be mapped unambiguously, if so)."""
+
+    log: str
+    format: str
+    sidecar: str | None
+    topics: list[TopicInspection]
+    messages: int
+    duration_s: float
+    start_ns: int
+    metadata: bool
+    signal_map: dict[str, str]
+    problem: str | None
+
+
+def _rate(dt: np.ndarray) -> float | None:
+    return float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None
+
+
+def inspect_log(
+    path: Path, *, user: UserConfig | None = None, cli: CommandLine | None = None
+) -> CsvInspection | MessageLogInspection:
+    """What the log at ``path`` holds, read as ``estimate`` would read it.
+
+    Raises:
+        StiffcliError: for unreadable logs; an ambiguous or missing mapping is reported, not raised.
+    """
+    reading = Resolver(path, user or UserConfig(), cli or CommandLine()).reading
+    kind = sniff(path)
+    side = sidecar_path(path)
+    sidecar = str(side) if side.is_file() else None
+    if kind == "csv":
+        log = read_log(path, reading.signals)
+        return CsvInspection(
+            log=str(path),
+            format=kind,
+            sidecar=sidecar,
+            samples=len(log),
+            duration_s=float(log.t[-1] - log.t[0]) if len(log) else 0.0,
+            rate_hz=_rate(np.diff(log.t)),
+            time_source=f"column {log.sources['t']!r}",
+            columns=csv_columns(path),
+            comment_lines=log.first_row - 2,
+            signal_map=dict(log.sources),
+            missing=[s for s in CANONICAL_SIGNALS[1:] if s not in log.signals],
+        )
+    mlog = open_message_log(path, kind)
+    data = mlog.load(set(mlog.topics))
+    topics = [_topic(name, data[name]) for name in sorted(data)]
+    all_ns = [data[n].log_ns for n in data if data[n].log_ns.size]
+    start = min(int(a[0]) for a in all_ns) if all_ns else 0
+    end = max(int(a[-1]) for a in all_ns) if all_ns else 0
+    signal_map, problem = _signal_map(mlog, reading.signals, reading.log.axes[0])
+    return MessageLogInspection(
+        log=str(path),
+        format=kind,
+        sidecar=sidecar,
+        topics=topics,
+        messages=sum(t.count for t in topics),
+        duration_s=(end - start) / 1e9,
+        start_ns=start,
+        metadata=bool(mlog.meta),
+        signal_map=signal_map,
+        problem=problem,
+    )
+
+
+def _topic(name: str, topic: TopicData) -> TopicInspection:
+    header = None
+    try:
+        header = topic.header_ns()
+    except StiffcliError:
+        pass
+    src = topic.log_ns if header is None or not (header > 0).all() else header
+    try:
+        fields = [f"{name}.{f}" for f in numeric_fields(topic.messages()[0])] if topic.payloads else []
+    except StiffcliError:
+        fields = []
+    return TopicInspection(
+        topic=name,
+        type=topic.info.msgtype,
+        encoding=topic.info.encoding,
+        count=len(topic.payloads),
+        rate_hz=_rate(np.diff(src) / 1e9),
+        stamps="header" if src is header else "log",
+        fast_decoding=topic.fixed is not None,
+        numeric_fields=fields,
+    )
+
+
+def _signal_map(mlog: MessageLog, signals: dict[str, str], axis: str) -> tuple[dict[str, str], str | None]:
+    try:
+        mapping = resolve_signal_map(mlog, signals, axis)
+    except MissingSignalError as err:
+        return {}, str(err)
+    ambiguous = [why for why in mapping.unresolved.values() if why.startswith("several topics")]
+    return {k: str(v) for k, v in mapping.paths.items()}, "; ".join(ambiguous) or None

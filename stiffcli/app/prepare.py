@@ -1,0 +1,146 @@
+"""Getting a read log ready for the estimators: what is repaired and what is refused, each said in
+the log's notes or in the error."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stiffcli.config import Config, Resolver
+from stiffcli.errors import BadSamplesError, TimeStampError, UnavailableSignalError
+from stiffcli.estimators.base import Estimator, require_signals
+from stiffcli.io import Log, TimeInfo, check_timebase
+from stiffcli.io.timebase import resample_uniform
+from stiffcli.model.aob import replay_active_state
+
+__all__ = [
+    "check_finite",
+    "check_signals",
+    "finite_truth",
+    "on_time_base",
+    "trim_leading",
+    "with_active_state",
+    "with_extrapolation_notes",
+    "with_meta",
+]
+
+
+def with_meta(logs: Mapping[str, Log], resolver: Resolver) -> dict[str, Log]:
+    """Each axis's log with the tables that came with it (its metadata record, then its sidecar)
+    and a note naming where the model parameters came from."""
+    first = next(iter(logs.values()))
+    meta_sources = first.meta_sources + ((str(resolver.sidecar),) if resolver.sidecar is not None else ())
+    notes: tuple[str, ...] = ()
+    if meta_sources:
+        notes = (f"model parameters from {' and '.join(Path(s).name for s in meta_sources)}",)
+    meta = resolver.meta(first.meta)
+    return {a: replace(log, meta=meta, meta_sources=meta_sources, notes=log.notes + notes) for a, log in logs.items()}
+
+
+def check_signals(log: Log, estimators: Sequence[Estimator]) -> None:
+    """Raise UnavailableSignalError for the first signal an estimator needs that the log lacks,
+    with the reason a message log could not map it."""
+    for est in estimators:
+        for name in est.required_signals:
+            if name not in log.signals and name in log.unresolved:
+                raise UnavailableSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
+        require_signals(log.signals, est.required_signals, est.name)
+
+
+def finite_truth(log: Log) -> np.ndarray | None:
+    """The log's true stiffness per sample where it has one for every sample, else None."""
+    truth = log.signals.get("stiffness")
+    return truth if truth is not None and np.isfinite(truth).all() else None
+
+
+def check_finite(log: Log, names: Sequence[str]) -> None:
+    """Raise BadSamplesError naming the first NaN or infinite sample of the signals ``names``."""
+    for name in names:
+        values = log.signals[name]
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            where = f"row {i + log.first_row}" if log.kind == "csv" else f"force sample {i}"
+            source = log.sources.get(name, name)
+            raise BadSamplesError(
+                f"{log.path}: signal {name!r} ({'column' if log.kind == 'csv' else 'from'} {source!r}) has "
+                f"{int(bad.sum())} NaN or infinite sample(s), the first at {where} (t = {log.t[i]:.6g} s); "
+                "clean or cut the log there"
+            )
+
+
+def with_active_state(log: Log, config: Config) -> Log:
+    """Recompute a missing active state by replaying the AOB from force and command, and say so."""
+    if "active_state" in log.signals or not {"force", "command"} <= set(log.signals):
+        return log
+    start = max(log.first_valid.get("force", 0), log.first_valid.get("command", 0))
+    force, command = log.signals["force"][start:], log.signals["command"][start:]
+    if not (np.isfinite(force).all() and np.isfinite(command).all()):
+        return log  # the finiteness check names the bad samples
+    nominal = log.signals.get("nominal_stiffness")
+    p_hat = np.full(len(log), np.nan)
+    p_hat[start:] = replay_active_state(
+        config.model,
+        force,
+        command,
+        None if nominal is None or not np.isfinite(nominal[start:]).all() else nominal[start:],
+    )
+    return replace(
+        log,
+        signals={**log.signals, "active_state": p_hat},
+        first_valid={**log.first_valid, "active_state": start},
+        sources={**log.sources, "active_state": "recomputed: the AOB replayed from force and command"},
+        notes=log.notes + ("the log has no active state: recomputed by replaying the AOB from force and command",),
+    )
+
+
+def trim_leading(log: Log, names: Sequence[str], start: int | None = None) -> Log:
+    """Drop the samples before every signal in ``names`` has had its first message (or before
+    ``start``, if given: a later start shared by several axes)."""
+    if start is None:
+        start = max((log.first_valid.get(n, 0) for n in names), default=0)
+    if start <= 0:
+        return log
+    late = max(names, key=lambda n: log.first_valid.get(n, 0))
+    if start >= len(log):
+        raise BadSamplesError(f"{log.path}: the signal {late!r} has no message while force is sampled")
+    return replace(
+        log,
+        t=log.t[start:],
+        signals={k: v[start:] for k, v in log.signals.items()},
+        first_valid={k: max(0, v - start) for k, v in log.first_valid.items()},
+        notes=log.notes + (f"skipped the first {start} sample(s), before the first {late!r} message",),
+    )
+
+
+def on_time_base(path: Path, log: Log, config: Config) -> tuple[Log, TimeInfo]:
+    """The log on the model's sampling time: resampled onto a uniform grid with [log] resample,
+    then checked.
+
+    Raises:
+        TimeStampError: stamps that are not uniform at ``config.model.ts``.
+    """
+    if config.log.resample:
+        t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
+        log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
+    try:
+        time = check_timebase(log.t, config.model.ts, rows=log.kind == "csv", first_row=log.first_row)
+    except TimeStampError as err:
+        raise TimeStampError(f"{path}: {err}") from None
+    return log, time
+
+
+def with_extrapolation_notes(log: Log, extras: Mapping[str, Mapping[str, Any]]) -> Log:
+    """A note for each estimator (name -> its extra columns) whose fusion extrapolated outside its
+    trained K_T range (ANNE's ``extrapolated`` column)."""
+    notes = tuple(
+        f"{name}: the nominal stiffness lies outside the trained K_T range on "
+        f"{int(extra['extrapolated'].sum())} sample(s); the fusion extrapolates from the nearest networks"
+        for name, extra in extras.items()
+        if "extrapolated" in extra and extra["extrapolated"].any()
+    )
+    return replace(log, notes=log.notes + notes) if notes else log

@@ -1,0 +1,123 @@
+"""``stiffcli simulate``: one simulated run written as a log, optionally with K_sn adapted online by
+an estimator, or the ANNE training suite."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from stiffcli.config import UserConfig, config_from_tables
+from stiffcli.errors import ConfigError
+from stiffcli.estimators import registry
+from stiffcli.estimators.base import Estimator
+from stiffcli.model.params import ModelParams
+from stiffcli.sim import ScenarioOptions, SimConfig, SimResult, SuiteResult, build_scenario, write_anne_suite
+from stiffcli.sim.adapt import AdaptRule
+from stiffcli.sim.files import simulate_to_file
+
+__all__ = ["Adaptation", "SimulatedRun", "adapting_estimator", "simulate_run", "simulate_suite"]
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """``simulate --adapt NAME``: K_sn follows estimator ``estimator`` (see ``stiffcli.sim.adapt``).
+
+    Attributes:
+        anne_model: the model file, for ``anne``.
+    """
+
+    estimator: str
+    period: float = 0.012
+    gain: float = 1.0
+    deadband: float = 0.02
+    anne_model: Path | None = None
+
+
+@dataclass(frozen=True)
+class SimulatedRun:
+    """What ``simulate_run`` wrote: the log, the run, and the controller's initial design."""
+
+    out: Path
+    fmt: str
+    config: SimConfig
+    result: SimResult
+
+
+def adapting_estimator(
+    name: str, config: ModelParams, user: UserConfig, adaptation: Adaptation
+) -> tuple[AdaptRule, Estimator]:
+    """The rule and the estimator for ``simulate --adapt NAME``; ``config`` is the controller's
+    initial design, ``user`` the ``-c`` file (its estimator tables). ASBA's K_sn is kept on its
+    candidate grid (it has curves only for those nominal stiffnesses).
+
+    Raises:
+        ConfigError: for an unknown estimator, one that cannot run online (the position-based
+            baselines), or a bad rule parameter.
+    """
+    if not registry.spec(name).online:
+        raise ConfigError(
+            f"{name} needs the object position, which the controller does not have; adapt with "
+            f"{', '.join(registry.online_names()[:-1])} or {registry.online_names()[-1]}"
+        )
+    tables = {k: v for k, v in user.tables.items() if k not in ("signals", "log", "simulate")}
+    if adaptation.anne_model is not None:
+        tables = {**tables, "anne": {**tables.get("anne", {}), "model": str(adaptation.anne_model)}}
+    est_config = replace(config_from_tables(tables), model=config)
+    grid = tuple(est_config.of("asba").candidates) if name == "asba" else ()
+    rule = AdaptRule(
+        estimator=name, period=adaptation.period, gain=adaptation.gain, deadband=adaptation.deadband, grid=grid
+    )
+    return rule, est_config.estimator(name)
+
+
+def _model(user: UserConfig) -> ModelParams | None:
+    """The control design of the ``-c`` file's [model] table, or None for the defaults."""
+    if user.path is None:
+        return None
+    return config_from_tables({"model": user.tables.get("model", {})}).model
+
+
+def simulate_run(
+    out: Path,
+    *,
+    scenario: str,
+    options: ScenarioOptions,
+    user: UserConfig | None = None,
+    fmt: str = "csv",
+    storage: str = "sqlite3",
+    axis: str = "z",
+    adaptation: Adaptation | None = None,
+    force: bool = False,
+) -> SimulatedRun:
+    """Simulate scenario ``scenario`` under the ``-c`` file's model and write the log ``out``.
+
+    The config's K_sn is the controller's unless ``options.ksn`` says otherwise.
+
+    Raises:
+        ConfigError, ModelError: bad options; OutputError: ``out`` exists and ``force`` is False.
+    """
+    user = user or UserConfig()
+    model = _model(user)
+    if model is not None and options.ksn is None and "nominal_stiffness" in user.tables.get("model", {}):
+        options = replace(options, ksn=model.nominal_stiffness)
+    sim_config = build_scenario(scenario, options, model)
+    estimator = None
+    if adaptation is not None:
+        rule, estimator = adapting_estimator(adaptation.estimator, sim_config.model, user, adaptation)
+        sim_config = replace(sim_config, adapt=rule)
+    result = simulate_to_file(
+        sim_config, out, scenario=scenario, force=force, fmt=fmt, storage=storage, axis=axis, estimator=estimator
+    )
+    return SimulatedRun(out=out, fmt=fmt, config=sim_config, result=result)
+
+
+def simulate_suite(
+    out: Path, *, noise_std: float = 0.0, seed: int = 0, user: UserConfig | None = None, force: bool = False
+) -> SuiteResult:
+    """``simulate --suite anne-train``: the ANNE training and test suite in the folder ``out``, under
+    the ``-c`` file's model.
+
+    Raises:
+        ConfigError, ModelError, OutputError: see ``write_anne_suite``.
+    """
+    return write_anne_suite(out, noise_std=noise_std, seed=seed, model=_model(user or UserConfig()), force=force)

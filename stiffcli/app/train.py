@@ -1,0 +1,78 @@
+"""``stiffcli train-anne``: ANNE's network bank trained from labelled runs, written as a model file."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from stiffcli.anne.train import TrainingRun, TrainOptions, TrainReport, build_datasets, train_bank
+from stiffcli.app.estimate import estimate_log
+from stiffcli.config import UserConfig
+from stiffcli.errors import OutputError, StiffcliError
+from stiffcli.estimators.anne import AnneModel
+from stiffcli.io import find_logs
+
+__all__ = ["training_runs", "train_anne"]
+
+
+def training_runs(paths: Sequence[Path], labels: str, user: UserConfig) -> Iterator[TrainingRun]:
+    """Each run of ``paths`` (folders stand for the logs in them) read with COBA over it; labelled
+    with its stiffness signal (``labels="truth"``) or with COBA's accepted estimates ("coba").
+
+    Raises:
+        StiffcliError: an unreadable run, one without labels, or one whose K_sn changes.
+    """
+    for path in find_logs(paths):
+        result = estimate_log(path, estimators=("coba",), user=user)
+        on_axis = result.axes[0]
+        log = on_axis.log
+        k_sn_signal = log.signals.get("nominal_stiffness")
+        k_sn = float(k_sn_signal[0]) if k_sn_signal is not None else on_axis.config.model.nominal_stiffness
+        if k_sn_signal is not None and not np.all(k_sn_signal == k_sn):
+            raise StiffcliError(f"{path}: the nominal stiffness changes during the run; a run must train one network")
+        if labels == "truth":
+            if "stiffness" not in log.signals:
+                raise StiffcliError(f"{path} has no stiffness signal to train on; use --labels coba")
+            values = log.signals["stiffness"]
+            usable = np.isfinite(values) & (values > 0)
+        else:
+            trace = on_axis.traces[0]
+            values = trace.estimate
+            accepted = np.cumsum(trace.extra["quality"] >= on_axis.config.of("coba").g_min) > 0
+            usable = accepted & np.isfinite(values) & (values > 0)
+        yield TrainingRun(path, k_sn, log.signals["force"], log.signals["command"], values, usable)
+
+
+def train_anne(
+    paths: Sequence[Path],
+    out: Path,
+    options: TrainOptions,
+    *,
+    user: UserConfig | None = None,
+    force: bool = False,
+    progress: Callable[[float, int, float], None] | None = None,
+) -> tuple[AnneModel, TrainReport]:
+    """Build the data sets, train the bank and write the model file (whole or not at all).
+
+    Raises:
+        StiffcliError: see ``training_runs`` and ``build_datasets``; OutputError if ``out`` exists
+            and ``force`` is False.
+    """
+    if out.exists() and not force:
+        raise OutputError(f"{out} exists; pass --force to overwrite it")
+    datasets, report = build_datasets(training_runs(paths, options.labels, user or UserConfig()), options)
+    model = train_bank(datasets, options, report, progress)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    os.close(fd)
+    try:
+        model.save(Path(tmp))
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return model, report

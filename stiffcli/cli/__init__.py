@@ -1,0 +1,44 @@
+"""The command line: one module per command, each parsing its options, calling one library function
+of ``stiffcli.app`` and a renderer of ``stiffcli.report``. Every error stiffcli raises on purpose
+becomes one ``Error: ...`` line and exit status 1, here and only here; anything else is a bug and
+keeps its traceback."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from stiffcli import __version__
+from stiffcli.cli.compare import compare
+from stiffcli.cli.estimate import estimate
+from stiffcli.cli.inspect import inspect
+from stiffcli.cli.simulate import simulate
+from stiffcli.cli.train import train_anne
+from stiffcli.errors import StiffcliError
+
+__all__ = ["main"]
+
+
+class _Stiffcli(click.Group):
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except StiffcliError as err:
+            click.echo(f"Error: {err}", err=True)
+            ctx.exit(1)
+
+
+@click.group(cls=_Stiffcli, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="stiffcli")
+def main() -> None:
+    """Estimate contact stiffness from force-control logs, without object-position data.
+
+    \b
+    stiffcli simulate run.csv --scenario step --ks 2000 --ksn 1000
+    stiffcli estimate run.csv -e coba
+    """
+
+
+for _command in (estimate, simulate, compare, train_anne, inspect):
+    main.add_command(_command)

@@ -1,0 +1,96 @@
+"""``stiffcli compare LOG_OR_DIR...``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from stiffcli.cli.options import EstimatorChoice, command_line, config_option, reading_options, setup_logging, verbosity
+
+__all__ = ["compare"]
+
+
+@click.command()
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="LOG_OR_DIR...")
+@click.option(
+    "-e",
+    "--estimator",
+    "estimators",
+    type=EstimatorChoice(),
+    multiple=True,
+    default=("coba",),
+    show_default=True,
+    help="Estimator to compare (repeatable).",
+)
+@click.option(
+    "--baseline",
+    type=EstimatorChoice(),
+    help="Position-based baseline to compare with: rls or rls-joint (needs position).",
+)
+@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne).")
+@config_option("TOML config for every log.")
+@click.option(
+    "-o",
+    "--output",
+    "outdir",
+    type=click.Path(path_type=Path),
+    default=Path("stiffcli-compare"),
+    show_default=True,
+    help="Output folder.",
+)
+@click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel.")
+@reading_options
+@click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
+@click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
+@click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@verbosity
+def compare(
+    logs: tuple[Path, ...],
+    estimators: tuple[str, ...],
+    baseline: str | None,
+    anne_model: Path | None,
+    config_path: Path | None,
+    outdir: Path,
+    jobs: int,
+    signals: tuple[str, ...],
+    axis: str | None,
+    time_source: str | None,
+    resample: bool | None,
+    skip_bad: bool,
+    no_plots: bool,
+    force: bool,
+    quiet: bool,
+    verbose: int,
+) -> None:
+    """Run every estimator and a baseline on every log (a folder stands for the logs in it) and write
+    metrics.csv, summary.json, pictures, report.html and report.md."""
+    setup_logging(quiet, verbose)
+    cli = command_line(signals, axis, time_source, resample, anne_model)
+    # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
+    from stiffcli.app.compare import compare_logs
+    from stiffcli.config import UserConfig
+    from stiffcli.io import find_logs
+    from stiffcli.io.atomic import check_output_dir
+    from stiffcli.report.compare_files import write_comparison
+    from stiffcli.report.text import comparison_lines
+
+    check_output_dir(outdir, force=force)
+    n_logs = len(find_logs(logs))
+    show_bar = sys.stderr.isatty() and not quiet
+    with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
+        comparison = compare_logs(
+            logs,
+            estimators=estimators,
+            baseline=baseline,
+            user=UserConfig.load(config_path),
+            cli=cli,
+            jobs=jobs,
+            skip_bad=skip_bad,
+            progress=lambda _label: bar.update(1),
+        )
+    written = write_comparison(comparison, outdir, force=force, plots=not no_plots)
+    if not quiet:
+        for line in comparison_lines(comparison, outdir, written):
+            click.echo(line)

@@ -1,0 +1,114 @@
+"""``stiffcli estimate LOG...``."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from stiffcli.cli.options import EstimatorChoice, command_line, config_option, reading_options, setup_logging, verbosity
+from stiffcli.errors import StiffcliError
+
+__all__ = ["estimate"]
+
+_BIG_LOG_BYTES = 20_000_000  # a progress bar for logs larger than this (on a terminal)
+
+log = logging.getLogger("stiffcli")
+
+
+def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
+    """The output folder of each log: ``-o`` for one log, ``-o/<name>`` for several, else
+    ./stiffcli-out/<name>."""
+    names = [p.stem if p.suffix else p.name for p in logs]
+    if len(set(names)) != len(names):
+        raise StiffcliError("two logs share a name; estimate them in separate runs with -o")
+    if outdir is None:
+        return [Path("stiffcli-out") / n for n in names]
+    return [outdir] if len(logs) == 1 else [outdir / n for n in names]
+
+
+@click.command()
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "-e",
+    "--estimator",
+    "estimators",
+    type=EstimatorChoice(),
+    multiple=True,
+    default=("coba",),
+    show_default=True,
+    help="Estimator to run (repeatable).",
+)
+@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne).")
+@config_option("TOML config with [model], [coba], [signals] and [log] tables.")
+@click.option(
+    "-o",
+    "--output",
+    "outdir",
+    type=click.Path(path_type=Path),
+    help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).",
+)
+@reading_options
+@click.option(
+    "--online",
+    is_flag=True,
+    help="Also replay each estimator sample by sample, as a controller would run it: print the time per "
+    "sample against the log's period, and check the estimates equal the batch path's.",
+)
+@click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
+@click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@verbosity
+def estimate(
+    logs: tuple[Path, ...],
+    estimators: tuple[str, ...],
+    anne_model: Path | None,
+    config_path: Path | None,
+    outdir: Path | None,
+    signals: tuple[str, ...],
+    axis: str | None,
+    time_source: str | None,
+    resample: bool | None,
+    online: bool,
+    no_plots: bool,
+    force: bool,
+    quiet: bool,
+    verbose: int,
+) -> None:
+    """Estimate the stiffness over each LOG (CSV, MCAP, ROS 1 bag or ROS 2 bag) and write
+    estimates.csv, summary.json and stiffness.png."""
+    setup_logging(quiet, verbose)
+    cli = command_line(signals, axis, time_source, resample, anne_model)
+    # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
+    from stiffcli.app.estimate import estimate_log
+    from stiffcli.config import UserConfig
+    from stiffcli.io.atomic import check_output_dir
+    from stiffcli.report.estimate_files import write_estimate_outputs
+    from stiffcli.report.text import estimate_lines, source_lines
+
+    targets = _targets(logs, outdir)
+    for target in targets:
+        check_output_dir(target, force=force)
+    user = UserConfig.load(config_path)
+    big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
+    show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)
+    results = []
+    with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
+        for path in logs:
+            bar.label = f"estimating {path.name}"
+            results.append(estimate_log(path, estimators=estimators, user=user, cli=cli, online=online))
+            bar.update(1)
+        for result, target in zip(results, targets, strict=True):
+            bar.label = f"writing {target}"
+            write_estimate_outputs(result, target, plots=not no_plots, force=force)
+            bar.update(1)
+    if quiet:
+        return
+    for result, target in zip(results, targets, strict=True):
+        lines = estimate_lines(result, target)
+        click.echo(next(lines))
+        for line in source_lines(result):
+            log.info(line)
+        for line in lines:
+            click.echo(line)

@@ -1,0 +1,45 @@
+"""``stiffcli inspect LOG``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import click
+
+from stiffcli.cli.options import command_line, config_option, reading_options, setup_logging, verbosity
+
+__all__ = ["inspect"]
+
+
+@click.command()
+@click.argument("log_path", metavar="LOG", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for scripts.")
+@reading_options
+@config_option("TOML config ([signals], [log]).")
+@verbosity
+def inspect(
+    log_path: Path,
+    as_json: bool,
+    signals: tuple[str, ...],
+    axis: str | None,
+    time_source: str | None,
+    resample: bool | None,
+    config_path: Path | None,
+    quiet: bool,
+    verbose: int,
+) -> None:
+    """Show what LOG holds: topics, types, rates, numeric fields and the signal map stiffcli would use
+    (for the first axis of --axis)."""
+    setup_logging(quiet, verbose)
+    cli = command_line(signals, axis, time_source, resample)
+    # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
+    from stiffcli.app.inspect import inspect_log
+    from stiffcli.config import UserConfig
+    from stiffcli.report.text import inspect_text
+
+    info = inspect_log(log_path, user=UserConfig.load(config_path), cli=cli)
+    if quiet:
+        return
+    click.echo(json.dumps(dataclasses.asdict(info), indent=2) if as_json else inspect_text(info))

@@ -1,0 +1,174 @@
+"""What the commands share on the command line: option groups, value types and logging."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from stiffcli.errors import StiffcliError, did_you_mean
+from stiffcli.estimators.registry import ESTIMATORS
+
+__all__ = [
+    "EstimatorChoice",
+    "command_line",
+    "config_option",
+    "pairs",
+    "reading_options",
+    "setup_logging",
+    "signal_overrides",
+    "triple",
+    "verbosity",
+]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class EstimatorChoice(click.Choice):
+    """An estimator name from the registry; a misspelt one is refused before any log is read,
+    with the closest name."""
+
+    name = "estimator"
+
+    def __init__(self, names: tuple[str, ...] | None = None) -> None:
+        super().__init__(list(names or ESTIMATORS))
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        try:
+            return super().convert(value, param, ctx)
+        except click.BadParameter:
+            self.fail(
+                f"unknown estimator {value!r}{did_you_mean(str(value), list(self.choices))}; "
+                f"choose from {', '.join(map(str, self.choices))}",
+                param,
+                ctx,
+            )
+
+
+def _apply(options: list[Callable[[F], F]], command: F) -> F:
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _axes(_ctx: click.Context, _param: click.Parameter, value: str | None) -> str | None:
+    if value is None:
+        return None
+    from stiffcli.io import LogOptions  # the io package loads numpy and pandas: not for --help
+
+    try:
+        axes = LogOptions(axis=value).axes
+    except StiffcliError as err:
+        raise click.BadParameter(str(err).removeprefix("[log] axis "), param_hint="--axis") from None
+    return ",".join(axes)
+
+
+def reading_options(command: F) -> F:
+    """--signal, --axis, --time and --resample: how a log is read."""
+    return _apply(
+        [
+            click.option(
+                "--signal",
+                "signals",
+                multiple=True,
+                metavar="NAME=PATH",
+                help="Map a signal to a topic field or CSV column, e.g. force=/ft_sensor/wrench.wrench.force.z or "
+                "force=Fz (repeatable, wins over the config).",
+            ),
+            click.option(
+                "--axis",
+                callback=_axes,
+                metavar="AXIS[,AXIS...]",
+                help="Task axis x, y or z (default z), or several such as x,y,z: each is estimated, from one "
+                "reading of the log.",
+            ),
+            click.option(
+                "--time",
+                "time_source",
+                type=click.Choice(["auto", "header", "log"]),
+                help="Time stamps of message logs: header stamps, log times, or header when present (default).",
+            ),
+            click.option(
+                "--resample/--no-resample",
+                default=None,
+                help="Interpolate a log with gaps or irregular stamps onto a uniform grid at the model's ts.",
+            ),
+        ],
+        command,
+    )
+
+
+def config_option(help_text: str) -> Callable[[F], F]:
+    """-c/--config FILE."""
+    return click.option("-c", "--config", "config_path", type=click.Path(path_type=Path), help=help_text)
+
+
+def verbosity(command: F) -> F:
+    """-q/--quiet and -v/--verbose (the command calls ``setup_logging`` with them)."""
+    return _apply(
+        [
+            click.option("-q", "--quiet", is_flag=True, help="Print errors only."),
+            click.option("-v", "--verbose", count=True, help="Say more (repeat for debug output)."),
+        ],
+        command,
+    )
+
+
+def setup_logging(quiet: bool, verbose: int) -> None:
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
+    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
+
+
+def signal_overrides(items: tuple[str, ...]) -> dict[str, str]:
+    """``--signal NAME=PATH`` entries as a mapping."""
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise click.BadParameter(f"expected NAME=COLUMN, got {item!r}", param_hint="--signal")
+        out[name.strip()] = path.strip()
+    return out
+
+
+def command_line(
+    signals: tuple[str, ...],
+    axis: str | None = None,
+    time_source: str | None = None,
+    resample: bool | None = None,
+    anne_model: Path | None = None,
+) -> Any:
+    """The reading options of the command line as the config resolver takes them."""
+    from stiffcli.config import CommandLine
+
+    return CommandLine(
+        signals=signal_overrides(signals), axis=axis, time=time_source, resample=resample, anne_model=anne_model
+    )
+
+
+def pairs(value: str | None, what: str, param: str, example: str) -> tuple[tuple[float, float], ...] | None:
+    """``'0.2:-5,1.8:-10'`` as ((0.2, -5.0), (1.8, -10.0))."""
+    if value is None:
+        return None
+    try:
+        out = []
+        for item in value.split(","):
+            a, b = item.split(":")
+            out.append((float(a), float(b)))
+        return tuple(out)
+    except ValueError:
+        raise click.BadParameter(f"expected {what} pairs like {example!r}, got {value!r}", param_hint=param) from None
+
+
+def triple(value: str | None, what: str, param: str) -> tuple[float, float, float] | None:
+    """``'2.5,0.5,-2.5'`` as (2.5, 0.5, -2.5)."""
+    if value is None:
+        return None
+    try:
+        a, b, c = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected {what}, got {value!r}", param_hint=param) from None
+    return a, b, c

@@ -1,0 +1,95 @@
+"""``stiffcli train-anne RUN_OR_DIR... -o MODEL``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from stiffcli.cli.options import config_option, setup_logging, verbosity
+
+__all__ = ["train_anne"]
+
+
+@click.command("train-anne")
+@click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="RUN_OR_DIR...")
+@click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Model file to write.")
+@click.option(
+    "--labels",
+    type=click.Choice(["truth", "coba"]),
+    default="truth",
+    show_default=True,
+    help="Train on the runs' stiffness signal, or on COBA's estimate where the truth is unknown.",
+)
+@click.option("--hidden", type=int, default=10, show_default=True, help="Hidden neurons per network.")
+@click.option("--samples-per-run", type=int, default=400, show_default=True, help="Random instants taken per run.")
+@click.option(
+    "--representation",
+    type=click.Choice(["diff", "thesis"]),
+    default="diff",
+    show_default=True,
+    help="Network input: force differences, or the raw window of thesis eq. 5.4.",
+)
+@click.option("--lags", type=int, default=9, show_default=True, help="Force and command terms in the window.")
+@click.option(
+    "--stride",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Samples per force change and command average (diff); 30 with --lags 8 copes with sensor noise.",
+)
+@click.option("--max-epochs", type=int, default=300, show_default=True, help="L-BFGS epochs at most per network.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed (training is deterministic).")
+@config_option("TOML config for the runs.")
+@click.option("--force", is_flag=True, help="Overwrite the model file.")
+@verbosity
+def train_anne(
+    runs: tuple[Path, ...],
+    out: Path,
+    labels: str,
+    hidden: int,
+    samples_per_run: int,
+    representation: str,
+    lags: int,
+    stride: int,
+    max_epochs: int,
+    seed: int,
+    config_path: Path | None,
+    force: bool,
+    quiet: bool,
+    verbose: int,
+) -> None:
+    """Train ANNE's network bank from labelled runs (one network per nominal stiffness) into the -o file."""
+    setup_logging(quiet, verbose)
+    # training loads numpy, the log readers and torch: imported here, so --help stays instant
+    from stiffcli.anne import TrainOptions
+    from stiffcli.app.train import train_anne as train
+    from stiffcli.config import UserConfig
+    from stiffcli.report.text import training_lines
+
+    on_terminal = not quiet and sys.stderr.isatty()
+
+    def progress(k_t: float, epoch: int, val_rmse: float) -> None:
+        if on_terminal:
+            click.echo(
+                f"\r  K_T = {k_t:6g} N/m  epoch {epoch:4d}  validation RMSE {val_rmse:8.1f} N/m", nl=False, err=True
+            )
+
+    options = TrainOptions(
+        labels=labels,
+        hidden=hidden,
+        samples_per_run=samples_per_run,
+        seed=seed,
+        lags_y=lags,
+        lags_u=lags,
+        representation=representation,
+        stride=stride,
+        max_epochs=max_epochs,
+    )
+    model, report = train(runs, out, options, user=UserConfig.load(config_path), force=force, progress=progress)
+    if on_terminal:
+        click.echo("", err=True)
+    if not quiet:
+        for line in training_lines(model, report, out):
+            click.echo(line)

@@ -1,0 +1,92 @@
+"""The one table of estimators: what each is called, where its parameters live, how it is built.
+
+The command line's ``-e`` choices, the config tables, ``simulate --adapt`` and the colours of
+every picture come from ``ESTIMATORS``. Adding an estimator is a new module in this package and
+one ``EstimatorSpec`` line below.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from stiffcli.errors import ConfigError, did_you_mean
+from stiffcli.estimators.anne import Anne, AnneModel, AnneParams
+from stiffcli.estimators.asba import Asba, AsbaParams
+from stiffcli.estimators.base import Estimator
+from stiffcli.estimators.coba import Coba, CobaParams
+from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
+from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
+from stiffcli.model.params import ModelParams
+
+__all__ = ["ESTIMATORS", "EstimatorSpec", "PARAMETER_TABLES", "build", "online_names", "spec"]
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """One estimator.
+
+    Attributes:
+        name: the name on the command line and in every output (``-e coba-window``).
+        table: the config table that holds its parameters (rls and rls-joint share ``[rls]``).
+        params: the frozen dataclass of that table; its field types are the table's key types.
+        build: makes the estimator from its parameters and the controller's model.
+        online: True when it needs only what the controller has (force, command, K_sn), so it can
+            run inside the loop (``simulate --adapt``); False for the position-based baselines.
+        colour: its colour in every picture.
+    """
+
+    name: str
+    table: str
+    params: type
+    build: Callable[[Any, ModelParams], Estimator]
+    online: bool
+    colour: str
+
+
+def _anne(params: AnneParams, model: ModelParams) -> Estimator:
+    if not params.model:
+        raise ConfigError("anne needs a trained model: give --model FILE (stiffcli train-anne makes one)")
+    return Anne(params, AnneModel.load(Path(params.model)), model.nominal_stiffness)
+
+
+ESTIMATORS: dict[str, EstimatorSpec] = {
+    s.name: s
+    for s in (
+        EstimatorSpec("coba", "coba", CobaParams, Coba, online=True, colour="#1f77b4"),
+        EstimatorSpec("coba-window", "coba-window", CobaWindowParams, CobaWindow, online=True, colour="#17becf"),
+        EstimatorSpec("asba", "asba", AsbaParams, Asba, online=True, colour="#d62728"),
+        EstimatorSpec("rls", "rls", RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd"),
+        EstimatorSpec("rls-joint", "rls", RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b"),
+        EstimatorSpec("anne", "anne", AnneParams, _anne, online=True, colour="#2ca02c"),
+    )
+}
+
+# table -> parameter class, in the order the tables are written (each table once)
+PARAMETER_TABLES: dict[str, type] = {s.table: s.params for s in ESTIMATORS.values()}
+
+
+def spec(name: str) -> EstimatorSpec:
+    """The estimator called ``name``.
+
+    Raises:
+        ConfigError: for an unknown name, with the closest known one.
+    """
+    try:
+        return ESTIMATORS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown estimator {name!r}{did_you_mean(name, list(ESTIMATORS))}; available: {', '.join(ESTIMATORS)}"
+        ) from None
+
+
+def build(name: str, params: Any, model: ModelParams) -> Estimator:
+    """Estimator ``name`` with its ``params`` (an instance of its spec's ``params``) and ``model``."""
+    return spec(name).build(params, model)
+
+
+def online_names() -> tuple[str, ...]:
+    """The estimators that can run inside the controller (``simulate --adapt``)."""
+    return tuple(name for name, s in ESTIMATORS.items() if s.online)

@@ -1,0 +1,115 @@
+"""The files of ``stiffcli estimate``: estimates.csv, summary.json and stiffness.png, written whole
+or not at all."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stiffcli import __version__
+from stiffcli.analysis.summary import EstimateSummary
+from stiffcli.app.estimate import AxisEstimate, EstimateResult
+from stiffcli.io import csv_text
+from stiffcli.io.atomic import staged_dir
+from stiffcli.io.csv import write_csv_columns
+
+__all__ = ["OUTPUT_FILES", "estimate_columns", "estimates_table", "summary_json", "write_estimate_outputs"]
+
+OUTPUT_FILES = ("estimates.csv", "summary.json", "stiffness.png")
+
+
+def estimate_columns(result: EstimateResult) -> dict[str, np.ndarray]:
+    """The columns of estimates.csv after ``t``: one per estimator, then ``<estimator>.<quality>``;
+    with several axes ``coba_x, coba_y, ..., coba_x.quality, ...``."""
+    axes = result.axes
+    suffix = (lambda a: f"_{a.axis}") if result.several else (lambda a: "")
+    names = [tr.name for tr in axes[0].traces]
+    columns = {f"{n}{suffix(a)}": a.traces[i].estimate for i, n in enumerate(names) for a in axes}
+    for i, n in enumerate(names):
+        for a in axes:
+            columns.update({f"{n}{suffix(a)}.{key}": v for key, v in a.traces[i].extra.items()})
+    return columns
+
+
+def estimates_table(result: EstimateResult) -> str:
+    """estimates.csv as text."""
+    return csv_text(result.t, estimate_columns(result))
+
+
+def _estimator_json(s: EstimateSummary) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "final": s.final,
+        "median_in_contact": s.median_in_contact,
+        "episodes": [{"start_s": e.start_s, "end_s": e.end_s, "median": e.median} for e in s.episodes],
+    }
+    if s.truth is not None:
+        out["within_5_percent_from_s"] = s.truth.within_5_percent_from_s
+        if s.truth.judged:
+            out["median_relative_error_in_contact"] = s.truth.median_relative_error_in_contact
+    return out
+
+
+def _axis_json(a: AxisEstimate) -> dict[str, Any]:
+    log, time = a.log, a.time
+    return {
+        "stiffcli_version": __version__,
+        "log": str(log.path),
+        "samples": len(log),
+        "duration_s": float(log.t[-1] - log.t[0]),
+        "time": {
+            "rate_hz": time.rate_hz,
+            "median_period_s": time.median_period,
+            "max_jitter_s": time.max_jitter,
+            "jittered_periods": time.jittered,
+        },
+        "signals": dict(log.sources),
+        "topics": dict(log.timing),
+        "notes": list(log.notes),
+        "config_sources": list(a.config.sources),
+        "config": a.config.tables(),
+        "truth_known": a.truth is not None,
+        "contact_episodes": [{"start_s": float(log.t[e.start]), "end_s": float(log.t[e.stop - 1])} for e in a.episodes],
+        "estimators": {name: _estimator_json(s) for name, s in a.summaries.items()},
+    }
+
+
+_COMMON = ("stiffcli_version", "log", "samples", "duration_s", "time", "config_sources")
+
+
+def summary_json(result: EstimateResult) -> dict[str, Any]:
+    """summary.json: one axis flat; several with what the axes share at the top, the rest per axis."""
+    if not result.several:
+        return _axis_json(result.axes[0])
+    per_axis = {a.axis: _axis_json(a) for a in result.axes}
+    out = {key: per_axis[result.axes[0].axis][key] for key in _COMMON}
+    out["axes"] = {ax: {k: v for k, v in entry.items() if k not in _COMMON} for ax, entry in per_axis.items()}
+    return out
+
+
+def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool = True, force: bool = False) -> None:
+    """Write estimates.csv, summary.json and (with ``plots``) stiffness.png into ``outdir``, whole
+    or not at all.
+
+    Raises:
+        OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
+    """
+    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp, ThreadPoolExecutor(1) as pool:
+        # the CSV writer releases the GIL: format the table while the figure is drawn
+        table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.t, estimate_columns(result))
+        (tmp / "summary.json").write_text(json.dumps(summary_json(result), indent=2, allow_nan=False) + "\n")
+        if plots:
+            draw_stiffness(result.axes, tmp / "stiffness.png", title=f"{result.axes[0].log.path.name} — stiffness estimate")
+        table.result()
+
+
+def draw_stiffness(axes: Sequence[AxisEstimate], path: Path, *, title: str) -> None:
+    """stiffness.png: force and estimates per axis (see ``stiffcli.report.plot``)."""
+    from stiffcli.report.plot import AxisPanel, draw_figure, prepare_figure
+
+    panels = [AxisPanel(a.axis, a.log.signals, {tr.name: tr.estimate for tr in a.traces}, a.episodes) for a in axes]
+    draw_figure(prepare_figure(title=title, t=axes[0].log.t, panels=panels), path)

@@ -1,0 +1,167 @@
+"""What each command prints on the terminal, from its typed result: lines of text, nothing else."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+from stiffcli.analysis.summary import EstimateSummary
+from stiffcli.anne.train import TrainReport
+from stiffcli.app.compare import Comparison
+from stiffcli.app.estimate import EstimateResult
+from stiffcli.app.inspect import CsvInspection, MessageLogInspection
+from stiffcli.app.simulate import SimulatedRun
+from stiffcli.estimators.anne import AnneModel
+from stiffcli.io import sidecar_path
+from stiffcli.sim import SuiteResult
+
+__all__ = [
+    "comparison_lines",
+    "estimate_lines",
+    "inspect_text",
+    "simulated_line",
+    "source_lines",
+    "suite_line",
+    "training_lines",
+]
+
+
+def _nm(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1f} N/m"
+
+
+def _estimator_line(label: str, s: EstimateSummary) -> str:
+    parts = [f"final {_nm(s.final)}", f"median in contact {_nm(s.median_in_contact)}"]
+    if s.truth is not None:
+        w = s.truth.within_5_percent_from_s
+        parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
+    return f"  {label:<5} " + " · ".join(parts)
+
+
+def estimate_lines(result: EstimateResult, target: Path) -> Iterator[str]:
+    """The lines ``estimate`` prints for one log written to ``target`` (``source_lines`` are the
+    verbose ones)."""
+    first = result.axes[0]
+    log, time = first.log, first.time
+    what = f"axes {', '.join(a.axis for a in result.axes)}" if result.several else f"{len(first.episodes)} contact episode(s)"
+    yield f"{log.path.name}: {len(log)} samples at {time.rate_hz:.4g} Hz, {float(log.t[-1] - log.t[0]):.3g} s, {what}"
+    yield from (f"  note: {note}" for note in log.notes if not note.startswith("model parameters"))
+    if time.jittered:
+        yield (
+            f"  note: {time.jittered} period(s) off the nominal ts by more than 1 % "
+            f"(largest {time.max_jitter:.3g} s); tolerated"
+        )
+    for a in result.axes:
+        for name, s in a.summaries.items():
+            yield _estimator_line(f"{a.axis} {name}" if result.several else name, s)
+    period = result.config.model.ts
+    for a in result.axes:
+        for name, rep in a.online.items():
+            label = f"{a.axis} {name}" if result.several else name
+            same = "equals" if rep.max_difference <= 1e-9 else "DIFFERS from"
+            yield (
+                f"  {label:<5} online: {rep.seconds_per_sample * 1e6:.3g} µs a sample on average, "
+                f"{rep.max_seconds * 1e6:.3g} µs at most (the period is {period * 1e6:.4g} µs); "
+                f"{same} the batch path (largest difference {rep.max_difference:.2g} relative)"
+            )
+    yield f"  wrote {target}/"
+
+
+def source_lines(result: EstimateResult) -> Iterator[str]:
+    """What ``estimate -v`` adds: where the model came from and where each signal was read from."""
+    log = result.axes[0].log
+    yield from (f"  note: {note}" for note in log.notes if note.startswith("model parameters"))
+    yield from (f"  {name:<17} <- {source}" for name, source in log.sources.items())
+
+
+def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iterator[str]:
+    """The lines ``compare`` prints: each log's episode medians per estimator, then the files."""
+    for lc in comp.logs:
+        parts = []
+        for name in comp.estimators:
+            if name in lc.unavailable:
+                parts.append(f"{name} n/a")
+                continue
+            med = lc.metrics[name].get("episode_medians") or []
+            text = ", ".join("–" if v is None else f"{v:.0f}" for v in med)
+            parts.append(f"{name} {text} N/m" if med else f"{name} no contact")
+        yield f"{lc.label}: " + " · ".join(parts)
+    for path, why in comp.skipped.items():
+        yield f"left out {path}: {why}"
+    pictures = sum(w.endswith(".png") for w in written)
+    yield f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith('.png'))} and {pictures} picture(s))"
+
+
+def simulated_line(run: SimulatedRun, adapted_by: str | None) -> str:
+    """The line ``simulate`` prints for one run."""
+    result = run.result
+    where = "in its metadata" if run.fmt == "mcap" else f"in {sidecar_path(run.out).name}"
+    ksn = result.signals["nominal_stiffness"]
+    adapted = f", adapted by {adapted_by}: K_sn {ksn[0]:g} -> {ksn[-1]:.6g} N/m" if adapted_by else ""
+    return (
+        f"wrote {run.out} ({result.t.shape[0]} samples, {result.t[-1]:.3g} s, "
+        f"K_sn = {run.config.model.nominal_stiffness:g} N/m{adapted}) and its model parameters {where}"
+    )
+
+
+def suite_line(suite: str, result: SuiteResult, out: Path) -> str:
+    """The line ``simulate --suite`` prints."""
+    return (
+        f"wrote {len(result.train)} training and {len(result.test)} test runs of {suite} "
+        f"({result.samples_per_run} samples each) into {out}/ (train/, test/, suite.json)"
+    )
+
+
+def training_lines(model: AnneModel, report: TrainReport, out: Path) -> Iterator[str]:
+    """The lines ``train-anne`` prints: one per network, the notes, the file."""
+    for net in model.networks:
+        k = net.k_t
+        yield (
+            f"ANN{k:g}: {report.runs.get(k, 0)} runs, {report.samples.get(k, 0)} samples, "
+            f"{report.epochs.get(k, 0)} epochs, RMSE {net.train_rmse:.1f} N/m training, "
+            f"{net.val_rmse:.1f} N/m validation"
+        )
+    yield from (f"note: {note}" for note in report.notes)
+    yield f"wrote {out} (K_s seen in training {model.k_s_range[0]:g} to {model.k_s_range[1]:g} N/m)"
+
+
+def _topics_text(info: MessageLogInspection) -> Iterator[str]:
+    yield (
+        f"{info.log}: {info.format}, {len(info.topics)} topics, {info.messages} messages, "
+        f"{info.duration_s:.4g} s" + (", model parameters in metadata" if info.metadata else "")
+    )
+    width = max([len(t.topic) for t in info.topics] + [5])
+    twidth = max([len(t.type) for t in info.topics] + [4])
+    yield f"  {'topic':<{width}}  {'type':<{twidth}}  {'count':>7}  {'rate':>10}  stamps"
+    for t in info.topics:
+        rate = f"{t.rate_hz:.4g} Hz" if t.rate_hz else "-"
+        yield f"  {t.topic:<{width}}  {t.type:<{twidth}}  {t.count:>7}  {rate:>10}  {t.stamps}"
+    yield "numeric fields (paste into --signal NAME=PATH or [signals]):"
+    for t in info.topics:
+        yield from (f"  {f}" for f in t.numeric_fields)
+
+
+def _csv_text(info: CsvInspection) -> Iterator[str]:
+    rate = f"{info.rate_hz:.4g} Hz" if info.rate_hz else "unknown rate"
+    yield f"{info.log}: CSV, {info.samples} samples at {rate}, {info.duration_s:.4g} s"
+    yield f"time: {info.time_source}"
+    yield "columns: " + ", ".join(info.columns)
+    if info.comment_lines:
+        yield f"comments: {info.comment_lines} line(s) before the header, skipped"
+
+
+def inspect_text(info: CsvInspection | MessageLogInspection) -> str:
+    """What ``inspect`` prints without ``--json``."""
+    lines = list(_csv_text(info) if isinstance(info, CsvInspection) else _topics_text(info))
+    if info.sidecar:
+        lines.append(f"model parameters: {info.sidecar}")
+    lines.append("signal map stiffcli would use:")
+    lines.extend(f"  {name:<17} = {path}" for name, path in info.signal_map.items())
+    if isinstance(info, MessageLogInspection) and info.problem:
+        lines.append(f"  problem: {info.problem}")
+    if isinstance(info, CsvInspection) and info.missing:
+        lines.append("  not in the log: " + ", ".join(info.missing))
+    if info.signal_map:
+        lines.append("as a config:\n  [signals]")
+        lines.extend(f'  {k} = "{v}"' for k, v in info.signal_map.items())
+    return "\n".join(lines)
