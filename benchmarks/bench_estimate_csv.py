@@ -37,8 +37,8 @@ def _write_log(path: Path, rows: int) -> None:
     from stiffcli.config import dump_toml
     from stiffcli.io.csv import write_csv_log
     from stiffcli.model import ModelParams
-    from stiffcli.pipeline import _sim_tables
     from stiffcli.sim import SimConfig, TeleopInput, simulate
+    from stiffcli.sim.files import sim_tables
     from stiffcli.sim.simulate import time_base
 
     model = ModelParams(nominal_stiffness=800.0)
@@ -49,7 +49,7 @@ def _write_log(path: Path, rows: int) -> None:
     reps = -(-rows // base.t.shape[0])
     signals = {k: np.tile(v, reps)[:rows] for k, v in base.signals.items()}
     write_csv_log(path, time_base(rows, model.ts), signals)
-    path.with_suffix(".toml").write_text(dump_toml(_sim_tables(config, "teleop")))
+    path.with_suffix(".toml").write_text(dump_toml(sim_tables(config, "teleop")))
 
 
 def main() -> None:

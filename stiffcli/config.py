@@ -299,7 +299,9 @@ def _build(cls: type, table: str, values: Mapping[str, Any]) -> Any:
     kwargs: dict[str, Any] = {}
     for key, value in values.items():
         if key not in kinds:
-            raise ConfigError(f"unknown key {key!r} in [{table}]{did_you_mean(key, known)}; known keys: {', '.join(known)}")
+            raise ConfigError(
+                f"unknown key {key!r} in [{table}]{did_you_mean(key, known)}; known keys: {', '.join(known)}"
+            )
         kwargs[key] = _value(table, key, value, kinds[key])
     return cls(**kwargs)
 
@@ -348,7 +350,8 @@ class CommandLine:
     anne_model: Path | None = None
 
     def tables(self) -> dict[str, dict[str, Any]]:
-        log = {k: v for k, v in (("axis", self.axis), ("time", self.time), ("resample", self.resample)) if v is not None}
+        given = (("axis", self.axis), ("time", self.time), ("resample", self.resample))
+        log = {k: v for k, v in given if v is not None}
         out: dict[str, dict[str, Any]] = {"signals": dict(self.signals), "log": log}
         if self.anne_model is not None:
             out["anne"] = {"model": str(self.anne_model)}

@@ -216,8 +216,7 @@ SIM_KS, SIM_KSN = 1400.0, 700.0  # K_sn differs from the default model's 800 N/m
 
 def simulate_all_formats(root: Path) -> tuple[dict[str, Path], Any]:
     """One seeded, noisy step run written by ``simulate_to_file`` in every format."""
-    from stiffcli.pipeline import simulate_to_file
-    from stiffcli.sim import ScenarioOptions, build_scenario
+    from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
 
     config = build_scenario(
         "step",

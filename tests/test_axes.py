@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from stiffcli.app.estimate import estimate_log
 from stiffcli.cli import main
-from stiffcli.config import dump_toml
+from stiffcli.config import CommandLine, UserConfig, dump_toml
 from stiffcli.errors import ConfigError, MissingSignalError
 from stiffcli.io import LogOptions, read_log_axes, write_csv_log
 from stiffcli.io.writers import EPOCH_NS, write_message_log
-from stiffcli.pipeline import estimate_log
+from stiffcli.report.estimate_files import summary_json
 from stiffcli.sim import SimConfig, StepInput, simulate
 
 STIFFNESS = {"x": 600.0, "y": 1000.0, "z": 1800.0}
@@ -70,14 +71,14 @@ def mcap_log(tmp_path, runs):
 
 
 def _settled(result, axis):
-    entry = result.summary["axes"][axis]["estimators"]["coba"]
-    return entry["median_in_contact"]
+    (on_axis,) = [a for a in result.axes if a.axis == axis]
+    return on_axis.summaries["coba"].median_in_contact
 
 
 @pytest.mark.parametrize("log_fixture", ["csv_log", "mcap_log"])
 def test_each_axis_finds_its_own_stiffness(log_fixture, request):
     path = request.getfixturevalue(log_fixture)
-    result = estimate_log(path, axis="x,y,z")
+    result = estimate_log(path, cli=CommandLine(axis="x,y,z"))
     assert [r.axis for r in result.axes] == ["x", "y", "z"]
     for axis, k in STIFFNESS.items():
         assert _settled(result, axis) == pytest.approx(k, rel=0.05), axis
@@ -121,8 +122,8 @@ def test_one_axis_alone_equals_its_column_of_the_run_of_three(log_fixture, reque
 
 
 def test_csv_and_mcap_give_the_same_estimates(csv_log, mcap_log):
-    a = estimate_log(csv_log, axis="x,y,z")
-    b = estimate_log(mcap_log, axis="x,y,z")
+    a = estimate_log(csv_log, cli=CommandLine(axis="x,y,z"))
+    b = estimate_log(mcap_log, cli=CommandLine(axis="x,y,z"))
     for ra, rb in zip(a.axes, b.axes, strict=True):
         assert np.array_equal(ra.traces[0].estimate, rb.traces[0].estimate), ra.axis
 
@@ -156,7 +157,7 @@ def test_a_plain_log_cannot_serve_several_axes(tmp_path, runs):
     path = tmp_path / "plain.csv"
     write_csv_log(path, runs["x"].t, runs["x"].signals)
     with pytest.raises(MissingSignalError, match=r"no axis 'x'.*no per-axis columns.*'force'"):
-        estimate_log(path, axis="x,y")
+        estimate_log(path, cli=CommandLine(axis="x,y"))
 
 
 def test_a_message_log_without_per_axis_commands_says_which_axis(tmp_path, runs):
@@ -165,10 +166,8 @@ def test_a_message_log_without_per_axis_commands_says_which_axis(tmp_path, runs)
     write_message_log(path, "mcap", EPOCH_NS + np.arange(n, dtype=np.int64) * 1_200_000, runs["z"].signals)
     _sidecar(path)
     with pytest.raises(MissingSignalError, match=r"axis x: coba needs 'command'.*command_x"):
-        estimate_log(path, axis="x,z")
-    assert estimate_log(path, axis="z").summary["estimators"]["coba"]["median_in_contact"] == pytest.approx(
-        STIFFNESS["z"], rel=0.05
-    )
+        estimate_log(path, cli=CommandLine(axis="x,z"))
+    assert _settled(estimate_log(path, cli=CommandLine(axis="z")), "z") == pytest.approx(STIFFNESS["z"], rel=0.05)
 
 
 def test_signal_map_with_axis_placeholder(tmp_path, runs):
@@ -177,20 +176,20 @@ def test_signal_map_with_axis_placeholder(tmp_path, runs):
     signals.update({f"u{a}": r.signals["command"] for a, r in runs.items()})
     write_csv_log(path, runs["x"].t, signals)
     _sidecar(path)
-    result = estimate_log(path, axis="x,z", signal_overrides={"force": "F{axis}", "command": "u{axis}"})
+    result = estimate_log(path, cli=CommandLine(axis="x,z", signals={"force": "F{axis}", "command": "u{axis}"}))
     assert result.axes[1].log.sources["force"] == "Fz"
     assert _settled(result, "z") == pytest.approx(STIFFNESS["z"], rel=0.05)
     with pytest.raises(ConfigError, match=r"one column for every axis"):
-        estimate_log(path, axis="x,z", signal_overrides={"force": "Fx", "command": "u{axis}"})
+        estimate_log(path, cli=CommandLine(axis="x,z", signals={"force": "Fx", "command": "u{axis}"}))
 
 
 def test_config_axis_list_and_bad_axes(tmp_path, csv_log):
     config = tmp_path / "c.toml"
     config.write_text('[log]\naxis = ["z", "x"]\n')
-    result = estimate_log(csv_log, config_path=config)
+    result = estimate_log(csv_log, user=UserConfig.load(config))
     assert [r.axis for r in result.axes] == ["z", "x"]
-    assert result.summary["config_sources"][-1] == str(config)
-    assert result.summary["axes"]["x"]["config"]["log"]["axis"] == ["z", "x"]
+    assert summary_json(result)["config_sources"][-1] == str(config)
+    assert summary_json(result)["axes"]["x"]["config"]["log"]["axis"] == ["z", "x"]
     bad = CliRunner().invoke(main, ["estimate", str(csv_log), "--axis", "x,w"])
     assert bad.exit_code == 2 and "--axis" in bad.output and "Traceback" not in bad.output
 

@@ -479,8 +479,6 @@ def _case(name, tmp_path, sim):
     if name == "unstable gains":
         cfg.write_text("[coba]\ngains = [2.5, 0.0]\n")
         return [log, "-c", cfg], ["unstable"]
-    if name == "unknown estimator":
-        return [log, "-e", "foo"], ["'foo'", "coba"]
     if name == "missing config":
         return [log, "-c", tmp_path / "nope.toml"], ["config file not found"]
     if name == "bad toml":
@@ -504,7 +502,6 @@ ERROR_CASES = [
     "header only",
     "config ts = -1",
     "unstable gains",
-    "unknown estimator",
     "missing config",
     "bad toml",
     "config typo",
@@ -518,6 +515,25 @@ def test_estimate_errors(tmp_path, sim, case):
     before = tree(tmp_path)
     one_line_error(invoke("estimate", *args, "-o", out), *parts)
     assert tree(tmp_path) == before  # no output folder, no staging folder, inputs untouched
+
+
+@pytest.mark.parametrize("command", ["estimate", "compare"])
+def test_a_misspelt_estimator_is_refused_before_any_log_is_read(tmp_path, command):
+    """-e is a choice of the registry's names: a usage error (exit 2) naming the closest one, even
+    for a log that does not exist (it is never opened)."""
+    result = invoke(command, tmp_path / "no-such-log.csv", "-e", "cobaa", "-o", tmp_path / "out")
+    assert result.exit_code == 2, result.output
+    assert "unknown estimator 'cobaa' (did you mean 'coba'?)" in result.stderr
+    assert "coba-window" in result.stderr and "rls-joint" in result.stderr
+    assert "not found" not in result.stderr and "Traceback" not in result.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_only_online_estimators_can_adapt_in_the_simulator(tmp_path):
+    result = invoke("simulate", tmp_path / "run.csv", "--adapt", "rls")
+    assert result.exit_code == 2 and "rls cannot be used here: it needs the object position" in result.stderr
+    assert "choose from coba, coba-window, asba, anne" in result.stderr
+    assert not (tmp_path / "run.csv").exists()
 
 
 def test_estimate_error_leaves_no_default_folder(tmp_path, sim, monkeypatch):

@@ -2,21 +2,30 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
+from dataclasses import fields
+from pathlib import Path
 
 import pytest
 
 from stiffcli.config import (
     CANONICAL_SIGNALS,
+    CommandLine,
     Config,
+    LogOptions,
+    Resolver,
+    UserConfig,
+    _kinds,
     config_from_tables,
     dump_toml,
     load_toml,
     merge_tables,
-    with_signals,
 )
 from stiffcli.errors import ConfigError, ModelError, StiffcliError
+from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
+from stiffcli.estimators.registry import PARAMETER_TABLES
 from stiffcli.model.params import ModelParams
 
 
@@ -149,7 +158,7 @@ def test_config_from_tables_builds_params():
         sources=("a.toml",),
     )
     assert config.model == ModelParams(ts=0.002, kd=12.0, nominal_stiffness=1500.0, q_noise=(1.0, 2.0, 3.0, 4.0))
-    assert config.coba == CobaParams(
+    assert config.of("coba") == CobaParams(
         candidates=(200.0, 5000.0), g_min=0.01, compensate=True, initial_state="zero", initial_estimate=900.0
     )
     assert isinstance(config.model.kd, float)
@@ -185,12 +194,6 @@ def test_merge_later_layer_wins_per_key():
     assert merged == {"model": {"ts": 0.002, "kd": 12.0}, "coba": {"g_min": 0.002}, "signals": {"force": "F"}}
     assert low == {"model": {"ts": 0.001, "kd": 10.0}, "coba": {"g_min": 0.002}}  # inputs untouched
     assert merge_tables(high, low)["model"] == {"ts": 0.001, "kd": 10.0}
-
-
-def test_with_signals_overrides():
-    config = config_from_tables({"signals": {"force": "Fz", "command": "u"}})
-    assert dict(with_signals(config, {"force": "F"}).signals) == {"force": "F", "command": "u"}
-    assert dict(config.signals) == {"force": "Fz", "command": "u"}
 
 
 def test_dump_toml_round_trip():
@@ -244,3 +247,89 @@ def test_config_tables_omit_unset_initial_estimate():
 def test_canonical_signals_start_with_time():
     assert CANONICAL_SIGNALS[0] == "t"
     assert {"force", "command", "active_state", "nominal_stiffness", "stiffness"} <= set(CANONICAL_SIGNALS)
+
+
+# --- the key types come from the parameter dataclasses --------------------------------------------
+
+_WRONG = {"number": "x", "numbers": "x", "int": 1.5, "bool": 1, "string": 3, "table": 3, "axes": 3}
+
+
+@pytest.mark.parametrize("table", ["model", *PARAMETER_TABLES, "log"])
+def test_every_key_refuses_a_value_of_another_kind(table):
+    cls = {"model": ModelParams, "log": LogOptions, **PARAMETER_TABLES}[table]
+    for f in fields(cls):
+        with pytest.raises(ConfigError, match=rf"\[{re.escape(table)}\] {f.name} must be"):
+            config_from_tables({table: {f.name: _WRONG[_kinds(cls)[f.name]]}})
+
+
+def test_key_kinds_follow_the_field_types():
+    assert _kinds(ModelParams)["delay"] == "int" and _kinds(ModelParams)["q_noise"] == "numbers"
+    assert _kinds(AsbaParams)["w"] == "int"  # int | None: TOML has no None
+    assert _kinds(CobaParams)["initial_estimate"] == "number"
+    assert _kinds(LogOptions) == {"axis": "axes", "time": "string", "offsets": "table", "resample": "bool"}
+
+
+# --- the resolver ------------------------------------------------------------------------------------
+
+
+def _log_with_sidecar(tmp_path, sidecar: str):
+    log = tmp_path / "run.csv"
+    log.write_text("t,force\n0,0\n")
+    (tmp_path / "run.toml").write_text(sidecar)
+    return log
+
+
+def test_resolver_precedence(tmp_path):
+    log = _log_with_sidecar(
+        tmp_path,
+        '[model]\nts = 0.002\nkd = 12.0\n[coba]\ng_min = 0.01\n[signals]\nforce = "Fz"\n[simulate]\nseed = 1\n',
+    )
+    user_file = tmp_path / "user.toml"
+    user_file.write_text('[model]\nkd = 15.0\n[signals]\nforce = "Fz"\ncommand = "u"\n')
+    resolver = Resolver(log, UserConfig.load(user_file), CommandLine(signals={"force": "F"}, axis="y"))
+    assert dict(resolver.reading.signals) == {"force": "F", "command": "u"}  # --signal over -c over sidecar
+    assert resolver.reading.log.axis == "y"
+    record = {"model": {"ts": 0.003, "r_noise": 2.0}, "signals": {"force": "ignored"}}
+    config = resolver.config(resolver.meta(record), ("run.mcap (metadata record)", str(log.with_suffix(".toml"))))
+    assert config.model.ts == 0.002  # the sidecar over the log's own record
+    assert config.model.r_noise == 2.0  # the record over the defaults
+    assert config.model.kd == 15.0  # the user's file over the sidecar
+    assert config.of("coba").g_min == 0.01
+    assert dict(config.signals) == {"force": "F", "command": "u"}
+    assert config.sources == ("run.mcap (metadata record)", str(log.with_suffix(".toml")), str(user_file))
+
+
+def test_the_sidecar_configures_every_estimator_table(tmp_path):
+    log = _log_with_sidecar(tmp_path, "[coba-window]\nwindow = 0.2\n[anne]\norder = 2\nneighbours = 3\n")
+    resolver = Resolver(log, UserConfig(), CommandLine())
+    config = resolver.config(resolver.meta({}), ())
+    assert config.of("coba-window").window == 0.2
+    assert (config.of("anne").order, config.of("anne").neighbours) == (2, 3)
+
+
+def test_the_command_line_model_file_wins(tmp_path):
+    log = _log_with_sidecar(tmp_path, '[anne]\nmodel = "side.pt"\n')
+    user_file = tmp_path / "user.toml"
+    user_file.write_text('[anne]\nmodel = "user.pt"\n')
+    for cli, expected in ((CommandLine(), "user.pt"), (CommandLine(anne_model=Path("cli.pt")), "cli.pt")):
+        resolver = Resolver(log, UserConfig.load(user_file), cli)
+        assert resolver.config(resolver.meta({}), ()).of("anne").model == expected
+
+
+def test_estimate_reads_the_sidecar_once(tmp_path, monkeypatch):
+    import stiffcli.config as config_module
+    from stiffcli.app.estimate import estimate_log
+    from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
+
+    log = tmp_path / "run.csv"
+    simulate_to_file(build_scenario("step", ScenarioOptions(duration=0.2)), log, scenario="step")
+    read = []
+    real = config_module.load_toml
+    monkeypatch.setattr(config_module, "load_toml", lambda path: read.append(path) or real(path))
+    estimate_log(log)
+    assert read == [log.with_suffix(".toml")]
+
+
+def test_a_bad_command_line_signal_is_refused_before_the_log_is_read(tmp_path):
+    with pytest.raises(ConfigError, match="unknown signal 'forse'"):
+        Resolver(tmp_path / "missing.csv", UserConfig(), CommandLine(signals={"forse": "F"}))

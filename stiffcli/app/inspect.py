@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,7 +142,7 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
     )
 
 
-def _signal_map(mlog: MessageLog, signals: dict[str, str], axis: str) -> tuple[dict[str, str], str | None]:
+def _signal_map(mlog: MessageLog, signals: Mapping[str, str], axis: str) -> tuple[dict[str, str], str | None]:
     try:
         mapping = resolve_signal_map(mlog, signals, axis)
     except MissingSignalError as err:

@@ -29,21 +29,25 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 class EstimatorChoice(click.Choice):
-    """An estimator name from the registry; a misspelt one is refused before any log is read,
-    with the closest name."""
+    """An estimator name from the registry (or the ``names`` of it that fit an option); anything
+    else is refused before any log is read: a misspelt name with the closest one, a known one that
+    does not fit with ``why``."""
 
     name = "estimator"
 
-    def __init__(self, names: tuple[str, ...] | None = None) -> None:
+    def __init__(self, names: tuple[str, ...] | None = None, *, why: str = "") -> None:
         super().__init__(list(names or ESTIMATORS))
+        self.why = why
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         try:
             return super().convert(value, param, ctx)
         except click.BadParameter:
+            choices = ", ".join(map(str, self.choices))
+            if value in ESTIMATORS:
+                self.fail(f"{value} cannot be used here: {self.why}; choose from {choices}", param, ctx)
             self.fail(
-                f"unknown estimator {value!r}{did_you_mean(str(value), list(self.choices))}; "
-                f"choose from {', '.join(map(str, self.choices))}",
+                f"unknown estimator {value!r}{did_you_mean(str(value), list(ESTIMATORS))}; choose from {choices}",
                 param,
                 ctx,
             )

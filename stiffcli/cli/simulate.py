@@ -77,7 +77,7 @@ __all__ = ["simulate"]
 )
 @click.option(
     "--adapt",
-    type=EstimatorChoice(online_names()),
+    type=EstimatorChoice(online_names(), why="it needs the object position, which the controller does not have"),
     help="Adapt K_sn online from this estimator's estimate (sec. 3.2.3); see docs/simulation.md.",
 )
 @click.option("--adapt-period", type=float, default=0.012, show_default=True, help="Time between K_sn updates [s].")
@@ -146,7 +146,18 @@ def simulate(
             click.echo(suite_line(suite, result, out))
         return
     options = _scenario_options(
-        ks, ksn, duration, noise_std, seed, steps, schedule, sine, teleop, surface_gap, bias, bias_after_contact,
+        ks,
+        ksn,
+        duration,
+        noise_std,
+        seed,
+        steps,
+        schedule,
+        sine,
+        teleop,
+        surface_gap,
+        bias,
+        bias_after_contact,
         disturbance,
     )
     adaptation = None if adapt is None else Adaptation(adapt, adapt_period, adapt_gain, adapt_deadband, anne_model)

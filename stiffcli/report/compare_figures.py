@@ -130,7 +130,8 @@ def plot_scatter(path: Path, comp: Comparison) -> bool:
     markers = "osD^v<>"
     for i, (name, pts) in enumerate(points.items()):
         x, y = zip(*pts, strict=True)
-        ax.scatter(x, y, s=28, marker=markers[i % len(markers)], color=ESTIMATOR_COLOURS.get(name), label=name, zorder=3)
+        colour = ESTIMATOR_COLOURS.get(name)
+        ax.scatter(x, y, s=28, marker=markers[i % len(markers)], color=colour, label=name, zorder=3)
     ax.set_xlabel("true stiffness [N/m]")
     ax.set_ylabel("estimated stiffness [N/m] (median over the stretch)")
     ax.set_xlim(0, top * 1.1)

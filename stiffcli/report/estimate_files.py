@@ -103,7 +103,8 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
         table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.t, estimate_columns(result))
         (tmp / "summary.json").write_text(json.dumps(summary_json(result), indent=2, allow_nan=False) + "\n")
         if plots:
-            draw_stiffness(result.axes, tmp / "stiffness.png", title=f"{result.axes[0].log.path.name} — stiffness estimate")
+            title = f"{result.axes[0].log.path.name} — stiffness estimate"
+            draw_stiffness(result.axes, tmp / "stiffness.png", title=title)
         table.result()
 
 

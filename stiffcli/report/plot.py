@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 from stiffcli.analysis.summary import Episode
+from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 
 __all__ = [
     "AxisPanel",

@@ -43,7 +43,10 @@ def estimate_lines(result: EstimateResult, target: Path) -> Iterator[str]:
     verbose ones)."""
     first = result.axes[0]
     log, time = first.log, first.time
-    what = f"axes {', '.join(a.axis for a in result.axes)}" if result.several else f"{len(first.episodes)} contact episode(s)"
+    if result.several:
+        what = f"axes {', '.join(a.axis for a in result.axes)}"
+    else:
+        what = f"{len(first.episodes)} contact episode(s)"
     yield f"{log.path.name}: {len(log)} samples at {time.rate_hz:.4g} Hz, {float(log.t[-1] - log.t[0]):.3g} s, {what}"
     yield from (f"  note: {note}" for note in log.notes if not note.startswith("model parameters"))
     if time.jittered:

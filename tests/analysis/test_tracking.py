@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stiffcli.analysis.tracking import designed_response, tracking_metrics
 from stiffcli.errors import MissingSignalError
 from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
-from stiffcli.analysis.tracking import designed_response, tracking_metrics
 from stiffcli.sim import SimConfig, SineInput, StepInput, simulate
 
 

@@ -645,7 +645,7 @@ def test_bad_parameters_name_the_key(kwargs, key):
 
 def test_asba_table_of_a_config():
     config = config_from_tables({"asba": {"candidates": [100, 200, 300], "t_lse": 4, "t_u": 2, "t_l": 0.2}})
-    assert config.asba == AsbaParams(candidates=(100.0, 200.0, 300.0), t_lse=4, t_u=2, t_l=0.2)
+    assert config.of("asba") == AsbaParams(candidates=(100.0, 200.0, 300.0), t_lse=4, t_u=2, t_l=0.2)
     with pytest.raises(ConfigError, match=r"^\[asba\] w must be a whole number"):
         config_from_tables({"asba": {"w": 8.5}})
     with pytest.raises(ConfigError, match=r"^\[asba\] t_lse must"):

@@ -44,8 +44,18 @@ COMMANDS: tuple[tuple[str, ...], ...] = (
     ("inspect", f"{S}/sponge_contact_ks500_ros2"),
     ("inspect", f"{S}/sponge_contact_ks500.mcap", "--axis", "x", "--json"),
     ("compare", S, "-e", "coba", "-e", "coba-window", "-e", "asba", "--baseline", "rls", "-o", "cmp"),
-    ("compare", f"{S}/sponge_contact_ks500.mcap", f"{S}/hetero_ks3000_to_300.csv", "-e", "rls-joint",
-     "--no-plots", "--jobs", "2", "-o", "cmp_jobs"),
+    (
+        "compare",
+        f"{S}/sponge_contact_ks500.mcap",
+        f"{S}/hetero_ks3000_to_300.csv",
+        "-e",
+        "rls-joint",
+        "--no-plots",
+        "--jobs",
+        "2",
+        "-o",
+        "cmp_jobs",
+    ),
     ("compare", f"{S}/sponge_contact_ks500.mcap", "--axis", "x,z", "-e", "coba", "-o", "cmp_axes"),
     ("simulate", "sim/step.csv", "--scenario", "step", *SIM),
     ("simulate", "sim/sine.csv", "--scenario", "sine", *SIM),
@@ -83,10 +93,9 @@ def _digest(root: Path, skip: set[Path]) -> dict[str, str]:
 def run_commands(root: Path) -> list[dict[str, Any]]:
     """Run COMMANDS in ``root`` (in order: later ones read what earlier ones wrote)."""
     import os
+    import warnings
 
     from click.testing import CliRunner
-
-    import warnings
 
     from stiffcli.cli import main
 

@@ -23,9 +23,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from message_logs import invoke, one_line_error
 
+from stiffcli.app.estimate import estimate_log
+from stiffcli.app.inspect import inspect_log
 from stiffcli.errors import StiffcliError
-from stiffcli.pipeline import estimate_log, inspect_log, simulate_to_file
-from stiffcli.sim import ScenarioOptions, build_scenario
+from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
 
 # stem -> (log name, simulate format, ROS 2 storage)
 FORMATS = {
@@ -127,7 +128,7 @@ def _library_holds(path: Path) -> str:
         result = estimate_log(path)
     except StiffcliError as err:
         return type(err).__name__
-    for trace in result.traces:
+    for trace in result.axes[0].traces:
         assert np.isfinite(trace.estimate).all(), f"{path}: non-finite {trace.name} estimates"
     return "ok"
 

@@ -167,11 +167,14 @@ def test_empty_file(tmp_path):
         read_csv_log(path)
 
 
-def test_read_log_attaches_sidecar(tmp_path, sim):
+def test_the_sidecar_comes_with_the_log_in_estimate_not_in_the_reader(tmp_path, sim):
+    from stiffcli.app.estimate import estimate_log
+
     path = tmp_path / "run.csv"
     write_csv_log(path, sim.t, sim.signals)
     (tmp_path / "run.toml").write_text('[model]\nts = 0.0012\nkd = 12.5\n\n[simulate]\nscenario = "step"\n')
-    log = read_log(path)
+    assert read_log(path).meta == {}
+    log = estimate_log(path).axes[0].log
     assert log.meta == {"model": {"ts": 0.0012, "kd": 12.5}, "simulate": {"scenario": "step"}}
     assert any("run.toml" in note for note in log.notes)
     assert np.array_equal(log.signals["force"], sim.signals["force"])
@@ -267,8 +270,8 @@ def test_comment_lines_before_the_header_are_skipped(tmp_path, monkeypatch, sim,
 
 def test_rows_named_in_errors_count_the_comment_lines(tmp_path):
     """Row numbers are file lines: the user opens the file at the line the message names."""
+    from stiffcli.app.estimate import estimate_log
     from stiffcli.errors import TimeStampError
-    from stiffcli.pipeline import estimate_log
 
     head = "# exported by a logger\n# second comment\nt,force,command\n"  # the first sample is line 4
     rows = [f"{k * TS!r},-1.0,0.0\n" for k in range(10)]

@@ -106,7 +106,7 @@ def test_mcap_carries_the_model_and_no_sidecar_is_written(simulated):
     meta = open_message_log(paths["run_mcap"]).meta
     assert meta["model"]["nominal_stiffness"] == KSN
     assert meta["simulate"]["noise_std"] == 0.04 and meta["simulate"]["seed"] == 7
-    assert any("model parameters" in n and "metadata" in n for n in read_log(paths["run_mcap"]).notes)
+    assert read_log(paths["run_mcap"]).meta_sources == (f"{paths['run_mcap']} (metadata record)",)
 
 
 def test_estimates_are_byte_identical_across_formats(estimated):

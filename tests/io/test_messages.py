@@ -26,11 +26,12 @@ from message_logs import (
     write_rosbag2,
 )
 
+from stiffcli.app.estimate import estimate_log
+from stiffcli.config import UserConfig
 from stiffcli.errors import ConfigError, MissingSignalError, TimeStampError
 from stiffcli.io import LogOptions, read_log
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.topics import TopicInfo
-from stiffcli.pipeline import estimate_log
 
 WRENCH, POSE, FLOAT64 = "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped", "std_msgs/msg/Float64"
 FT, CMD = "/ft_sensor/wrench", "/force_controller/command"
@@ -250,7 +251,7 @@ def test_per_signal_offset_shifts_the_assignment(tmp_path, offset, shift):
     path = bag(tmp_path / "b", [(int(s) + 300_000, u[k]) for k, s in enumerate(stamps())])
     cfg = tmp_path / "c.toml"
     cfg.write_text(f"[log.offsets]\ncommand = {offset!r}\n")
-    got = estimate_log(path, config_path=cfg).log.signals["command"]
+    got = estimate_log(path, user=UserConfig.load(cfg)).axes[0].log.signals["command"]
     direct = read_log(path, options=LogOptions(offsets={"command": offset})).signals["command"]
     if shift <= 0:
         # u_k lands on k+shift; the first -shift commands fall before sample 0 and are overwritten

@@ -16,14 +16,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from stiffcli.errors import ConfigError, LogNotFoundError, OutputError, StiffcliError
-from stiffcli.io import csv_text
-from stiffcli.pipeline import ESTIMATORS, estimate_log, simulate_to_file
-from stiffcli.analysis import compare as compare_module
-from stiffcli.report.compare import Comparison, compare_logs, find_logs, write_comparison
 from stiffcli.analysis.metrics import estimator_metrics
 from stiffcli.analysis.summary import contact_episodes
-from stiffcli.sim import ScenarioOptions, build_scenario
+from stiffcli.app.compare import Comparison, compare_logs
+from stiffcli.app.estimate import estimate_log
+from stiffcli.errors import ConfigError, LogNotFoundError, OutputError, StiffcliError
+from stiffcli.estimators.registry import ESTIMATORS
+from stiffcli.io import csv_text, find_logs
+from stiffcli.report import compare_files as compare_module
+from stiffcli.report.compare_files import write_comparison
+from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SCALAR_METRICS = (
@@ -202,7 +204,7 @@ def test_metrics_are_those_of_each_estimate(comparison):
     """compare's numbers are estimator_metrics of estimate_log's trace, log by log."""
     for lc in comparison.logs:
         for name in comparison.estimators:
-            result = estimate_log(lc.path, estimators=(name,))
+            (result,) = estimate_log(lc.path, estimators=(name,)).axes
             force = result.log.signals["force"]
             expected = estimator_metrics(
                 result.log.t,
@@ -472,7 +474,7 @@ def test_a_failing_plot_leaves_no_partial_output(comparison, tmp_path, monkeypat
     def broken(*args, **kwargs):
         raise RuntimeError("plot failed")
 
-    monkeypatch.setattr(compare_module, "_plot_log", broken)
+    monkeypatch.setattr(compare_module, "plot_log", broken)
     out = tmp_path / "new" / "out"
     if existing:
         out.mkdir(parents=True)

@@ -68,7 +68,7 @@ def test_the_envelope_has_a_bucket_for_every_pixel_column_of_a_panel(axes, tmp_p
     draw_figure(spec, tmp_path / "f.png")
     assert set(plt.get_fignums()) == opened  # the figure is closed
     # redraw the same layout and measure its panels in pixels
-    from stiffcli.analysis import plot
+    from stiffcli.report import plot
 
     width = plot._figure_width(axes)
     fig, ax = plt.subplots(2, axes, squeeze=False, figsize=(width, 6.2), dpi=plot._DPI)

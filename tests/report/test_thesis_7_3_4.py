@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import pytest
 
-from stiffcli.config import dump_toml
-from stiffcli.pipeline import simulate_to_file
-from stiffcli.report.compare import compare_logs
-from stiffcli.sim import ScenarioOptions, build_scenario
+from stiffcli.app.compare import compare_logs
+from stiffcli.config import UserConfig, dump_toml
+from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
 
 RUN = dict(
     ks=500.0,
@@ -36,7 +35,7 @@ def comparison(tmp_path_factory):
     simulate_to_file(build_scenario("contact", ScenarioOptions(**RUN)), log, scenario="contact")
     config = folder / "compare.toml"
     config.write_text(dump_toml({"coba": {"gains": [0.01, 0.0]}, "rls": {"threshold": 0.0, "forgetting": 0.9995}}))
-    return compare_logs([log], estimators=["coba"], baseline="rls", options={"config_path": config})
+    return compare_logs([log], estimators=["coba"], baseline="rls", user=UserConfig.load(config))
 
 
 def test_the_run_has_two_contacts_with_the_same_object(comparison):

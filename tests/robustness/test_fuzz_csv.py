@@ -202,7 +202,7 @@ def test_nan_and_inf_samples_name_the_signal_and_the_first_bad_row(signal, row, 
 
 
 def test_a_nan_in_the_library_path_is_a_bad_samples_error(tmp_path):
-    from stiffcli.pipeline import estimate_log
+    from stiffcli.app.estimate import estimate_log
 
     lines = SAMPLE_BYTES.decode().splitlines()
     cells = lines[11].split(",")

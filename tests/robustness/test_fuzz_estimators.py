@@ -1,6 +1,6 @@
 """Estimators given arbitrary finite input either work or raise the project's own error.
 
-Every estimator is built as the command line builds it (``make_estimator(name, config)``). The
+Every estimator is built as the command line builds it (``config.estimator(name)``). The
 properties, for any finite signals of any length and magnitude:
 
 - ``run()`` returns arrays of shape (N,) or raises a StiffcliError; nothing else escapes, and no
@@ -31,7 +31,6 @@ from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
 from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
-from stiffcli.pipeline import make_estimator
 
 # extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
 NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": set()}
@@ -43,7 +42,7 @@ SMALL_ASBA = AsbaParams(candidates=(300.0, 800.0, 2000.0), t_i=0.06, w=40, w2=40
 
 @pytest.fixture(scope="module")
 def base_config(anne_model_file):
-    return Config(asba=SMALL_ASBA, anne=AnneParams(model=str(anne_model_file)))
+    return Config(params={"asba": SMALL_ASBA, "anne": AnneParams(model=str(anne_model_file))})
 
 
 def _signals_for(est, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -120,7 +119,7 @@ ARBITRARY_XFAIL: dict[str, str] = {}  # none left: huge magnitudes give BadSampl
 @ROBUST_KNOWN_BUGS
 @given(values=signal_sets())
 def test_run_on_arbitrary_finite_signals_works_or_raises_our_error(base_config, name, values):
-    est = make_estimator(name, base_config)
+    est = base_config.estimator(name)
     signals = _signals_for(est, values)
     trace = _run_checked(est, signals)
     if isinstance(trace, StiffcliError):
@@ -132,7 +131,7 @@ def test_run_on_arbitrary_finite_signals_works_or_raises_our_error(base_config, 
 @ROBUST
 @given(values=signal_sets(magnitude=physical, bound=1e6))
 def test_run_on_physical_magnitudes_is_finite_and_warning_free(base_config, name, values):
-    est = make_estimator(name, base_config)
+    est = base_config.estimator(name)
     signals = _signals_for(est, values)
     trace = _run_checked(est, signals)
     assert not isinstance(trace, StiffcliError), f"{name} raised {trace!r} on finite physical input"
@@ -153,7 +152,7 @@ well_scaled = st.floats(min_value=-100.0, max_value=100.0, allow_nan=False, allo
 @ROBUST
 @given(values=signal_sets(magnitude=well_scaled, max_len=40, bound=0.0))
 def test_run_equals_the_step_loop(base_config, name, values):
-    est = make_estimator(name, base_config)
+    est = base_config.estimator(name)
     signals = _signals_for(est, values)
     n = len(values["force"])
     before = {k: v.copy() for k, v in signals.items()}
@@ -164,7 +163,7 @@ def test_run_equals_the_step_loop(base_config, name, values):
     if name == "coba":
         # the gate |G_k| >= g_min is a discontinuity: skip logs that come within rounding of it,
         # where the two paths may legitimately accept different samples
-        g_min = base_config.coba.g_min
+        g_min = base_config.of("coba").g_min
         q = trace.extra["quality"]
         assume(not np.any(np.abs(q - g_min) <= 1e-7 * max(g_min, 1e-300)))
     if name in ("rls", "rls-joint"):
@@ -254,7 +253,7 @@ def model_params(draw):
 @given(coba=coba_params(), model=model_params(), values=signal_sets(magnitude=physical, bound=1e6, max_len=30))
 def test_coba_with_any_valid_parameters_works_or_raises_our_error(coba, model, values):
     try:
-        est = make_estimator("coba", Config(coba=coba, model=model))
+        est = Config(model=model, params={"coba": coba}).estimator("coba")
     except StiffcliError:
         return  # e.g. gains that make the observer unstable: ModelError naming the gains
     trace = _run_checked(est, _signals_for(est, values))
@@ -274,7 +273,7 @@ def test_coba_with_any_valid_parameters_works_or_raises_our_error(coba, model, v
     values=signal_sets(magnitude=physical, bound=1e6, max_len=30),
 )
 def test_rls_with_any_valid_parameters_works_or_raises_our_error(rls, name, values):
-    est = make_estimator(name, Config(rls=rls))
+    est = Config(params={"rls": rls}).estimator(name)
     trace = _run_checked(est, _signals_for(est, values))
     if not isinstance(trace, StiffcliError):
         _check_trace(name, trace, len(values["force"]))
@@ -289,11 +288,9 @@ def test_rls_with_any_valid_parameters_works_or_raises_our_error(rls, name, valu
     values=signal_sets(magnitude=physical, bound=1e6, max_len=30),
 )
 def test_anne_with_any_valid_parameters_works_or_raises_our_error(anne_model_file, order, extra, k0, nominal, values):
-    config = Config(
-        anne=AnneParams(model=str(anne_model_file), order=order, neighbours=order + extra, initial_estimate=k0),
-        model=ModelParams(nominal_stiffness=nominal),
-    )
-    est = make_estimator("anne", config)
+    anne = AnneParams(model=str(anne_model_file), order=order, neighbours=order + extra, initial_estimate=k0)
+    config = Config(model=ModelParams(nominal_stiffness=nominal), params={"anne": anne})
+    est = config.estimator("anne")
     trace = _run_checked(est, _signals_for(est, values))
     if not isinstance(trace, StiffcliError):
         _check_trace("anne", trace, len(values["force"]))
@@ -315,7 +312,7 @@ def test_asba_with_any_valid_parameters_works_or_raises_our_error(
     t_lse, t_u, t_o, w, w2, t_l, k_sn, with_nominal, values
 ):
     params = replace(SMALL_ASBA, t_lse=t_lse, t_u=t_u, t_o=t_o, w=w, w2=w2, t_l=t_l)
-    est = make_estimator("asba", Config(asba=params))
+    est = Config(params={"asba": params}).estimator("asba")
     signals = _signals_for(est, values)
     if with_nominal:
         n = len(values["force"])
@@ -326,7 +323,7 @@ def test_asba_with_any_valid_parameters_works_or_raises_our_error(
 
 
 def test_rls_step_on_huge_positions_does_not_crash():
-    est = make_estimator("rls", Config())
+    est = Config().estimator("rls")
     assert math.isfinite(est.step({"force": 1.0, "position": 0.0}))
     for X in (1e300, -1e300):
         with pytest.raises(BadSamplesError, match="position"):
@@ -348,7 +345,7 @@ def test_coba_run_equals_step_for_every_option(k2, k1, compensate, initial_state
     model = ModelParams(delay=delay, q_noise=(1e-4, 1e-12) + (1e-12,) * delay + (1e-4,))
     params = CobaParams(gains=(k1, k2), compensate=compensate, initial_state=initial_state, g_min=g_min)
     try:
-        est = make_estimator("coba", Config(coba=params, model=model))
+        est = Config(model=model, params={"coba": params}).estimator("coba")
     except ModelError:
         return  # gains outside the stable region: refused, naming them
     signals = _signals_for(est, values)

@@ -31,7 +31,6 @@ from fuzzkit import SAMPLES
 from stiffcli.config import Config
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import csv_text
-from stiffcli.pipeline import make_estimator
 
 K_ESTIMATOR = 24
 K_PIPELINE = 2.0
@@ -63,7 +62,7 @@ def test_coba_on_an_hour_long_log_keeps_to_a_few_arrays():
     """3 M samples (an hour at 833 Hz): the estimate, the quality and a few work arrays."""
     n = 3_000_000
     signals = {k: v for k, v in _signals(n).items() if k in ("force", "command")}
-    peak = _peak_of_run(make_estimator("coba", Config()), signals)
+    peak = _peak_of_run(Config().estimator("coba"), signals)
     assert peak < 6 * 8 * n, f"coba peak {peak / (8 * n):.1f} arrays of N"
 
 
@@ -88,7 +87,7 @@ def realistic_anne(tmp_path_factory):
 )
 def test_batch_memory_does_not_grow_with_candidates_or_networks(name, realistic_anne):
     n = 200_000
-    est = make_estimator(name, Config(anne=AnneParams(model=str(realistic_anne))))
+    est = Config(params={"anne": AnneParams(model=str(realistic_anne))}).estimator(name)
     signals = {k: v for k, v in _signals(n).items() if k in est.required_signals}
     # first-call set-up is not the log's: ASBA's curve bank, a compiled kernel's loading
     est.run({k: v[:3000] for k, v in signals.items()})
@@ -101,7 +100,8 @@ MEASURE = textwrap.dedent(
     import sys
     from pathlib import Path
     import stiffcli.io.csv
-    from stiffcli.pipeline import estimate_log, write_estimate_outputs
+    from stiffcli.app.estimate import estimate_log
+    from stiffcli.report.estimate_files import write_estimate_outputs
 
     stiffcli.io.csv.WHOLE_FILE_BYTES = 0  # the path of logs above 1 GiB: parsed in chunks of rows
 

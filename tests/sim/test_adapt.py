@@ -8,11 +8,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from stiffcli.config import config_from_tables
+from stiffcli.analysis.tracking import designed_response, tracking_metrics
+from stiffcli.app.simulate import Adaptation, adapting_estimator
+from stiffcli.config import UserConfig
 from stiffcli.errors import ConfigError
 from stiffcli.model.params import ModelParams
-from stiffcli.pipeline import adapting_estimator
-from stiffcli.analysis.tracking import designed_response, tracking_metrics
 from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, simulate
 from stiffcli.sim.adapt import Adapter, AdaptRule
 
@@ -98,7 +98,7 @@ def test_thesis_6_5_2_adaptation_brings_the_force_closer_to_the_designed_respons
     """Fig. 6.11: heterogeneous object 3000 -> 300 N/m under two steps, with force noise."""
     cfg = build_scenario("hetero", ScenarioOptions(noise_std=0.04, seed=5, ksn=ksn))
     fixed = tracking_metrics(simulate(cfg).signals, cfg.model)
-    rule, estimator = adapting_estimator(name, replace(config_from_tables({}), model=cfg.model))
+    rule, estimator = adapting_estimator(name, cfg.model, UserConfig(), Adaptation(name))
     run = simulate(replace(cfg, adapt=rule), estimator=estimator)
     adapted = tracking_metrics(run.signals, cfg.model)
     assert adapted.adapted and not fixed.adapted
@@ -110,10 +110,8 @@ def test_thesis_6_5_2_adaptation_brings_the_force_closer_to_the_designed_respons
 
 def test_asba_adapts_on_its_candidate_grid():
     cfg = build_scenario("step", ScenarioOptions(ks=2000.0, ksn=1000.0, duration=1.6, seed=1))
-    config = replace(
-        config_from_tables({"asba": {"candidates": [500.0, 1000.0, 1500.0, 2000.0, 2500.0]}}), model=cfg.model
-    )
-    rule, estimator = adapting_estimator("asba", config)
+    user = UserConfig(tables={"asba": {"candidates": [500.0, 1000.0, 1500.0, 2000.0, 2500.0]}})
+    rule, estimator = adapting_estimator("asba", cfg.model, user, Adaptation("asba"))
     assert rule.grid == (500.0, 1000.0, 1500.0, 2000.0, 2500.0)
     run = simulate(replace(cfg, adapt=rule), estimator=estimator)
     ksn = run.signals["nominal_stiffness"]
@@ -127,7 +125,7 @@ def test_asba_adapts_on_its_candidate_grid():
 
 def test_position_baselines_cannot_adapt():
     with pytest.raises(ConfigError, match="position"):
-        adapting_estimator("rls", config_from_tables({}))
+        adapting_estimator("rls", ModelParams(), UserConfig(), Adaptation("rls"))
 
 
 def test_simulate_adapt_and_compare_from_the_command_line(tmp_path):

@@ -1,4 +1,4 @@
-"""The library behind the commands: estimate_log, its outputs, and simulate_to_file."""
+"""stiffcli.app.estimate: one log read, checked and estimated; its outputs; simulated logs to estimate."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from stiffcli.config import config_from_tables, dump_toml
+from stiffcli.app.estimate import estimate_log
+from stiffcli.config import CommandLine, UserConfig, config_from_tables, dump_toml
 from stiffcli.errors import (
     BadSamplesError,
     ConfigError,
@@ -19,18 +20,11 @@ from stiffcli.errors import (
     TimeStampError,
 )
 from stiffcli.estimators.coba import Coba, CobaParams
+from stiffcli.estimators.registry import ESTIMATORS
 from stiffcli.io import csv_text, read_log, write_csv_log
 from stiffcli.model.params import ModelParams
-from stiffcli.pipeline import (
-    ESTIMATORS,
-    estimate_log,
-    estimates_table,
-    make_estimator,
-    resolve_config,
-    simulate_to_file,
-    write_estimate_outputs,
-)
-from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, simulate
+from stiffcli.report.estimate_files import estimates_table, summary_json, write_estimate_outputs
+from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, simulate, simulate_to_file
 
 
 def _step_config(ks=2000.0, ksn=1000.0, duration=0.8, noise_std=0.0, seed=0):
@@ -63,7 +57,8 @@ def test_simulate_to_file_writes_log_and_sidecar(tmp_path):
     assert side["simulate"]["noise_std"] == 0.04
     assert side["simulate"]["stiffness_schedule"] == [[0.0, 2000.0]]
     assert side["simulate"]["input_steps"] == [[0.2, -5.0]]
-    assert log.meta == side
+    assert log.meta == {}  # the reader knows nothing of sidecars; estimate_log adds it
+    assert estimate_log(out).axes[0].log.meta == side
 
 
 def test_simulate_to_file_refuses_overwrite(tmp_path):
@@ -85,8 +80,9 @@ def test_simulate_to_file_wants_csv(tmp_path):
 
 def test_estimate_log_converges_to_true_stiffness(under_log):
     result = estimate_log(under_log)
-    (trace,) = result.traces
-    t = result.log.t
+    (axis,) = result.axes
+    (trace,) = axis.traces
+    t = axis.log.t
     assert trace.name == "coba"
     assert trace.estimate.shape == t.shape
     assert trace.estimate[0] == 1000.0  # starts at K_sn, taken from the log's nominal_stiffness
@@ -94,61 +90,45 @@ def test_estimate_log_converges_to_true_stiffness(under_log):
     assert set(trace.extra) == {"quality"}
     # before the step nothing moves (G = 0): the estimate holds its initial value
     assert np.all(trace.estimate[t < 0.2] == 1000.0)
-    coba = result.summary["estimators"]["coba"]
-    assert coba["final"] == pytest.approx(2000.0, rel=1e-3)
-    assert 0.2 < coba["within_5_percent_from_s"] < 0.4
-    assert result.summary["truth_known"] is True
-    assert [(e.start, e.stop) for e in result.episodes] and result.episodes[-1].stop == t.shape[0]
+    coba = axis.summaries["coba"]
+    assert coba.final == pytest.approx(2000.0, rel=1e-3)
+    assert coba.truth is not None and 0.2 < coba.truth.within_5_percent_from_s < 0.4
+    assert axis.truth is not None
+    assert [(e.start, e.stop) for e in axis.episodes] and axis.episodes[-1].stop == t.shape[0]
 
 
 def test_run_equals_a_loop_over_step(under_log):
-    result = estimate_log(under_log)
-    est = make_estimator("coba", result.config)
+    (axis,) = estimate_log(under_log).axes
+    est = axis.config.estimator("coba")
     est.reset()
-    signals = result.log.signals
-    looped = np.array([est.step({k: signals[k][i] for k in ("force", "command")}) for i in range(len(result.log))])
-    np.testing.assert_allclose(result.traces[0].estimate, looped, rtol=1e-9, atol=1e-9)
+    signals = axis.log.signals
+    looped = np.array([est.step({k: signals[k][i] for k in ("force", "command")}) for i in range(len(axis.log))])
+    np.testing.assert_allclose(axis.traces[0].estimate, looped, rtol=1e-9, atol=1e-9)
 
 
 def test_config_layers(under_log, tmp_path):
     user = tmp_path / "user.toml"
     user.write_text("[model]\nkd = 10.0\n[coba]\ng_min = 0.003\ninitial_estimate = 700.0\n")
-    result = estimate_log(under_log, config_path=user)
-    assert result.config.coba.g_min == 0.003
-    assert result.config.coba.initial_estimate == 700.0  # the user's value is not replaced by K_sn
+    result = estimate_log(under_log, user=UserConfig.load(user))
+    assert result.config.of("coba").g_min == 0.003
+    assert result.config.of("coba").initial_estimate == 700.0  # the user's value is not replaced by K_sn
     assert result.config.model.nominal_stiffness == 1000.0  # from the sidecar
     assert result.config.sources == (str(under_log.with_suffix(".toml")), str(user))
-    assert result.summary["config"]["coba"]["g_min"] == 0.003
-    assert result.traces[0].estimate[0] == 700.0
-
-
-def test_resolve_config_precedence():
-    side = {"model": {"ts": 0.002, "kd": 12.0}, "coba": {"g_min": 0.01}, "simulate": {"seed": 1}}
-    user = {"model": {"kd": 15.0}, "signals": {"force": "Fz", "command": "u"}}
-    config = resolve_config(side, user, {"force": "F"}, ("side.toml",))
-    assert config.model.ts == 0.002  # sidecar over defaults
-    assert config.model.kd == 15.0  # user over sidecar
-    assert config.coba.g_min == 0.01
-    assert dict(config.signals) == {"force": "F", "command": "u"}  # --signal over the user's file
-    assert config.sources == ("side.toml",)
-
-
-def test_sidecar_signals_table_is_not_used():
-    config = resolve_config({"signals": {"force": "Fz"}}, {}, {}, ())
-    assert dict(config.signals) == {}
+    assert summary_json(result)["config"]["coba"]["g_min"] == 0.003
+    assert result.axes[0].traces[0].estimate[0] == 700.0
 
 
 def test_unknown_signal_is_refused_before_reading(tmp_path):
     with pytest.raises(ConfigError, match="unknown signal 'forse'"):
-        estimate_log(tmp_path / "does-not-matter.csv", signal_overrides={"forse": "Fz"})
+        estimate_log(tmp_path / "does-not-matter.csv", cli=CommandLine(signals={"forse": "Fz"}))
 
 
-def test_make_estimator():
+def test_the_config_builds_every_registered_estimator():
     assert {"coba", "asba"} <= set(ESTIMATORS)
-    est = make_estimator("coba", config_from_tables({}))
+    est = config_from_tables({}).estimator("coba")
     assert isinstance(est, Coba) and est.required_signals == ("force", "command")
     with pytest.raises(ConfigError, match="unknown estimator 'foo'; available: coba, coba-window, asba"):
-        make_estimator("foo", config_from_tables({}))
+        config_from_tables({}).estimator("foo")
 
 
 def test_a_missing_active_state_is_replayed_from_force_and_command(tmp_path):
@@ -168,10 +148,11 @@ def test_a_missing_active_state_is_replayed_from_force_and_command(tmp_path):
             }
         )
     )
-    out = estimate_log(path, config_path=cfg)
-    assert any("recomputed by replaying the AOB" in n for n in out.log.notes)
+    out = estimate_log(path, user=UserConfig.load(cfg))
+    log = out.axes[0].log
+    assert any("recomputed by replaying the AOB" in n for n in log.notes)
     # the replayed active state is the controller's own
-    assert np.allclose(out.log.signals["active_state"], result.signals["active_state"], rtol=0, atol=1e-12)
+    assert np.allclose(log.signals["active_state"], result.signals["active_state"], rtol=0, atol=1e-12)
 
 
 def test_compensation_without_active_state_or_command_names_what_is_missing(tmp_path):
@@ -181,16 +162,16 @@ def test_compensation_without_active_state_or_command_names_what_is_missing(tmp_
     cfg = tmp_path / "c.toml"
     cfg.write_text("[coba]\ncompensate = true\n")
     with pytest.raises(MissingSignalError, match="coba needs the signal 'command'"):
-        estimate_log(path, config_path=cfg)
+        estimate_log(path, user=UserConfig.load(cfg))
 
 
 def test_unstable_gains():
     with pytest.raises(ModelError, match="unstable"):
-        make_estimator("coba", replace(config_from_tables({}), coba=CobaParams(gains=(2.5, 0.0))))
+        config_from_tables({}).with_params("coba", CobaParams(gains=(2.5, 0.0))).estimator("coba")
 
 
 def test_duplicate_estimator_names_run_once(under_log):
-    assert [tr.name for tr in estimate_log(under_log, estimators=("coba", "coba")).traces] == ["coba"]
+    assert [tr.name for tr in estimate_log(under_log, estimators=("coba", "coba")).axes[0].traces] == ["coba"]
 
 
 def test_non_finite_samples_name_signal_column_and_row(tmp_path):
@@ -213,7 +194,7 @@ def test_nan_in_an_unused_signal_is_fine(tmp_path):
     position[3] = np.nan
     path = tmp_path / "run.csv"
     write_csv_log(path, sim.t, {**sim.signals, "position": position})
-    assert estimate_log(path).traces[0].estimate.shape == sim.t.shape
+    assert estimate_log(path).axes[0].traces[0].estimate.shape == sim.t.shape
 
 
 def test_without_truth_no_settling_time(tmp_path):
@@ -221,8 +202,9 @@ def test_without_truth_no_settling_time(tmp_path):
     path = tmp_path / "notruth.csv"
     write_csv_log(path, sim.t, {k: v for k, v in sim.signals.items() if k != "stiffness"})
     result = estimate_log(path)
-    assert result.summary["truth_known"] is False
-    assert "within_5_percent_from_s" not in result.summary["estimators"]["coba"]
+    assert result.axes[0].truth is None and result.axes[0].summaries["coba"].truth is None
+    assert summary_json(result)["truth_known"] is False
+    assert "within_5_percent_from_s" not in summary_json(result)["estimators"]["coba"]
 
 
 def test_estimates_table_and_outputs(under_log, tmp_path):
@@ -230,14 +212,14 @@ def test_estimates_table_and_outputs(under_log, tmp_path):
     text = estimates_table(result)
     lines = text.splitlines()
     assert lines[0] == "t,coba,coba.quality"
-    assert len(lines) == 1 + len(result.log)
+    assert len(lines) == 1 + len(result.axes[0].log)
     out = tmp_path / "out"
     write_estimate_outputs(result, out, plots=False)
     assert sorted(p.name for p in out.iterdir()) == ["estimates.csv", "summary.json"]
     assert (out / "estimates.csv").read_text() == text
     summary = json.loads((out / "summary.json").read_text())
-    assert summary == json.loads(json.dumps(result.summary))
-    assert summary["samples"] == len(result.log)
+    assert summary == json.loads(json.dumps(summary_json(result)))
+    assert summary["samples"] == len(result.axes[0].log)
     assert summary["time"]["rate_hz"] == pytest.approx(1 / 0.0012)
     with pytest.raises(OutputError, match="not empty"):
         write_estimate_outputs(result, out, plots=False)
@@ -253,7 +235,7 @@ def test_model_from_sidecar_drives_the_time_check(tmp_path):
     config = replace(_step_config(duration=0.3), model=ModelParams(ts=0.002, nominal_stiffness=1000.0))
     path = tmp_path / "slow.csv"
     simulate_to_file(config, path, scenario="step")
-    assert estimate_log(path).time.rate_hz == pytest.approx(500.0)
+    assert estimate_log(path).axes[0].time.rate_hz == pytest.approx(500.0)
     path.with_suffix(".toml").unlink()
     with pytest.raises(TimeStampError, match=r"500 Hz\) but the model's ts is 0\.0012 s"):
         estimate_log(path)
@@ -265,8 +247,8 @@ def test_initial_estimate_comes_from_the_logged_nominal_stiffness(tmp_path):
     write_csv_log(path, sim.t, sim.signals)  # no sidecar: the model's K_sn is the default 800 N/m
     result = estimate_log(path)
     assert result.config.model.nominal_stiffness == 800.0
-    assert result.config.coba.initial_estimate == 1000.0
-    assert result.traces[0].estimate[0] == 1000.0
+    assert result.config.of("coba").initial_estimate == 1000.0
+    assert result.axes[0].traces[0].estimate[0] == 1000.0
     without = tmp_path / "nocolumn.csv"
     write_csv_log(without, sim.t, {k: v for k, v in sim.signals.items() if k != "nominal_stiffness"})
-    assert estimate_log(without).traces[0].estimate[0] == 800.0
+    assert estimate_log(without).axes[0].traces[0].estimate[0] == 800.0
