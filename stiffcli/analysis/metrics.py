@@ -85,25 +85,8 @@ def estimator_metrics(
             a band that is not positive or a negative threshold.
     """
     estimate = np.asarray(estimate, dtype=float)
-    if estimate.ndim != 1:
-        raise ValueError(f"estimate must have shape (N,), got {estimate.shape}")
+    _check_inputs(t, estimate, force, truth, episodes, band, free_space_threshold)
     N = estimate.shape[0]
-    arrays = {"t": t, "force": force} | ({} if truth is None else {"truth": truth})
-    for name, values in arrays.items():
-        if np.shape(values) != (N,):
-            raise ValueError(f"{name} has shape {np.shape(values)}, expected ({N},) like estimate")
-    if not (math.isfinite(band) and band > 0):
-        raise ValueError(f"band must be a positive fraction, got {band!r}")
-    if not (math.isfinite(free_space_threshold) and free_space_threshold >= 0):
-        raise ValueError(f"free_space_threshold must be a non-negative stiffness, got {free_space_threshold!r}")
-    previous_stop = 0
-    for e in episodes:
-        if not (previous_stop <= e.start < e.stop <= N):
-            raise ValueError(f"episode {e} is outside the log of {N} samples or overlaps the previous one")
-        previous_stop = e.stop
-    t = np.asarray(t, dtype=float)
-    K = None if truth is None else np.asarray(truth, dtype=float)
-
     in_contact = np.zeros(N, dtype=bool)
     for e in episodes:
         in_contact[e.start : e.stop] = True
@@ -127,9 +110,50 @@ def estimator_metrics(
     if free.any():
         with np.errstate(invalid="ignore"):
             out["spurious_free_space"] = float(np.mean(np.abs(estimate[free]) > free_space_threshold))
-    if K is None:
+    if truth is None:
         return out
+    K = np.asarray(truth, dtype=float)
+    out.update(_truth_metrics(np.asarray(t, dtype=float), estimate, K, episodes, band))
+    judged = in_contact & (K > 0) & np.isfinite(estimate)
+    if judged.any():
+        err = estimate[judged] - K[judged]
+        out["rmse"] = _float(float(np.sqrt(np.mean(err**2))))
+        out["median_relative_error"] = _float(float(np.median(np.abs(err) / K[judged])))
+    return out
 
+
+def _check_inputs(
+    t: np.ndarray,
+    estimate: np.ndarray,
+    force: np.ndarray,
+    truth: np.ndarray | None,
+    episodes: list[Episode],
+    band: float,
+    free_space_threshold: float,
+) -> None:
+    if estimate.ndim != 1:
+        raise ValueError(f"estimate must have shape (N,), got {estimate.shape}")
+    N = estimate.shape[0]
+    arrays = {"t": t, "force": force} | ({} if truth is None else {"truth": truth})
+    for name, values in arrays.items():
+        if np.shape(values) != (N,):
+            raise ValueError(f"{name} has shape {np.shape(values)}, expected ({N},) like estimate")
+    if not (math.isfinite(band) and band > 0):
+        raise ValueError(f"band must be a positive fraction, got {band!r}")
+    if not (math.isfinite(free_space_threshold) and free_space_threshold >= 0):
+        raise ValueError(f"free_space_threshold must be a non-negative stiffness, got {free_space_threshold!r}")
+    previous_stop = 0
+    for e in episodes:
+        if not (previous_stop <= e.start < e.stop <= N):
+            raise ValueError(f"episode {e} is outside the log of {N} samples or overlaps the previous one")
+        previous_stop = e.stop
+
+
+def _truth_metrics(
+    t: np.ndarray, estimate: np.ndarray, K: np.ndarray, episodes: list[Episode], band: float
+) -> dict[str, float | None]:
+    """time_to_band_s and steady_state_error, which need the true stiffness K."""
+    out: dict[str, float | None] = {}
     if episodes:
         first = episodes[0].start
         settled = settling_time(t, estimate, K, band, start=first)
@@ -142,9 +166,4 @@ def estimator_metrics(
         if K_tail > 0 and K_hat is not None:
             errors.append(abs(K_hat - K_tail) / K_tail)
     out["steady_state_error"] = _float(float(np.mean(errors))) if errors else None
-    judged = in_contact & (K > 0) & np.isfinite(estimate)
-    if judged.any():
-        err = estimate[judged] - K[judged]
-        out["rmse"] = _float(float(np.sqrt(np.mean(err**2))))
-        out["median_relative_error"] = _float(float(np.median(np.abs(err) / K[judged])))
     return out
