@@ -23,6 +23,7 @@ from typing import Any
 
 from stiffcli.errors import ConfigError, did_you_mean
 from stiffcli.estimators import registry
+from stiffcli.estimators.anne import AnneParams
 from stiffcli.estimators.base import Estimator
 from stiffcli.estimators.registry import PARAMETER_TABLES
 from stiffcli.model.params import ModelParams
@@ -137,7 +138,7 @@ class Config:
         object.__setattr__(self, "params", full)
 
     def of(self, table: str) -> Any:
-        """The parameters of estimator table ``table`` (``"coba"``, ``"rls"``, ...)."""
+        """The parameters of the estimator table ``table`` (a key of ``PARAMETER_TABLES``)."""
         return self.params[table]
 
     def with_params(self, table: str, params: Any) -> Config:
@@ -354,7 +355,7 @@ class CommandLine:
         log = {k: v for k, v in given if v is not None}
         out: dict[str, dict[str, Any]] = {"signals": dict(self.signals), "log": log}
         if self.anne_model is not None:
-            out["anne"] = {"model": str(self.anne_model)}
+            out[AnneParams.TABLE] = {"model": str(self.anne_model)}
         return out
 
 

@@ -66,7 +66,7 @@ class OutputError(StiffcliError, OSError):
 
 
 def did_you_mean(word: str, choices: Sequence[str]) -> str:
-    """`` (did you mean 'coba'?)`` naming the closest of ``choices``, or an empty string: the tail of
+    """`` (did you mean 'force'?)`` naming the closest of ``choices``, or an empty string: the tail of
     an error message about an unknown name."""
     close = difflib.get_close_matches(word, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""

@@ -4,6 +4,7 @@ one way, down the layers, and no module imports itself back through others."""
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import pytest
@@ -99,3 +100,20 @@ def test_the_checks_see_a_circle_and_an_upward_import():
         assert _cycle_from("stiffcli.errors") is not None
     finally:
         GRAPH["stiffcli.errors"].discard("stiffcli.model.params")
+
+
+def _string_constants(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+
+
+def test_each_estimator_is_named_in_one_module():
+    """An estimator's name is a string in its own module only; everything else (the CLI's choices,
+    config tables, colours, defaults) takes it from the registry or the class."""
+    from stiffcli.estimators.registry import ESTIMATORS
+
+    constants = {p: _string_constants(p) for p in PACKAGE.rglob("*.py")}
+    for name, spec in ESTIMATORS.items():
+        where = sorted(str(p.relative_to(PACKAGE)) for p, found in constants.items() if name in found)
+        own = str(Path(sys.modules[spec.cls.__module__].__file__).resolve().relative_to(PACKAGE))
+        assert where == [own], f"{name!r} is written in {where}, not only in {own}"

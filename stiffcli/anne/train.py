@@ -21,15 +21,20 @@ import numpy as np
 from stiffcli import __version__
 from stiffcli.errors import ConfigError, StiffcliError
 from stiffcli.estimators.anne import AnneModel, AnneNetwork, input_windows
+from stiffcli.estimators.coba import Coba
 
-__all__ = ["TrainOptions", "TrainReport", "TrainingRun", "build_datasets", "train_bank"]
+__all__ = ["LABELS", "TRUTH", "TrainOptions", "TrainReport", "TrainingRun", "build_datasets", "train_bank"]
+
+
+TRUTH = "truth"
+LABELS = (TRUTH, Coba.name)  # train on the logged true stiffness, or on COBA's estimate
 
 
 @dataclass(frozen=True)
 class TrainOptions:
     """How to train (``stiffcli train-anne`` options)."""
 
-    labels: str = "truth"
+    labels: str = TRUTH
     hidden: int = 10
     samples_per_run: int = 400
     seed: int = 0
@@ -42,8 +47,8 @@ class TrainOptions:
     validation: float = 0.25
 
     def __post_init__(self) -> None:
-        if self.labels not in ("truth", "coba"):
-            raise ConfigError(f"--labels must be truth or coba, got {self.labels!r}")
+        if self.labels not in LABELS:
+            raise ConfigError(f"--labels must be {' or '.join(LABELS)}, got {self.labels!r}")
         if self.representation not in ("diff", "thesis"):
             raise ConfigError(f"--representation must be diff or thesis, got {self.representation!r}")
         if self.representation == "thesis" and self.stride != 1:

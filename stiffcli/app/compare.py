@@ -18,6 +18,7 @@ from stiffcli.analysis.tracking import designed_response, tracking_metrics
 from stiffcli.app.estimate import AxisEstimate, EstimateResult, estimate_log, estimator_names
 from stiffcli.config import CommandLine, Config, UserConfig, config_from_tables
 from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
+from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import find_logs
 
 __all__ = ["Comparison", "LogComparison", "compare_logs"]
@@ -220,6 +221,7 @@ def _check_estimators(names: Sequence[str], user: UserConfig, cli: CommandLine) 
     stops the comparison before any log is read (instead of failing on every log)."""
     config = config_from_tables(user.tables)
     if cli.anne_model is not None:
-        config = config.with_params("anne", replace(config.of("anne"), model=str(cli.anne_model)))
+        table = AnneParams.TABLE
+        config = config.with_params(table, replace(config.of(table), model=str(cli.anne_model)))
     for name in names:
         config.estimator(name)

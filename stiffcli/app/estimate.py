@@ -114,7 +114,7 @@ def estimator_names(names: Sequence[str]) -> tuple[str, ...]:
 def estimate_log(
     path: Path,
     *,
-    estimators: Sequence[str] = ("coba",),
+    estimators: Sequence[str] = (registry.DEFAULT_ESTIMATOR,),
     user: UserConfig | None = None,
     cli: CommandLine | None = None,
     online: bool = False,

@@ -9,6 +9,8 @@ from pathlib import Path
 from stiffcli.config import UserConfig, config_from_tables
 from stiffcli.errors import ConfigError
 from stiffcli.estimators import registry
+from stiffcli.estimators.anne import AnneParams
+from stiffcli.estimators.asba import Asba, AsbaParams
 from stiffcli.estimators.base import Estimator
 from stiffcli.model.params import ModelParams
 from stiffcli.sim import ScenarioOptions, SimConfig, SimResult, SuiteResult, build_scenario, write_anne_suite
@@ -61,9 +63,10 @@ def adapting_estimator(
         )
     tables = {k: v for k, v in user.tables.items() if k not in ("signals", "log", "simulate")}
     if adaptation.anne_model is not None:
-        tables = {**tables, "anne": {**tables.get("anne", {}), "model": str(adaptation.anne_model)}}
+        table = AnneParams.TABLE
+        tables = {**tables, table: {**tables.get(table, {}), "model": str(adaptation.anne_model)}}
     est_config = replace(config_from_tables(tables), model=config)
-    grid = tuple(est_config.of("asba").candidates) if name == "asba" else ()
+    grid = tuple(est_config.of(AsbaParams.TABLE).candidates) if name == Asba.name else ()
     rule = AdaptRule(
         estimator=name, period=adaptation.period, gain=adaptation.gain, deadband=adaptation.deadband, grid=grid
     )

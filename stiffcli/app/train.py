@@ -9,11 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from stiffcli.anne.train import TrainingRun, TrainOptions, TrainReport, build_datasets, train_bank
+from stiffcli.anne.train import TRUTH, TrainingRun, TrainOptions, TrainReport, build_datasets, train_bank
 from stiffcli.app.estimate import estimate_log
 from stiffcli.config import UserConfig
 from stiffcli.errors import OutputError, StiffcliError
 from stiffcli.estimators.anne import AnneModel
+from stiffcli.estimators.coba import Coba, CobaParams
 from stiffcli.io import find_logs
 
 __all__ = ["training_runs", "train_anne"]
@@ -21,20 +22,20 @@ __all__ = ["training_runs", "train_anne"]
 
 def training_runs(paths: Sequence[Path], labels: str, user: UserConfig) -> Iterator[TrainingRun]:
     """Each run of ``paths`` (folders stand for the logs in them) read with COBA over it; labelled
-    with its stiffness signal (``labels="truth"``) or with COBA's accepted estimates ("coba").
+    with its stiffness signal (``labels="truth"``) or with COBA's accepted estimates.
 
     Raises:
         StiffcliError: an unreadable run, one without labels, or one whose K_sn changes.
     """
     for path in find_logs(paths):
-        result = estimate_log(path, estimators=("coba",), user=user)
+        result = estimate_log(path, estimators=(Coba.name,), user=user)
         on_axis = result.axes[0]
         log = on_axis.log
         k_sn_signal = log.signals.get("nominal_stiffness")
         k_sn = float(k_sn_signal[0]) if k_sn_signal is not None else on_axis.config.model.nominal_stiffness
         if k_sn_signal is not None and not np.all(k_sn_signal == k_sn):
             raise StiffcliError(f"{path}: the nominal stiffness changes during the run; a run must train one network")
-        if labels == "truth":
+        if labels == TRUTH:
             if "stiffness" not in log.signals:
                 raise StiffcliError(f"{path} has no stiffness signal to train on; use --labels coba")
             values = log.signals["stiffness"]
@@ -42,7 +43,7 @@ def training_runs(paths: Sequence[Path], labels: str, user: UserConfig) -> Itera
         else:
             trace = on_axis.traces[0]
             values = trace.estimate
-            accepted = np.cumsum(trace.extra["quality"] >= on_axis.config.of("coba").g_min) > 0
+            accepted = np.cumsum(trace.extra["quality"] >= on_axis.config.of(CobaParams.TABLE).g_min) > 0
             usable = accepted & np.isfinite(values) & (values > 0)
         yield TrainingRun(path, k_sn, log.signals["force"], log.signals["command"], values, usable)
 

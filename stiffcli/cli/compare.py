@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from stiffcli.cli.options import EstimatorChoice, command_line, config_option, reading_options, setup_logging, verbosity
+from stiffcli.estimators.registry import DEFAULT_ESTIMATOR
 
 __all__ = ["compare"]
 
@@ -20,7 +21,7 @@ __all__ = ["compare"]
     "estimators",
     type=EstimatorChoice(),
     multiple=True,
-    default=("coba",),
+    default=(DEFAULT_ESTIMATOR,),
     show_default=True,
     help="Estimator to compare (repeatable).",
 )

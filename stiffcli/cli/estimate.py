@@ -10,6 +10,7 @@ import click
 
 from stiffcli.cli.options import EstimatorChoice, command_line, config_option, reading_options, setup_logging, verbosity
 from stiffcli.errors import StiffcliError
+from stiffcli.estimators.registry import DEFAULT_ESTIMATOR
 
 __all__ = ["estimate"]
 
@@ -37,7 +38,7 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
     "estimators",
     type=EstimatorChoice(),
     multiple=True,
-    default=("coba",),
+    default=(DEFAULT_ESTIMATOR,),
     show_default=True,
     help="Estimator to run (repeatable).",
 )

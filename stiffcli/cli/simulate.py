@@ -12,6 +12,7 @@ import click
 
 from stiffcli.cli.options import EstimatorChoice, config_option, pairs, setup_logging, triple, verbosity
 from stiffcli.errors import StiffcliError
+from stiffcli.estimators.anne import Anne
 from stiffcli.estimators.registry import online_names
 
 __all__ = ["simulate"]
@@ -256,7 +257,7 @@ def simulate(
     (a sidecar OUT.toml, or a metadata record in an MCAP file); with --suite, write a suite of
     logs into the folder OUT."""
     setup_logging(quiet, verbose)
-    if adaptation.anne_model is not None and adaptation.estimator != "anne":
+    if adaptation.anne_model is not None and adaptation.estimator != Anne.name:
         raise click.UsageError("--model is for --adapt anne")
     # the simulator loads numpy, scipy and the log writers: imported here, so --help stays instant
     from stiffcli.app.simulate import simulate_run, simulate_suite

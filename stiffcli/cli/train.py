@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from stiffcli.anne.train import LABELS
 from stiffcli.cli.options import config_option, setup_logging, verbosity
 
 __all__ = ["train_anne"]
@@ -17,7 +18,7 @@ __all__ = ["train_anne"]
 @click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Model file to write.")
 @click.option(
     "--labels",
-    type=click.Choice(["truth", "coba"]),
+    type=click.Choice(LABELS),
     default="truth",
     show_default=True,
     help="Train on the runs' stiffness signal, or on COBA's estimate where the truth is unknown.",

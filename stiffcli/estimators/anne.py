@@ -23,7 +23,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -276,6 +276,8 @@ class AnneParams:
         neighbours: number n of networks, nearest K_sn, in the regression set (n > m).
         initial_estimate: held until the first full input window [N/m]; None means K_sn.
     """
+
+    TABLE: ClassVar[str] = "anne"  # the config table of these parameters
 
     model: str = ""
     order: int = 1

@@ -23,6 +23,7 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -57,6 +58,8 @@ class AsbaParams:
         initial_estimate: held until the first accepted estimate [N/m]; None means K_sn.
         cache: cache the curve bank on disk (under $XDG_CACHE_HOME/stiffcli or ~/.cache/stiffcli).
     """
+
+    TABLE: ClassVar[str] = "asba"  # the config table of these parameters
 
     candidates: tuple[float, ...] = field(default_factory=_default_candidates)
     t_i: float = 2.0

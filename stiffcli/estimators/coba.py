@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -45,6 +46,8 @@ class CobaParams:
         initial_estimate: value held until the first accepted estimate [N/m]; None means the
             model's nominal stiffness (as in thesis sec. 6.5.2).
     """
+
+    TABLE: ClassVar[str] = "coba"  # the config table of these parameters
 
     candidates: tuple[float, float] = (100.0, 6000.0)
     gains: tuple[float, float] = (0.001, 0.0)

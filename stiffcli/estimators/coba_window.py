@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -64,6 +65,8 @@ class CobaWindowParams:
         initial_estimate: value held until the first accepted estimate [N/m]; None means the
             model's nominal stiffness, as for ``coba``.
     """
+
+    TABLE: ClassVar[str] = "coba-window"  # the config table of these parameters
 
     window: float = 0.1
     rel_error: float = 0.01

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Protocol
 
 from stiffcli.errors import ConfigError, did_you_mean
 from stiffcli.estimators.anne import Anne, AnneModel, AnneParams
@@ -21,7 +21,13 @@ from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
 from stiffcli.model.params import ModelParams
 
-__all__ = ["ESTIMATORS", "EstimatorSpec", "PARAMETER_TABLES", "build", "online_names", "spec"]
+__all__ = ["DEFAULT_ESTIMATOR", "ESTIMATORS", "EstimatorSpec", "PARAMETER_TABLES", "build", "online_names", "spec"]
+
+
+class Parameters(Protocol):
+    """A frozen dataclass of an estimator's parameters, with the name of its config table."""
+
+    TABLE: ClassVar[str]
 
 
 @dataclass(frozen=True)
@@ -29,43 +35,53 @@ class EstimatorSpec:
     """One estimator.
 
     Attributes:
-        name: the name on the command line and in every output (``-e coba-window``).
-        table: the config table that holds its parameters (rls and rls-joint share ``[rls]``).
-        params: the frozen dataclass of that table; its field types are the table's key types.
+        cls: its class; ``cls.name`` is the name on the command line and in every output
+            (``-e coba-window``), written once, in the estimator's own module.
+        params: the frozen dataclass of its parameters; ``params.TABLE`` is their config table
+            (rls and rls-joint share ``[rls]``) and the field types are the table's key types.
         build: makes the estimator from its parameters and the controller's model.
         online: True when it needs only what the controller has (force, command, K_sn), so it can
             run inside the loop (``simulate --adapt``); False for the position-based baselines.
         colour: its colour in every picture.
     """
 
-    name: str
-    table: str
-    params: type
+    cls: type[Estimator]
+    params: type[Parameters]
     build: Callable[[Any, ModelParams], Estimator]
     online: bool
     colour: str
 
+    @property
+    def name(self) -> str:
+        return str(self.cls.name)
+
+    @property
+    def table(self) -> str:
+        return str(self.params.TABLE)
+
 
 def _anne(params: AnneParams, model: ModelParams) -> Estimator:
     if not params.model:
-        raise ConfigError("anne needs a trained model: give --model FILE (stiffcli train-anne makes one)")
+        raise ConfigError(f"{Anne.name} needs a trained model: give --model FILE (stiffcli train-anne makes one)")
     return Anne(params, AnneModel.load(Path(params.model)), model.nominal_stiffness)
 
 
 ESTIMATORS: dict[str, EstimatorSpec] = {
     s.name: s
     for s in (
-        EstimatorSpec("coba", "coba", CobaParams, Coba, online=True, colour="#1f77b4"),
-        EstimatorSpec("coba-window", "coba-window", CobaWindowParams, CobaWindow, online=True, colour="#17becf"),
-        EstimatorSpec("asba", "asba", AsbaParams, Asba, online=True, colour="#d62728"),
-        EstimatorSpec("rls", "rls", RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd"),
-        EstimatorSpec("rls-joint", "rls", RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b"),
-        EstimatorSpec("anne", "anne", AnneParams, _anne, online=True, colour="#2ca02c"),
+        EstimatorSpec(Coba, CobaParams, Coba, online=True, colour="#1f77b4"),
+        EstimatorSpec(CobaWindow, CobaWindowParams, CobaWindow, online=True, colour="#17becf"),
+        EstimatorSpec(Asba, AsbaParams, Asba, online=True, colour="#d62728"),
+        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd"),
+        EstimatorSpec(RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b"),
+        EstimatorSpec(Anne, AnneParams, _anne, online=True, colour="#2ca02c"),
     )
 }
 
+DEFAULT_ESTIMATOR = Coba.name  # what estimate and compare run without -e
+
 # table -> parameter class, in the order the tables are written (each table once)
-PARAMETER_TABLES: dict[str, type] = {s.table: s.params for s in ESTIMATORS.values()}
+PARAMETER_TABLES: dict[str, type[Parameters]] = {s.table: s.params for s in ESTIMATORS.values()}
 
 
 def spec(name: str) -> EstimatorSpec:

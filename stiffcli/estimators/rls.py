@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -47,6 +48,8 @@ class RlsParams:
             towards 0: the default 1e12 is a 1 um displacement, negligible against millimetre
             contact displacements while it keeps the first, tiny regressors from dominating.
     """
+
+    TABLE: ClassVar[str] = "rls"  # the config table of these parameters
 
     threshold: float = 0.5
     forgetting: float = 0.995

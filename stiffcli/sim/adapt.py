@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from stiffcli.errors import ConfigError
+from stiffcli.estimators.coba import Coba
 
 __all__ = ["AdaptRule", "Adapter", "OnlineEstimator"]
 
@@ -48,7 +49,7 @@ class AdaptRule:
         grid: stiffnesses K_sn may take (the nearest is used); empty for any value.
     """
 
-    estimator: str = "coba"
+    estimator: str = Coba.name
     period: float = 0.012
     gain: float = 1.0
     deadband: float = 0.02
