@@ -90,6 +90,8 @@ def rls_joint_kernel(
                 c = (R00 * r1 - R10 * r0) / det
                 K = a
                 x0 = X_r - c / a if a != 0.0 else math.nan
+                if not math.isfinite(x0):  # c/a overflowed: a within rounding of 0
+                    x0 = math.nan
         est[k] = K
         x0_out[k] = x0
     return est, x0_out

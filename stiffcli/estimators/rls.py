@@ -182,7 +182,8 @@ class RlsJoint:
     algebraically the covariance form g = P phi/(lambda + phi^T P phi), theta += g (F - phi^T theta),
     P = (P - g phi^T P)/lambda, which with a large P_0 loses about seven digits in the P update
     (it subtracts numbers of order P_0). The estimate is 0 N/m before the first fit and X0 is NaN
-    where a = 0. ``run`` runs the same recursion compiled. After ``step``, ``x0`` holds
+    where a = 0 or where X_r - c/a is beyond the float range (a slope within rounding of 0, such as
+    a subnormal one). ``run`` runs the same recursion compiled. After ``step``, ``x0`` holds
     the current X_0 estimate [m].
     """
 
@@ -227,14 +228,17 @@ class RlsJoint:
             a = (R11 * r0 - R01 * r1) / det  # theta_j = solve(R_j, r_j), by Cramer's rule
             c = (R00 * r1 - R10 * r0) / det
             self._K = a
-            self.x0 = self._X_r - c / a if a != 0.0 else math.nan
+            # X_0 = X_r - c/a; NaN where a = 0 or where c/a overflows (a within rounding of 0,
+            # e.g. a subnormal slope: the intercept lies beyond the float range)
+            x0 = self._X_r - c / a if a != 0.0 else math.nan
+            self.x0 = x0 if math.isfinite(x0) else math.nan
         return self._K
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``.
 
-        Returns the trace with the extra column ``x0`` (X_0 estimate [m], NaN before the first fit
-        and where a = 0).
+        Returns the trace with the extra column ``x0`` (X_0 estimate [m], NaN before the first fit,
+        where a = 0 and where X_0 is beyond the float range; never infinite).
 
         Raises:
             MissingSignalError: if ``force`` or ``position`` is missing.

@@ -364,3 +364,25 @@ def test_empty_and_free_space_logs(cls):
     trace = cls().run({"force": np.full(20, 0.1), "position": np.linspace(0, 1, 20)})
     np.testing.assert_array_equal(trace.estimate, np.zeros(20))
     assert np.all(np.isnan(trace.extra["x0"]))
+
+
+@pytest.mark.parametrize(
+    ("force", "position"),
+    [
+        ((1.0, -1.0), (0.0, 5e-324)),  # a subnormal displacement: the slope a is subnormal
+        ((5.0, 1.0), (0.0, 5e-324)),
+        ((1.0, 1e50), (0.0, -5e-324)),
+        ((1.0, 1.0, 1.0), (0.0, 5e-324, 5e-324)),
+    ],
+)
+def test_joint_fit_x0_is_never_infinite_where_the_slope_is_within_rounding_of_zero(force, position):
+    """X_0 = X_r - c/a overflows for a subnormal a: it is NaN (undefined), as for a = 0, in both paths."""
+    signals = {"force": np.array(force), "position": np.array(position)}
+    est = RlsJoint()
+    trace = est.run(signals)
+    assert np.isfinite(trace.estimate).all()
+    assert not np.isinf(trace.extra["x0"]).any(), trace.extra["x0"]
+    stepped, cols = _step_trace(est, signals, ("x0",))
+    assert not np.isinf(cols["x0"]).any(), cols["x0"]
+    np.testing.assert_array_equal(trace.extra["x0"], cols["x0"])
+    np.testing.assert_array_equal(trace.estimate, stepped)

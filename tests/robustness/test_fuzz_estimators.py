@@ -21,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from fuzzkit import ROBUST, ROBUST_KNOWN_BUGS
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from stiffcli.config import Config
@@ -128,9 +128,22 @@ def test_run_on_arbitrary_finite_signals_works_or_raises_our_error(base_config, 
     _check_trace(name, trace, len(values["force"]))
 
 
+# Found by the generator only when other tests had loaded more modules first (hypothesis draws
+# constants from every local module in sys.modules): a subnormal position made rls-joint's slope
+# subnormal and X_0 = X_r - c/a overflow. Given explicitly, it runs in every order.
+SUBNORMAL_SLOPE = {
+    "force": np.array([0.0, 0.0, 1.0, 2.0]),
+    "command": np.zeros(4),
+    "reference": np.zeros(4),
+    "position": np.array([0.0, 0.0, 0.0, 5e-324]),
+    "active_state": np.zeros(4),
+}
+
+
 @pytest.mark.parametrize("name", NAMES)
 @ROBUST
 @given(values=signal_sets(magnitude=physical, bound=1e6))
+@example(values=SUBNORMAL_SLOPE)
 def test_run_on_physical_magnitudes_is_finite_and_warning_free(base_config, name, values):
     est = make_estimator(name, base_config)
     signals = _signals_for(est, values)
