@@ -18,6 +18,7 @@ __all__ = [
     "BadSamplesError",
     "TimeStampError",
     "OutputError",
+    "ModelFileError",
 ]
 
 
@@ -59,3 +60,7 @@ class TimeStampError(LogFormatError):
 
 class OutputError(StiffcliError, OSError):
     """Outputs cannot be written where asked (for example a non-empty folder without --force)."""
+
+
+class ModelFileError(StiffcliError, ValueError):
+    """An ANNE model file is missing, corrupt or not a stiffcli model."""

@@ -22,7 +22,7 @@ from stiffcli import __version__
 from stiffcli.errors import ConfigError, StiffcliError
 from stiffcli.estimators.anne import AnneModel, AnneNetwork, input_windows
 
-__all__ = ["TrainOptions", "TrainReport", "build_datasets", "train_bank", "train_anne"]
+__all__ = ["TrainOptions", "TrainReport", "build_datasets", "require_torch", "train_bank", "train_anne"]
 
 
 @dataclass(frozen=True)
@@ -208,13 +208,30 @@ def _one_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+def require_torch() -> None:
+    """Training needs PyTorch, an optional dependency (the ``anne`` extra); inference does not.
+
+    Raises:
+        StiffcliError: PyTorch cannot be imported, naming the extra that installs it.
+    """
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise StiffcliError("train-anne needs PyTorch: pip install 'stiffcli[anne]'") from None
+
+
 def train_bank(
     datasets: dict[float, tuple[np.ndarray, np.ndarray]],
     options: TrainOptions,
     report: TrainReport | None = None,
     progress: Callable[[float, int, float], None] | None = None,
 ) -> AnneModel:
-    """Fit one network per K_T; deterministic for a given seed, on any CPU and thread count."""
+    """Fit one network per K_T; deterministic for a given seed, on any CPU and thread count.
+
+    Raises:
+        StiffcliError: PyTorch is not installed.
+    """
+    require_torch()
     report = report or TrainReport()
     networks = []
     k_all = np.concatenate([y for _, y in datasets.values()])
@@ -257,13 +274,15 @@ def train_anne(
     """Build the data sets, train the bank and write the model file (whole or not at all).
 
     Raises:
-        StiffcliError: see build_datasets; OutputError if ``out`` exists and ``force`` is False.
+        StiffcliError: see build_datasets; OutputError if ``out`` exists and ``force`` is False;
+            StiffcliError if PyTorch is not installed.
     """
     import os
     import tempfile
 
     from stiffcli.errors import OutputError
 
+    require_torch()
     if out.exists() and not force:
         raise OutputError(f"{out} exists; pass --force to overwrite it")
     datasets, report = build_datasets(paths, options, config_path=config_path)

@@ -28,17 +28,13 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from stiffcli.errors import ConfigError, StiffcliError
+from stiffcli.errors import ConfigError, ModelFileError
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 
 __all__ = ["AnneNetwork", "AnneModel", "AnneParams", "Anne", "input_windows", "fuse", "MODEL_FORMAT"]
 
 MODEL_FORMAT = "stiffcli-anne"
 MODEL_VERSION = 1
-
-
-class ModelFileError(StiffcliError, ValueError):
-    """An ANNE model file is missing, corrupt or not a stiffcli model."""
 
 
 @dataclass(frozen=True)
@@ -95,7 +91,7 @@ class AnneModel:
         )
 
     def save(self, path: Path) -> None:
-        """Write the model: arrays and JSON metadata in one torch file, loadable with weights_only."""
+        """Write the model: arrays and JSON metadata in one ``torch.save`` file (needs PyTorch; ``load`` does not)."""
         import torch
 
         meta = {
@@ -128,17 +124,18 @@ class AnneModel:
 
     @classmethod
     def load(cls, path: Path) -> AnneModel:
-        """Read a model file without executing code from it (``torch.load(weights_only=True)``).
+        """Read a model file (as ``torch.save`` wrote it) without PyTorch and without executing code
+        from it: :mod:`stiffcli.estimators.torchfile` admits only tensors, dicts and strings.
 
         Raises:
             ModelFileError: missing, corrupt or not a stiffcli ANNE model.
         """
-        import torch
+        from stiffcli.estimators import torchfile
 
         if not Path(path).is_file():
             raise ModelFileError(f"ANNE model not found: {path}; train one with stiffcli train-anne")
         try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
+            data = torchfile.load(path)
             meta = json.loads(data["meta"])
             if meta.get("format") != MODEL_FORMAT:
                 raise ModelFileError(f"{path} is not a stiffcli ANNE model")
@@ -147,7 +144,7 @@ class AnneModel:
             tensors = data["tensors"]
             networks = []
             for j, n in enumerate(meta["networks"]):
-                arrays = {k: tensors[f"{j}.{k}"].numpy() for k in ("W1", "b1", "W2", "x_mean", "x_std")}
+                arrays = {k: _float_array(tensors[f"{j}.{k}"]) for k in ("W1", "b1", "W2", "x_mean", "x_std")}
                 networks.append(
                     AnneNetwork(
                         k_t=float(n["k_t"]),
@@ -171,7 +168,7 @@ class AnneModel:
             )
         except ModelFileError:
             raise
-        except Exception as err:  # torch and json raise many kinds on a damaged file
+        except Exception as err:  # zipfile, pickle and json raise many kinds on a damaged file
             raise ModelFileError(f"{path} is not a readable stiffcli ANNE model ({type(err).__name__}: {err})") from err
         model.check()
         return model
@@ -190,6 +187,13 @@ class AnneModel:
                 raise ModelFileError(f"the network for K_T = {n.k_t:g} has inconsistent shapes")
         if len(set(self.k_t.tolist())) != len(self.networks):
             raise ModelFileError("the ANNE model has two networks for one K_T")
+
+
+def _float_array(value: Any) -> np.ndarray:
+    """A tensor of the model file as float64 (the file holds float64 tensors; anything else is damage)."""
+    if not (isinstance(value, np.ndarray) and value.dtype == np.float64):
+        raise ValueError(f"a network array is {type(value).__name__}, not a float64 tensor")
+    return value
 
 
 def _num(x: Any) -> float:
