@@ -1,18 +1,14 @@
-"""Make the package and the shared theory helpers importable without installing anything, and keep
-the tests' caches out of the user's home."""
+"""Keep the tests' caches out of the user's home.
+
+tests/ is a package: pytest imports each test module by its package path from the repository root
+(``tests.io.test_csv``), so the package and the shared helpers (``from tests.cli_helpers import
+invoke``) import without installing anything."""
 
 from __future__ import annotations
 
 import os
-import sys
-from pathlib import Path
 
 import pytest
-
-_TESTS = Path(__file__).resolve().parent
-for _path in (_TESTS.parent, _TESTS):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
 
 
 @pytest.fixture(autouse=True, scope="session")

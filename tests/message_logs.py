@@ -177,32 +177,6 @@ def write_mcap(
 # --- the real command, through click's runner ------------------------------------------------------
 
 
-def invoke(*args: Any) -> Any:
-    from click.testing import CliRunner
-
-    from stiffcli.cli import main
-
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def ok(result: Any) -> Any:
-    assert result.exit_code == 0, (result.output, result.exception)
-    return result
-
-
-def one_line_error(result: Any, *parts: str) -> str:
-    """Exit 1, exactly one 'Error: ...' line on stderr, no traceback; return that line."""
-    assert result.exit_code == 1, (result.output, result.exception)
-    assert isinstance(result.exception, SystemExit), result.exception  # not an uncaught exception
-    lines = result.stderr.splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("Error: "), lines[0]
-    assert "Traceback" not in result.output
-    for part in parts:
-        assert part in lines[0], (part, lines[0])
-    return lines[0]
-
-
 # stem -> (file name, simulate format, ROS 2 storage); distinct stems, so no two logs share a sidecar
 SIMULATED_FORMATS = {
     "run_csv": ("run_csv.csv", "csv", "sqlite3"),

@@ -7,15 +7,14 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from stiffcli.cli import main
 from stiffcli.config import dump_toml
 from stiffcli.errors import ConfigError, MissingSignalError
 from stiffcli.io import LogOptions, read_log_axes, write_csv_log
 from stiffcli.io.writers import EPOCH_NS, write_message_log
 from stiffcli.pipeline import estimate_log
 from stiffcli.sim import SimConfig, StepInput, simulate
+from tests.cli_helpers import invoke
 
 STIFFNESS = {"x": 600.0, "y": 1000.0, "z": 1800.0}
 KSN = 1000.0
@@ -89,9 +88,8 @@ def test_each_axis_finds_its_own_stiffness(log_fixture, request):
 @pytest.mark.parametrize("log_fixture", ["csv_log", "mcap_log"])
 def test_one_axis_alone_equals_its_column_of_the_run_of_three(log_fixture, request, tmp_path):
     path = request.getfixturevalue(log_fixture)
-    runner = CliRunner()
-    both = runner.invoke(main, ["estimate", str(path), "--axis", "x,y,z", "-o", str(tmp_path / "xyz"), "-q"])
-    alone = runner.invoke(main, ["estimate", str(path), "--axis", "y", "-o", str(tmp_path / "y"), "-q"])
+    both = invoke("estimate", str(path), "--axis", "x,y,z", "-o", str(tmp_path / "xyz"), "-q")
+    alone = invoke("estimate", str(path), "--axis", "y", "-o", str(tmp_path / "y"), "-q")
     assert both.exit_code == 0, both.output
     assert alone.exit_code == 0, alone.output
     import pandas as pd
@@ -144,7 +142,7 @@ def test_mcap_axes_come_from_the_wrench_and_per_axis_topics(mcap_log):
 def test_an_axis_the_csv_lacks_names_the_ones_it_has(tmp_path, runs):
     path = tmp_path / "xy.csv"
     write_csv_log(path, runs["x"].t, {k: v for k, v in _per_axis(runs).items() if not k.endswith("_z")})
-    result = CliRunner().invoke(main, ["estimate", str(path), "--axis", "x,z", "-o", str(tmp_path / "out")])
+    result = invoke("estimate", str(path), "--axis", "x,z", "-o", str(tmp_path / "out"))
     assert result.exit_code == 1
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: ")
@@ -191,21 +189,15 @@ def test_config_axis_list_and_bad_axes(tmp_path, csv_log):
     assert [r.axis for r in result.axes] == ["z", "x"]
     assert result.summary["config_sources"][-1] == str(config)
     assert result.summary["axes"]["x"]["config"]["log"]["axis"] == ["z", "x"]
-    bad = CliRunner().invoke(main, ["estimate", str(csv_log), "--axis", "x,w"])
+    bad = invoke("estimate", str(csv_log), "--axis", "x,w")
     assert bad.exit_code == 2 and "--axis" in bad.output and "Traceback" not in bad.output
 
 
 def test_picture_has_a_column_per_axis(tmp_path, csv_log):
     from PIL import Image
 
-    runner = CliRunner()
-    assert (
-        runner.invoke(main, ["estimate", str(csv_log), "--axis", "x,y,z", "-o", str(tmp_path / "a"), "-q"]).exit_code
-        == 0
-    )
-    assert (
-        runner.invoke(main, ["estimate", str(csv_log), "--axis", "y", "-o", str(tmp_path / "b"), "-q"]).exit_code == 0
-    )
+    assert invoke("estimate", str(csv_log), "--axis", "x,y,z", "-o", str(tmp_path / "a"), "-q").exit_code == 0
+    assert invoke("estimate", str(csv_log), "--axis", "y", "-o", str(tmp_path / "b"), "-q").exit_code == 0
     wide = Image.open(tmp_path / "a" / "stiffness.png").size
     one = Image.open(tmp_path / "b" / "stiffness.png").size
     assert wide[0] > 1.5 * one[0] and wide[1] == one[1]
@@ -213,12 +205,9 @@ def test_picture_has_a_column_per_axis(tmp_path, csv_log):
 
 def test_compare_reports_every_axis_as_its_own_entry(mcap_log, tmp_path):
     """compare --axis x,y,z: one metrics row per log, axis and estimator, each against its axis's truth."""
-    from click.testing import CliRunner
-
-    from stiffcli.cli import main
 
     out = tmp_path / "cmp"
-    result = CliRunner().invoke(main, ["compare", str(mcap_log), "--axis", "x,y,z", "-e", "coba", "-o", str(out)])
+    result = invoke("compare", str(mcap_log), "--axis", "x,y,z", "-e", "coba", "-o", str(out))
     assert result.exit_code == 0, result.output
     rows = {r["log"]: r for r in csv.DictReader((out / "metrics.csv").open())}
     assert set(rows) == {"xyz-x", "xyz-y", "xyz-z"}

@@ -15,34 +15,12 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from stiffcli.cli import main
 from stiffcli.config import CANONICAL_SIGNALS
 from stiffcli.io import csv_text, write_csv_log
 from stiffcli.sim import SimConfig, StepInput, simulate
+from tests.cli_helpers import invoke, ok, one_line_error
 
 TS = 0.0012
-
-
-def invoke(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def ok(result):
-    assert result.exit_code == 0, (result.output, result.exception)
-    return result
-
-
-def one_line_error(result, *parts):
-    """Exit 1 with exactly one 'Error: ...' line on stderr and no traceback; return that line."""
-    assert result.exit_code == 1, (result.output, result.exception)
-    assert isinstance(result.exception, SystemExit), result.exception  # not an uncaught exception
-    lines = result.stderr.splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("Error: ")
-    assert "Traceback" not in result.output
-    for part in parts:
-        assert part in lines[0], (part, lines[0])
-    return lines[0]
 
 
 def tree(root: Path):

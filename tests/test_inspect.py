@@ -6,24 +6,22 @@ import json
 
 import numpy as np
 import pytest
-from message_logs import (
+
+from stiffcli.io import read_log
+from tests.cli_helpers import invoke, ok, one_line_error
+from tests.message_logs import (
     ROS2,
     SIMULATED_FORMATS,
     T0_NS,
     TS_NS,
     float64,
-    invoke,
     joint_state,
     multiarray,
-    ok,
-    one_line_error,
     simulate_all_formats,
     wrench_stamped,
     write_mcap,
     write_rosbag2,
 )
-
-from stiffcli.io import read_log
 
 RATE = 1 / 0.0012  # 833.3 Hz
 WRENCH, POSE, FLOAT64 = "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped", "std_msgs/msg/Float64"
@@ -273,7 +271,7 @@ def test_unreadable_log_is_one_error_line(logs, tmp_path):
 
 
 def test_mcap_with_ros1_channels(tmp_path):
-    from message_logs import ROS1
+    from tests.message_logs import ROS1
 
     t_ns = T0_NS + np.arange(15, dtype=np.int64) * TS_NS
     topics = {

@@ -5,11 +5,10 @@ from __future__ import annotations
 import csv
 
 import pytest
-from click.testing import CliRunner
 
-from stiffcli.cli import main
 from stiffcli.estimators.anne import AnneModel
 from stiffcli.sim.suites import write_anne_suite
+from tests.cli_helpers import invoke
 
 
 @pytest.fixture(scope="module")
@@ -17,10 +16,6 @@ def suite(tmp_path_factory):
     out = tmp_path_factory.mktemp("suite") / "anne"
     write_anne_suite(out, k_s=(200.0, 600.0, 1000.0, 1400.0), test_k_sn=(500.0,), test_k_s=(900.0,))
     return out
-
-
-def _run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def _last_value(path, column):
@@ -31,13 +26,13 @@ def _last_value(path, column):
 
 def test_train_then_estimate(suite, tmp_path):
     model = tmp_path / "anne.pt"
-    result = _run("train-anne", suite / "train", "-o", model, "--samples-per-run", "200")
+    result = invoke("train-anne", suite / "train", "-o", model, "--samples-per-run", "200")
     assert result.exit_code == 0, result.output
     assert "ANN400: 4 runs" in result.output and f"wrote {model}" in result.output
     loaded = AnneModel.load(model)
     assert loaded.k_t.tolist() == [400.0, 800.0, 1200.0] and loaded.k_s_range == (200.0, 1400.0)
     out = tmp_path / "out"
-    result = _run(
+    result = invoke(
         "estimate", suite / "test" / "ksn0500_ks0900.csv", "-e", "anne", "--model", model, "-o", out, "--no-plots"
     )
     assert result.exit_code == 0, result.output
@@ -47,7 +42,7 @@ def test_train_then_estimate(suite, tmp_path):
 def test_training_refuses_to_overwrite_and_needs_labels(suite, tmp_path):
     model = tmp_path / "anne.pt"
     model.write_bytes(b"old")
-    result = _run("train-anne", suite / "train", "-o", model)
+    result = invoke("train-anne", suite / "train", "-o", model)
     assert result.exit_code == 1 and result.output.strip().startswith("Error:") and "--force" in result.output
     assert model.read_bytes() == b"old"
     nolab = tmp_path / "nolab"
@@ -61,15 +56,15 @@ def test_training_refuses_to_overwrite_and_needs_labels(suite, tmp_path):
         writer.writeheader()
         writer.writerows(rows)
     (nolab / "run.toml").write_text((suite / "train" / "kt0400_ks0600.toml").read_text())
-    result = _run("train-anne", nolab, "-o", tmp_path / "m.pt")
+    result = invoke("train-anne", nolab, "-o", tmp_path / "m.pt")
     assert result.exit_code == 1 and "no stiffness signal to train on; use --labels coba" in result.output
-    result = _run("train-anne", nolab, "-o", tmp_path / "m.pt", "--labels", "coba", "--samples-per-run", "100")
+    result = invoke("train-anne", nolab, "-o", tmp_path / "m.pt", "--labels", "coba", "--samples-per-run", "100")
     assert result.exit_code == 0, result.output
     assert AnneModel.load(tmp_path / "m.pt").info["labels"] == "coba"
 
 
 def test_estimate_anne_without_a_model_is_one_error_line(suite, tmp_path):
-    result = _run("estimate", suite / "test" / "ksn0500_ks0900.csv", "-e", "anne", "-o", tmp_path / "o")
+    result = invoke("estimate", suite / "test" / "ksn0500_ks0900.csv", "-e", "anne", "-o", tmp_path / "o")
     assert result.exit_code == 1
     assert result.output.strip().splitlines() == [
         "Error: anne needs a trained model: give --model FILE (stiffcli train-anne makes one)"
@@ -80,6 +75,7 @@ def test_estimate_anne_without_a_model_is_one_error_line(suite, tmp_path):
 def test_estimate_with_a_damaged_model_is_one_error_line(suite, tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"\x00\x01garbage")
-    result = _run("estimate", suite / "test" / "ksn0500_ks0900.csv", "-e", "anne", "--model", bad, "-o", tmp_path / "o")
+    log = suite / "test" / "ksn0500_ks0900.csv"
+    result = invoke("estimate", log, "-e", "anne", "--model", bad, "-o", tmp_path / "o")
     assert result.exit_code == 1 and "is not a readable stiffcli ANNE model" in result.output
     assert "Traceback" not in result.output and not (tmp_path / "o").exists()

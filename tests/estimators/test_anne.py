@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from anne_models import tiny_anne_model
 
 from stiffcli.anne.train import TrainOptions, TrainReport, train_bank
 from stiffcli.errors import ConfigError, StiffcliError
@@ -12,6 +11,7 @@ from stiffcli.estimators.anne import Anne, AnneModel, AnneParams, fuse, input_wi
 from stiffcli.model import ModelParams
 from stiffcli.sim import SimConfig, simulate
 from stiffcli.sim.suites import ANNE_TELEOP
+from tests.anne_models import tiny_anne_model
 
 TS = 0.0012
 

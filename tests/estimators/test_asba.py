@@ -11,11 +11,8 @@ import pandas as pd
 import pytest
 import scipy.linalg
 import scipy.signal
-from click.testing import CliRunner
-from reference_models import place_by_charpoly, reference_plant, rel_diff
 
 import stiffcli.estimators.asba as asba_module
-from stiffcli.cli import main
 from stiffcli.config import config_from_tables
 from stiffcli.errors import ConfigError
 from stiffcli.estimators.asba import Asba, AsbaParams, CurveBank, active_state_step_response, default_cache_dir
@@ -24,6 +21,8 @@ from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 from stiffcli.sim import SimConfig, StepInput, TeleopInput, simulate
+from tests.cli_helpers import invoke
+from tests.reference_models import place_by_charpoly, reference_plant, rel_diff
 
 # Table 6.1, ASBA column: T_s = T_d = 0.002 s, K_D = 15, tau_f = 0.045 s, R = 1
 ASBA_MODEL = ModelParams(ts=0.002, kd=15.0, tau_f=0.045, q_noise=(1e-5, 1e-12, 1e-12, 1e-5))
@@ -589,18 +588,15 @@ def test_estimate_asba_without_active_state_matches_with_it(tmp_path, cache_home
         "[model]\nts = 0.002\nkd = 15.0\ntau_f = 0.045\nq_noise = [1e-5, 1e-12, 1e-12, 1e-5]\n"
     )
     logged = tmp_path / "logged.csv"
-    runner = CliRunner()
     args = ["--ks", "500", "--ksn", "5000", "--duration", "1.4", "--noise-std", "0.04", "--seed", "3"]
-    result = runner.invoke(main, ["simulate", str(logged), *args, "-c", str(tmp_path / "model.toml")])
+    result = invoke("simulate", str(logged), *args, "-c", str(tmp_path / "model.toml"))
     assert result.exit_code == 0, result.output
     replayed = tmp_path / "replayed.csv"
     pd.read_csv(logged).drop(columns="active_state").to_csv(replayed, index=False)
     replayed.with_suffix(".toml").write_bytes(logged.with_suffix(".toml").read_bytes())
     out = {}
     for path in (logged, replayed):
-        result = runner.invoke(
-            main, ["estimate", str(path), "-e", "asba", "-o", str(tmp_path / path.stem), "--no-plots"]
-        )
+        result = invoke("estimate", str(path), "-e", "asba", "-o", str(tmp_path / path.stem), "--no-plots")
         assert result.exit_code == 0, (result.output, result.exception)
         out[path.stem] = (result.output, pd.read_csv(tmp_path / path.stem / "estimates.csv"))
     assert "recomputed by replaying the AOB" in out["replayed"][0]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from anne_models import tiny_anne_model
 
 from stiffcli.errors import MissingSignalError
 from stiffcli.estimators.anne import Anne, AnneParams
@@ -15,6 +14,7 @@ from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
 from stiffcli.model.params import ModelParams
 from stiffcli.sim import ScenarioOptions, build_scenario, simulate
+from tests.anne_models import tiny_anne_model
 
 
 @pytest.fixture(scope="module")

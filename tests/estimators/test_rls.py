@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from reference_models import rel_diff
 
 from stiffcli.errors import ConfigError, MissingSignalError
 from stiffcli.estimators import Rls, RlsJoint, RlsParams
 from stiffcli.sim import ScenarioOptions, build_scenario, simulate
+from tests.reference_models import rel_diff
 
 K_TRUE = 800.0
 NO_PRIOR = 1e30  # P_0 so large that the prior 1/P_0 [m^2] is negligible against any x^2 here

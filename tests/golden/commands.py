@@ -83,10 +83,9 @@ def _digest(root: Path, skip: set[Path]) -> dict[str, str]:
 def run_commands(root: Path) -> list[dict[str, Any]]:
     """Run COMMANDS in ``root`` (in order: later ones read what earlier ones wrote)."""
     import os
+    import warnings
 
     from click.testing import CliRunner
-
-    import warnings
 
     from stiffcli.cli import main
 

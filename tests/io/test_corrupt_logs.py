@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from message_logs import invoke, one_line_error
 
 from stiffcli.errors import StiffcliError
 from stiffcli.pipeline import estimate_log, inspect_log, simulate_to_file
 from stiffcli.sim import ScenarioOptions, build_scenario
+from tests.cli_helpers import invoke, one_line_error
 
 # stem -> (log name, simulate format, ROS 2 storage)
 FORMATS = {

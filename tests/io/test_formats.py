@@ -14,7 +14,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from message_logs import (
+
+from stiffcli.errors import LogFormatError, MissingSignalError
+from stiffcli.io import LogOptions, csv_text, open_message_log, read_log, sniff
+from stiffcli.io.paths import parse_path
+from stiffcli.io.topics import extract
+from stiffcli.sim import ScenarioOptions, build_scenario
+from tests.cli_helpers import invoke, ok, one_line_error
+from tests.message_logs import (
     ROS1,
     ROS2,
     SIM_KS,
@@ -23,23 +30,14 @@ from message_logs import (
     T0_NS,
     TS_NS,
     float64,
-    invoke,
     leaf,
     multiarray,
-    ok,
-    one_line_error,
     simulate_all_formats,
     wrench_stamped,
     write_mcap,
     write_rosbag1,
     write_rosbag2,
 )
-
-from stiffcli.errors import LogFormatError, MissingSignalError
-from stiffcli.io import LogOptions, csv_text, open_message_log, read_log, sniff
-from stiffcli.io.paths import parse_path
-from stiffcli.io.topics import extract
-from stiffcli.sim import ScenarioOptions, build_scenario
 
 KS, KSN = SIM_KS, SIM_KSN
 WRENCH, FLOAT64, ARRAY = "geometry_msgs/msg/WrenchStamped", "std_msgs/msg/Float64", "std_msgs/msg/Float64MultiArray"
@@ -635,7 +633,7 @@ N_RAW = 240
 
 def _raw_messages(store, rng):
     """(log_ns, topic, msgtype, msg) in write order: log times distinct, partly out of order."""
-    from message_logs import pose_stamped
+    from tests.message_logs import pose_stamped
 
     log = T0_NS + np.arange(N_RAW, dtype=np.int64) * TS_NS
     swap = rng.choice(N_RAW - 1, size=20, replace=False)
@@ -655,7 +653,7 @@ def _raw_messages(store, rng):
 
 
 def _joints(store, t, v):
-    from message_logs import joint_state
+    from tests.message_logs import joint_state
 
     return joint_state(store, t, ["a", "b"], v[:2], v[2:])
 

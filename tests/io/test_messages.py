@@ -13,24 +13,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from message_logs import (
-    ROS2,
-    T0_NS,
-    TS_NS,
-    float64,
-    invoke,
-    joint_state,
-    ok,
-    one_line_error,
-    wrench_stamped,
-    write_rosbag2,
-)
 
 from stiffcli.errors import ConfigError, MissingSignalError, TimeStampError
 from stiffcli.io import LogOptions, read_log
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.topics import TopicInfo
 from stiffcli.pipeline import estimate_log
+from tests.cli_helpers import invoke, ok, one_line_error
+from tests.message_logs import (
+    ROS2,
+    T0_NS,
+    TS_NS,
+    float64,
+    joint_state,
+    wrench_stamped,
+    write_rosbag2,
+)
 
 WRENCH, POSE, FLOAT64 = "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped", "std_msgs/msg/Float64"
 FT, CMD = "/ft_sensor/wrench", "/force_controller/command"

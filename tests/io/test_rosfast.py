@@ -11,13 +11,13 @@ import zlib
 
 import numpy as np
 import pytest
-from message_logs import ROS1, ROS2, float64, leaf, multiarray, pose_stamped, wrench_stamped
 
 from stiffcli.errors import LogFormatError, MissingSignalError
 from stiffcli.io.paths import parse_path
 from stiffcli.io.payloads import Payloads, ragged_take
 from stiffcli.io.rosfast import FAST_TYPES, fixed_topic
 from stiffcli.io.topics import TopicData, TopicInfo, extract, numeric_fields
+from tests.message_logs import ROS1, ROS2, float64, leaf, multiarray, pose_stamped, wrench_stamped
 
 N = 64
 STORES = {"cdr": ROS2, "ros1": ROS1}

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
-from reference_models import reference_plant
 
 import stiffcli.model.aob as aob
 from stiffcli.model.aob import ActiveObserver, ForceController, kalman_gains, replay_active_state
 from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
+from tests.reference_models import reference_plant
 
 Q_THESIS = (1e-6, 1e-12, 1e-12, 1e-5)
 

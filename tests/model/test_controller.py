@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from reference_models import place_by_charpoly, reference_plant
 
 from stiffcli.errors import ModelError
 from stiffcli.model.controller import ackermann, design_force_loop, desired_poles
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
+from tests.reference_models import place_by_charpoly, reference_plant
 
 
 def _params(K_sn: float = 1000.0, delay: int = 1) -> ModelParams:

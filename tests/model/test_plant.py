@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from reference_models import reference_plant
 from scipy.linalg import expm
 
 from stiffcli.errors import ModelError, StiffcliError
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize, force_block, stiffness_sensitivity
+from tests.reference_models import reference_plant
 
 T_S = 0.0012
 K_D = 10.0

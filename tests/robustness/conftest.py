@@ -1,8 +1,10 @@
 """Shared set-up of the property-based and fuzz tests.
 
 One hypothesis settings profile, ``robustness``, used by every test here through ``ROBUST``:
-derandomized (the same examples on every run, so a failure reproduces and a strict xfail stays
-stable), a bounded number of examples per test so the folder runs in CI in bounded time, and no
+derandomized (the same examples on every run of the same tests, so a failure reproduces; but
+hypothesis also draws constants from every local module loaded so far, so the examples of a test
+can change with the tests run before it: an input found that way is added with ``@example``), a
+bounded number of examples per test so the folder runs in CI in bounded time, and no
 deadline (the first examples of a test pay for imports and ASBA's curve bank, which says nothing
 about the code under test). ``robustness-files`` suppresses ``too_slow`` for strategies that build
 whole logs or TOML files, where generating a few kilobytes of data is the point of the test.
@@ -15,7 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, Phase, settings
+from hypothesis import HealthCheck, settings
 
 settings.register_profile(
     "robustness",
@@ -32,19 +34,12 @@ settings.register_profile(
     max_examples=25,
     suppress_health_check=[HealthCheck.too_slow],
 )
-# tests that document known bugs with a strict xfail: no shrinking (it would spend the time budget
-# minimising a failure that is expected); drop this profile to get a minimal example when fixing
-settings.register_profile(
-    "robustness-known-bugs",
-    settings.get_profile("robustness"),
-    phases=(Phase.explicit, Phase.reuse, Phase.generate),
-)
 
 
 @pytest.fixture(scope="session")
 def anne_model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("anne") / "tiny.pt"
-    from anne_models import tiny_anne_model
+    from tests.anne_models import tiny_anne_model
 
     tiny_anne_model().save(path)
     return path

@@ -1,4 +1,4 @@
-"""Helpers of the robustness tests: the settings profiles, paths, and running the CLI."""
+"""Helpers of the robustness tests: the settings profiles and paths (the command line: tests.cli_helpers)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from hypothesis import settings
 
 ROBUST = settings.get_profile("robustness")
 ROBUST_FILES = settings.get_profile("robustness-files")
-ROBUST_KNOWN_BUGS = settings.get_profile("robustness-known-bugs")
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "sample_logs"

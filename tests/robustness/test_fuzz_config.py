@@ -14,15 +14,14 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-from fuzzkit import ROBUST, ROBUST_FILES, SAMPLES
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
-from stiffcli.cli import main
 from stiffcli.config import CANONICAL_SIGNALS, Config, config_from_tables
 from stiffcli.errors import ConfigError, ModelError, StiffcliError
+from tests.cli_helpers import invoke
+from tests.robustness.fuzzkit import ROBUST, ROBUST_FILES, SAMPLES
 
 KEYS = {
     "model": ["ts", "kd", "tau_f", "nominal_stiffness", "r_noise", "q_noise", "delay"],
@@ -154,8 +153,8 @@ def _run_with_config(text: str) -> None:
         cfg = Path(tmp) / "cfg.toml"
         cfg.write_text(text, encoding="utf-8", errors="surrogatepass")
         outdir = Path(tmp) / "out"
-        result = CliRunner().invoke(
-            main, ["estimate", str(SAMPLE), "-c", str(cfg), "-o", str(outdir), "--no-plots", "-e", "coba", "-e", "rls"]
+        result = invoke(
+            "estimate", str(SAMPLE), "-c", str(cfg), "-o", str(outdir), "--no-plots", "-e", "coba", "-e", "rls"
         )
         if result.exception is not None and not isinstance(result.exception, SystemExit):
             raise result.exception
@@ -175,7 +174,7 @@ def _run_with_config(text: str) -> None:
 def test_a_wrong_type_names_table_key_and_value(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text('[coba]\ng_min = "small"\n')
-    result = CliRunner().invoke(main, ["estimate", str(SAMPLE), "-c", str(cfg), "-o", str(tmp_path / "o")])
+    result = invoke("estimate", str(SAMPLE), "-c", str(cfg), "-o", str(tmp_path / "o"))
     assert result.exit_code == 1
     assert result.stderr == "Error: [coba] g_min must be a number, got 'small'\n"
 
@@ -187,7 +186,7 @@ def test_stiffcli_error_is_the_root_of_config_errors():
 def _estimate_with(tmp_path, text):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
-    return CliRunner().invoke(main, ["estimate", str(SAMPLE), "-c", str(cfg), "-o", str(tmp_path / "o"), "--no-plots"])
+    return invoke("estimate", str(SAMPLE), "-c", str(cfg), "-o", str(tmp_path / "o"), "--no-plots")
 
 
 def test_a_huge_damping_gain_is_an_error_line_not_a_traceback(tmp_path):

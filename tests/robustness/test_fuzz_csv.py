@@ -19,15 +19,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from click.testing import CliRunner
-from fuzzkit import ROBUST_FILES, SAMPLES, tree_digest
 from hypothesis import event, given
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
-from stiffcli.cli import main
 from stiffcli.errors import BadSamplesError, StiffcliError
 from stiffcli.io import read_log
+from tests.cli_helpers import invoke
+from tests.robustness.fuzzkit import ROBUST_FILES, SAMPLES, tree_digest
 
 TS = 0.0012
 SAMPLE = SAMPLES / "under_ks2000_ksn1000.csv"
@@ -85,7 +84,7 @@ def csv_texts(draw):
 
 def _estimate(args, cwd: Path):
     """The estimate command in-process; returns (exit code, stdout, stderr)."""
-    result = CliRunner().invoke(main, ["estimate", *args], catch_exceptions=True)
+    result = invoke("estimate", *args)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception  # a traceback: the bug this file looks for
     return result.exit_code, result.stdout, result.stderr
@@ -301,7 +300,7 @@ def test_no_command_overwrites_without_force(tmp_path, monkeypatch, command, exi
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text("mine\n")
     before = tree_digest(tmp_path)
-    result = CliRunner().invoke(main, command)
+    result = invoke(*command)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
     assert result.exit_code == 1, result.output

@@ -20,7 +20,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fuzzkit import ROBUST, ROBUST_KNOWN_BUGS
 from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
@@ -32,6 +31,7 @@ from stiffcli.estimators.coba import CobaParams
 from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
 from stiffcli.pipeline import make_estimator
+from tests.robustness.fuzzkit import ROBUST
 
 # extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
 NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": set()}
@@ -107,17 +107,9 @@ def _check_trace(name, trace, n):
 # the same properties must hold for every physically possible magnitude.
 physical = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_subnormal=True)
 
-ARBITRARY_XFAIL: dict[str, str] = {}  # none left: huge magnitudes give BadSamplesError
 
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=ARBITRARY_XFAIL[n])) if n in ARBITRARY_XFAIL else n
-        for n in NAMES
-    ],
-)
-@ROBUST_KNOWN_BUGS
+@pytest.mark.parametrize("name", NAMES)
+@ROBUST
 @given(values=signal_sets())
 def test_run_on_arbitrary_finite_signals_works_or_raises_our_error(base_config, name, values):
     est = make_estimator(name, base_config)

@@ -9,12 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from click.testing import CliRunner
-from fuzzkit import ROBUST_FILES, SAMPLES
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-from stiffcli.cli import main
+from tests.cli_helpers import invoke
+from tests.robustness.fuzzkit import ROBUST_FILES, SAMPLES
 
 FEW = settings(ROBUST_FILES, max_examples=15)  # each example reads a whole recording
 
@@ -32,7 +31,7 @@ def damage(draw, data: bytes) -> bytes:
 
 
 def _estimate_and_check(log: Path, outdir: Path) -> None:
-    result = CliRunner().invoke(main, ["estimate", str(log), "-o", str(outdir), "--no-plots"])
+    result = invoke("estimate", str(log), "-o", str(outdir), "--no-plots")
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
     assert "Traceback" not in result.output

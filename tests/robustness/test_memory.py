@@ -25,13 +25,13 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from anne_models import tiny_anne_model
-from fuzzkit import SAMPLES
 
 from stiffcli.config import Config
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import csv_text
 from stiffcli.pipeline import make_estimator
+from tests.anne_models import tiny_anne_model
+from tests.robustness.fuzzkit import SAMPLES
 
 K_ESTIMATOR = 24
 K_PIPELINE = 2.0

@@ -18,7 +18,8 @@ import sys
 import time
 
 import pytest
-from fuzzkit import SAMPLES, tree_digest
+
+from tests.robustness.fuzzkit import SAMPLES, tree_digest
 
 SIM = ["--scenario", "teleop", "--ks", "1500", "--seed", "4", "--duration", "0.6"]
 

@@ -15,6 +15,7 @@ from stiffcli.pipeline import adapting_estimator
 from stiffcli.report.tracking import designed_response, tracking_metrics
 from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, simulate
 from stiffcli.sim.adapt import Adapter, AdaptRule
+from tests.cli_helpers import invoke
 
 
 class Oracle:
@@ -131,20 +132,16 @@ def test_position_baselines_cannot_adapt():
 
 
 def test_simulate_adapt_and_compare_from_the_command_line(tmp_path):
-    from click.testing import CliRunner
 
-    from stiffcli.cli import main
-
-    runner = CliRunner()
     common = ["--scenario", "hetero", "--noise-std", "0.04", "--seed", "5"]
-    fixed = runner.invoke(main, ["simulate", str(tmp_path / "fixed.csv"), *common])
-    adapted = runner.invoke(main, ["simulate", str(tmp_path / "adapted.csv"), *common, "--adapt", "coba-window"])
+    fixed = invoke("simulate", str(tmp_path / "fixed.csv"), *common)
+    adapted = invoke("simulate", str(tmp_path / "adapted.csv"), *common, "--adapt", "coba-window")
     assert fixed.exit_code == 0 and adapted.exit_code == 0, adapted.output
     assert "adapted by coba-window: K_sn 1500 ->" in adapted.output
     sidecar = (tmp_path / "adapted.toml").read_text()
     assert 'adapt = "coba-window"' in sidecar and "adapt_period = 0.012" in sidecar
     out = tmp_path / "cmp"
-    cmp = runner.invoke(main, ["compare", str(tmp_path / "fixed.csv"), str(tmp_path / "adapted.csv"), "-o", str(out)])
+    cmp = invoke("compare", str(tmp_path / "fixed.csv"), str(tmp_path / "adapted.csv"), "-o", str(out))
     assert cmp.exit_code == 0, cmp.output
     rows = {r.split(",")[0]: r.split(",") for r in (out / "tracking.csv").read_text().splitlines()[1:]}
     assert rows["adapted"][1] == "coba-window" and rows["fixed"][1] == "no"
@@ -153,10 +150,7 @@ def test_simulate_adapt_and_compare_from_the_command_line(tmp_path):
 
 
 def test_simulate_refuses_a_model_without_adapt_anne(tmp_path):
-    from click.testing import CliRunner
 
-    from stiffcli.cli import main
-
-    result = CliRunner().invoke(main, ["simulate", str(tmp_path / "a.csv"), "--model", str(tmp_path / "m.pt")])
+    result = invoke("simulate", str(tmp_path / "a.csv"), "--model", str(tmp_path / "m.pt"))
     assert result.exit_code == 2 and "--model is for --adapt anne" in result.output
     assert not (tmp_path / "a.csv").exists()

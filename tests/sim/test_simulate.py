@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
-from reference_models import closed_loop_response, place_by_charpoly, reference_plant
 from scipy.signal import cont2discrete, dlsim
 
 from stiffcli.errors import ConfigError
 from stiffcli.model.controller import desired_poles
 from stiffcli.model.params import ModelParams
 from stiffcli.sim import SIGNALS, Disturbance, SimConfig, SineInput, StepInput, TeleopInput, simulate
+from tests.reference_models import closed_loop_response, place_by_charpoly, reference_plant
 
 Q_THESIS = (1e-6, 1e-12, 1e-12, 1e-5)
 

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from click.testing import CliRunner
 
 import stiffcli.sim
 from stiffcli.cli import main
@@ -19,6 +18,7 @@ from stiffcli.errors import ConfigError, OutputError
 from stiffcli.model.params import ModelParams
 from stiffcli.sim import TeleopInput, write_anne_suite
 from stiffcli.sim.suites import ANNE_TELEOP
+from tests.cli_helpers import invoke
 
 TABLE_6_4_K_T = (400.0, 800.0, 1200.0)
 TABLE_6_4_K_S = tuple(float(k) for k in range(100, 1601, 50))
@@ -38,10 +38,6 @@ def manifest(root: Path) -> dict:
 
 def sidecar(root: Path, run: dict) -> dict:
     return tomllib.loads((root / run["path"]).with_suffix(".toml").read_text())
-
-
-def invoke(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 @pytest.fixture(scope="module")
