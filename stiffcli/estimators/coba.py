@@ -24,6 +24,7 @@ import numpy as np
 
 from stiffcli.errors import ConfigError, ModelError
 from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.estimators.recursions import fill_held, linear_recursion
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize, force_block
 
@@ -233,15 +234,15 @@ class Coba:
             )
             return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
         elif tail:
-            e = y - _linear_recursion(M, y, np.array([k1, k2]), np.array([h_init, 0.0]))
-            g = _linear_recursion(M, v, b, np.zeros(2))
+            e = y - linear_recursion(M, y, np.array([k1, k2]), np.array([h_init, 0.0]))
+            g = linear_recursion(M, v, b, np.zeros(2))
             np.abs(g, out=quality[head:])
             with np.errstate(divide="ignore", invalid="ignore"):
                 np.divide(e[head:], g, out=estimate[head:])
         # eq. 4.15: accept when G != 0 and |G| >= G_min (NaN is rejected, as in step()); the first
         # d + 1 samples have G = 0 and are rejected
         accept = quality >= self.params.g_min if self.params.g_min > 0.0 else quality > 0.0
-        _fill_held(estimate, accept, self._initial_estimate)
+        fill_held(estimate, accept, self._initial_estimate)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
 
 
@@ -253,70 +254,3 @@ def _fused_kernel():  # type: ignore[no-untyped-def]
     except ImportError:
         from stiffcli.estimators._coba_kernels import coba_fused
     return coba_fused
-
-
-def _linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarray) -> np.ndarray:
-    """First state of z_k = M z_{k-1} + b x_k (k = 0..N-1, z_{-1} = z0), M of shape (2, 2).
-
-    With M upper-triangular (the FOB gain on the force derivative is 0, as in the thesis) the
-    recursion is one or two cascaded first-order ``lfilter`` passes as it stands; otherwise M is
-    brought to triangular (real or complex Schur) form first. First-order passes are far better
-    conditioned than one second-order section when both poles are close to 1, and stay valid for
-    repeated poles.
-    """
-    from scipy.linalg import schur
-    from scipy.signal import lfilter
-
-    if M[1, 0] == 0.0:
-        T, U = M, None
-        bw, w0 = b, z0
-    else:
-        T, U = schur(M, output="real")
-        if T[1, 0] != 0.0:  # complex pair: triangular only in complex arithmetic
-            T, U = schur(M.astype(complex), output="complex")
-        bw, w0 = U.conj().T @ b, U.conj().T @ z0
-    t11, t12, t22 = T[0, 0], T[0, 1], T[1, 1]
-    if bw[1] == 0.0 and w0[1] == 0.0:
-        w2 = None
-        w1, _ = lfilter([bw[0]], [1.0, -t11], x, zi=[t11 * w0[0]])
-    else:
-        w2, _ = lfilter([bw[1]], [1.0, -t22], x, zi=[t22 * w0[1]])
-        w2_prev = np.concatenate([[w0[1]], w2[:-1]])
-        w1, _ = lfilter([1.0], [1.0, -t11], bw[0] * x + t12 * w2_prev, zi=[t11 * w0[0]])
-    if U is None:
-        return w1
-    return np.real(U[0, 0] * w1 + (U[0, 1] * w2 if w2 is not None else 0.0))
-
-
-def _hold_last(values: np.ndarray, accept: np.ndarray, initial: float) -> np.ndarray:
-    """Forward-fill ``values`` where ``accept`` is False, starting from ``initial`` (a new array)."""
-    out = np.array(values, dtype=np.float64)
-    _fill_held(out, np.asarray(accept, dtype=bool), initial)
-    return out
-
-
-def _fill_held(out: np.ndarray, accept: np.ndarray, initial: float) -> None:
-    """In place: where ``accept`` is False, ``out`` takes its value at the last accepted index before,
-    or ``initial`` if there is none.
-
-    Works on runs of rejected samples, so accepted samples are not touched: a few runs (the usual
-    case: |G_k| crosses G_min slowly) are filled slice by slice, many short ones in one indexed write.
-    """
-    N = out.shape[0]
-    if N == 0:
-        return
-    reject = ~accept
-    starts = np.flatnonzero(reject[1:] & accept[:-1]) + 1
-    stops = np.flatnonzero(accept[1:] & reject[:-1]) + 1
-    if reject[0]:
-        starts = np.concatenate([[0], starts])
-    if reject[-1]:
-        stops = np.append(stops, N)
-    if starts.size <= max(64, N >> 8):
-        for start, stop in zip(starts.tolist(), stops.tolist(), strict=True):
-            out[start:stop] = out[start - 1] if start else initial
-        return
-    held = out[np.maximum(starts - 1, 0)]  # starts - 1 is accepted, or the run starts at 0
-    if starts[0] == 0:
-        held[0] = initial
-    out[reject] = np.repeat(held, stops - starts)

@@ -45,7 +45,7 @@ import numpy as np
 
 from stiffcli.errors import ConfigError
 from stiffcli.estimators.base import EstimatorTrace, require_signals
-from stiffcli.estimators.coba import _hold_last, _linear_recursion
+from stiffcli.estimators.recursions import hold_last, linear_recursion
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 
@@ -167,7 +167,7 @@ class CobaWindow:
         v = np.zeros(N)
         if N > d + 1:
             v[d + 1 :] = u[: N - d - 1]
-        X = _linear_recursion(self._A, v, self._g, np.zeros(2))
+        X = linear_recursion(self._A, v, self._g, np.zeros(2))
         n, C_xx, C_xy, C_yy = _window_moments(X, y, self.W)
         with np.errstate(divide="ignore", invalid="ignore"):
             K = C_xy / C_xx
@@ -176,7 +176,7 @@ class CobaWindow:
         fitted = (n >= 3) & (C_xx > n * (_RESOLUTION * X) ** 2) & np.isfinite(K) & np.isfinite(se)
         se = np.where(fitted, se, np.inf)
         accept = fitted & (se <= self.params.rel_error * np.abs(K) + self.params.abs_error)
-        estimate = _hold_last(np.where(accept, K, np.nan), accept, self._initial_estimate)
+        estimate = hold_last(np.where(accept, K, np.nan), accept, self._initial_estimate)
         with np.errstate(invalid="ignore"):
             excitation = np.sqrt(np.maximum(C_xx, 0.0) / n)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"std_error": se, "excitation": excitation})

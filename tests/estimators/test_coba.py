@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from reference_models import reference_plant, rel_diff
 from scipy.signal import lfilter
 
 from stiffcli.errors import ConfigError, MissingSignalError, ModelError
-from stiffcli.estimators.coba import Coba, CobaParams, _hold_last, fob_eigenvalues
+from stiffcli.estimators.coba import Coba, CobaParams, fob_eigenvalues
+from stiffcli.estimators.recursions import hold_last
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize, force_block
 from stiffcli.sim import Disturbance, SimConfig, SineInput, StepInput, TeleopInput, simulate
+from tests.reference_models import reference_plant, rel_diff
 
 T_S = 0.0012
 K_D = 10.0
@@ -499,10 +500,10 @@ def test_hold_last_equals_the_forward_fill_loop(share, runs):
     if runs:
         accept = np.repeat(rng.random(30) < share, 100)
     before = values.copy()
-    got = _hold_last(values, accept, 7.5)
+    got = hold_last(values, accept, 7.5)
     np.testing.assert_array_equal(got, _hold_last_loop(values, accept, 7.5))
     np.testing.assert_array_equal(values, before)
-    assert _hold_last(np.empty(0), np.empty(0, dtype=bool), 1.0).shape == (0,)
+    assert hold_last(np.empty(0), np.empty(0, dtype=bool), 1.0).shape == (0,)
 
 
 def _three_passes(coba: Coba, signals) -> tuple[np.ndarray, np.ndarray]:
