@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -360,10 +360,3 @@ class Anne:
         k_lo, k_hi = float(self.model.k_t.min()), float(self.model.k_t.max())
         outside = ((k_sn < k_lo) | (k_sn > k_hi)).astype(float)
         return EstimatorTrace(self.name, out, {"extrapolated": outside})
-
-
-def describe(model: AnneModel) -> Sequence[str]:
-    return [
-        f"K_T = {n.k_t:g} N/m: training RMSE {n.train_rmse:.1f} N/m, validation RMSE {n.val_rmse:.1f} N/m"
-        for n in model.networks
-    ]

@@ -61,17 +61,10 @@ class _Rebuild:
         return _rebuild_tensor_v2(*args)
 
 
-def _rebuild_tensor_v2(
-    storage: Any,
-    storage_offset: Any,
-    size: Any,
-    stride: Any,
-    requires_grad: Any = False,
-    backward_hooks: Any = None,
-    metadata: Any = None,
-) -> np.ndarray:
+def _rebuild_tensor_v2(storage: Any, storage_offset: Any, size: Any, stride: Any, *_ignored: Any) -> np.ndarray:
     """``torch._utils._rebuild_tensor_v2`` as a numpy copy: the view ``size``/``stride`` (in
-    elements) of ``storage`` from element ``storage_offset``; the other arguments are ignored."""
+    elements) of ``storage`` from element ``storage_offset``. The other arguments (requires_grad,
+    backward hooks, metadata) mean nothing to an array and are ignored."""
     if not (
         isinstance(storage, np.ndarray)
         and type(storage_offset) is int

@@ -23,7 +23,6 @@ __all__ = [
     "draw_figure",
     "envelope",
     "panel_pixels",
-    "plot_stiffness",
     "plot_axes",
     "prepare_figure",
 ]
@@ -82,19 +81,6 @@ class AxisPanel:
     signals: Mapping[str, np.ndarray]
     estimates: Mapping[str, np.ndarray]
     episodes: list[Episode] = field(default_factory=list)
-
-
-def plot_stiffness(
-    path: Path,
-    *,
-    title: str,
-    t: np.ndarray,
-    signals: Mapping[str, np.ndarray],
-    estimates: Mapping[str, np.ndarray],
-    episodes: list[Episode],
-) -> None:
-    """Write the two-panel figure of one axis to ``path`` (PNG)."""
-    plot_axes(path, title=title, t=t, panels=[AxisPanel("", signals, estimates, episodes)])
 
 
 def plot_axes(path: Path, *, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) -> None:
