@@ -136,7 +136,6 @@ def _fit_network(
     progress: Callable[[float, int, float], None] | None,
 ) -> tuple[AnneNetwork, int]:
     """One network: 75/25 split, scaling, full-batch L-BFGS epochs until validation stops improving."""
-    import torch
 
     rng = np.random.default_rng([options.seed, j])
     order = rng.permutation(y.shape[0])
@@ -147,11 +146,40 @@ def _fit_network(
     x_mean, x_std = X[tr].mean(axis=0), X[tr].std(axis=0)
     x_std = np.where(x_std > 0, x_std, 1.0)
     y_mean, y_std = float(y[tr].mean()), float(y[tr].std()) or 1.0
-    Z = torch.from_numpy((X - x_mean) / x_std)
-    T = torch.from_numpy((y - y_mean) / y_std)
+    state, epoch = _lbfgs_fit((X - x_mean) / x_std, (y - y_mean) / y_std, tr, val, options, j, k_t, y_std, progress)
+    W1, b1 = state["0.weight"], state["0.bias"]
+    W2, b2 = state["2.weight"][0], float(state["2.bias"][0])
+    network = AnneNetwork(
+        k_t=float(k_t), W1=W1, b1=b1, W2=W2, b2=b2, x_mean=x_mean, x_std=x_std, y_mean=y_mean, y_std=y_std
+    )
+    pred = network.predict(X)
+    train_rmse = float(np.sqrt(np.mean((pred[tr] - y[tr]) ** 2)))
+    val_rmse = float(np.sqrt(np.mean((pred[val] - y[val]) ** 2)))
+    return AnneNetwork(**{**network.__dict__, "train_rmse": train_rmse, "val_rmse": val_rmse}), epoch
+
+
+def _lbfgs_fit(
+    Z_np: np.ndarray,
+    T_np: np.ndarray,
+    tr: np.ndarray,
+    val: np.ndarray,
+    options: TrainOptions,
+    j: int,
+    k_t: float,
+    y_std: float,
+    progress: Callable[[float, int, float], None] | None,
+) -> tuple[dict[str, np.ndarray], int]:
+    """Fit the tanh network to the scaled inputs ``Z_np`` and targets ``T_np``: full-batch L-BFGS
+    epochs on the ``tr`` rows until the error on the ``val`` rows has not improved for
+    ``patience`` epochs. Returns the best weights ("0.*" hidden, "2.*" output layer) and the
+    number of epochs run."""
+    import torch
+
+    Z = torch.from_numpy(Z_np)
+    T = torch.from_numpy(T_np)
     torch.manual_seed(options.seed * 1000 + j)
     net = torch.nn.Sequential(
-        torch.nn.Linear(X.shape[1], options.hidden), torch.nn.Tanh(), torch.nn.Linear(options.hidden, 1)
+        torch.nn.Linear(Z_np.shape[1], options.hidden), torch.nn.Tanh(), torch.nn.Linear(options.hidden, 1)
     ).double()
     opt = torch.optim.LBFGS(net.parameters(), lr=1.0, max_iter=20, history_size=50, line_search_fn="strong_wolfe")
     tr_idx, val_idx = torch.from_numpy(tr), torch.from_numpy(val)
@@ -182,15 +210,7 @@ def _fit_network(
     if best_state is not None:
         net.load_state_dict(best_state)
     state = {k: t.detach().numpy().copy() for k, t in net.state_dict().items()}  # "0.*" hidden, "2.*" output
-    W1, b1 = state["0.weight"], state["0.bias"]
-    W2, b2 = state["2.weight"][0], float(state["2.bias"][0])
-    network = AnneNetwork(
-        k_t=float(k_t), W1=W1, b1=b1, W2=W2, b2=b2, x_mean=x_mean, x_std=x_std, y_mean=y_mean, y_std=y_std
-    )
-    pred = network.predict(X)
-    train_rmse = float(np.sqrt(np.mean((pred[tr] - y[tr]) ** 2)))
-    val_rmse = float(np.sqrt(np.mean((pred[val] - y[val]) ** 2)))
-    return AnneNetwork(**{**network.__dict__, "train_rmse": train_rmse, "val_rmse": val_rmse}), epoch
+    return state, epoch
 
 
 @contextlib.contextmanager

@@ -300,6 +300,23 @@ class Asba:
         L1 = {k: self._L1(k) for k in np.unique(K_sn)}
         r = f * np.vectorize(L1.__getitem__, otypes=[float])(K_sn)
         dr = np.diff(r, prepend=0.0)
+        valid = self._valid(r, dr, K_sn)
+        # Only samples in a valid run of at least t_lse samples enter a least-squares window: their
+        # candidate active states (eq. 4.1) are computed, run by run, and nothing else.
+        run_len = _run_lengths(valid)
+        ok = run_len >= p.t_lse
+        stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
+        starts = stops - run_len[stops - 1]
+        proposal = np.full(N, np.nan)
+        for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
+            self._propose_run(s, t, dr, a, float(K_sn[s]), proposal)  # K_sn is constant over a valid run
+        estimate = self._accept(proposal, ok, K_sn)
+        return EstimatorTrace(self.name, estimate, {"proposal": proposal})
+
+    def _valid(self, r: np.ndarray, dr: np.ndarray, K_sn: np.ndarray) -> np.ndarray:
+        """Samples within w of the last large variation of r, after the last change of K_sn."""
+        p = self.params
+        N = r.shape[0]
         # large variations: |dr_j| >= T_L mean(|r_{j-w2} .. r_{j-1}|), the mean over fewer at the start
         absr = np.abs(r)
         csum = np.concatenate([[0.0], np.cumsum(absr)])
@@ -313,44 +330,38 @@ class Asba:
         np.maximum.accumulate(last, out=last)
         retune = np.where(np.concatenate([[False], K_sn[1:] != K_sn[:-1]]), idx, -(10**18))
         np.maximum.accumulate(retune, out=retune)
-        valid = (idx - last < self.w) & (retune < last)  # a K_sn change ends the curves' validity
-        # Only samples in a valid run of at least t_lse samples enter a least-squares window: their
-        # candidate active states (eq. 4.1) are computed, run by run, and nothing else.
-        run_len = _run_lengths(valid)
-        ok = run_len >= p.t_lse
-        stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
-        starts = stops - run_len[stops - 1]
+        return (idx - last < self.w) & (retune < last)  # a K_sn change ends the curves' validity
+
+    def _propose_run(self, s: int, t: int, dr: np.ndarray, a: np.ndarray, K_sn: float, proposal: np.ndarray) -> None:
+        """Into ``proposal[s + t_lse - 1 : t]``: the candidate whose active state (eq. 4.1) matches
+        the logged one best over the last t_lse samples, for the valid run [s, t), piece by piece."""
         from scipy.signal import oaconvolve  # imported here: scipy.signal takes most of a second
 
-        T = p.t_lse
-        proposal = np.full(N, np.nan)
-        for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
-            carry = np.empty((0, self.candidates.shape[0]))  # squared errors of the run's last T - 1 samples
-            a0 = s
-            while a0 < t:
-                a1 = min(a0 + _PIECE, t)
-                taps = self.bank.row(float(K_sn[s]))[:, : self.w + 1]  # K_sn is constant over a valid run
-                x0 = max(a0 - self.w, 0)
-                full = oaconvolve(dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
-                err = np.subtract(a[a0:a1, None], full.T)
-                np.square(err, out=err)
-                if carry.shape[0]:
-                    err = np.concatenate([carry, err])
-                base = a1 - err.shape[0]  # sample of err's first row
-                # least squares over the last T samples, newest first as in step(); differences of
-                # a cumulative sum would cancel catastrophically once a diverging candidate's errors
-                # were large. Only the samples of this piece are held: memory does not grow with N.
-                k_lo = max(a0, s + T - 1)
-                if k_lo < a1:
-                    rows = np.arange(k_lo - base, a1 - base)
-                    lse = err[rows]
-                    for lag in range(1, T):
-                        lse += err[rows - lag]
-                    proposal[k_lo:a1] = self.candidates[np.argmin(lse, axis=1)]
-                carry = err[max(0, err.shape[0] - (T - 1)) :] if T > 1 else err[:0]
-                a0 = a1
-        estimate = self._accept(proposal, ok, K_sn)
-        return EstimatorTrace(self.name, estimate, {"proposal": proposal})
+        T = self.params.t_lse
+        carry = np.empty((0, self.candidates.shape[0]))  # squared errors of the run's last T - 1 samples
+        a0 = s
+        while a0 < t:
+            a1 = min(a0 + _PIECE, t)
+            taps = self.bank.row(K_sn)[:, : self.w + 1]
+            x0 = max(a0 - self.w, 0)
+            full = oaconvolve(dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
+            err = np.subtract(a[a0:a1, None], full.T)
+            np.square(err, out=err)
+            if carry.shape[0]:
+                err = np.concatenate([carry, err])
+            base = a1 - err.shape[0]  # sample of err's first row
+            # least squares over the last T samples, newest first as in step(); differences of
+            # a cumulative sum would cancel catastrophically once a diverging candidate's errors
+            # were large. Only the samples of this piece are held: memory does not grow with N.
+            k_lo = max(a0, s + T - 1)
+            if k_lo < a1:
+                rows = np.arange(k_lo - base, a1 - base)
+                lse = err[rows]
+                for lag in range(1, T):
+                    lse += err[rows - lag]
+                proposal[k_lo:a1] = self.candidates[np.argmin(lse, axis=1)]
+            carry = err[max(0, err.shape[0] - (T - 1)) :] if T > 1 else err[:0]
+            a0 = a1
 
     def _accept(self, proposal: np.ndarray, ok: np.ndarray, K_sn: np.ndarray) -> np.ndarray:
         """Algorithm 1, step 3: a proposal that stayed the same for t_u / t_o samples is accepted."""

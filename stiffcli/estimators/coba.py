@@ -188,16 +188,7 @@ class Coba:
         d = self.model.delay
         head = min(N, d + 1)  # g_k = 0 until the first command has passed the delay
         tail = N - head
-        # v_k = u_c[k-1-d] for k > d: the delayed command that drives the force state into sample k.
-        v = np.asarray(signals["command"], dtype=np.float64)[:tail]
-        if self.params.compensate and tail:
-            from scipy.signal import lfilter  # imported here: scipy.signal takes most of a second
-
-            p = np.asarray(signals["active_state"], dtype=np.float64)[:tail]
-            a = self._alpha
-            # p_bar_k = p_bar_{k-1} + a (p_k - p_bar_{k-1}) from p_bar_{-1} = p_0, so p_bar_0 = p_0 (eq. 4.26)
-            p_lp, _ = lfilter([a], [1.0, -(1.0 - a)], p, zi=[(1.0 - a) * p[0]])
-            v = np.add(v, p_lp, out=p_lp)
+        v = self._drive(signals, tail)
         k1, k2 = self.params.gains
         a_, c_ = force_block(self.model.kd, self.model.ts)
         g_unit = discretize(1.0, K_D=self.model.kd, T_s=self.model.ts, d=d).Phi[:2, 2]
@@ -210,28 +201,7 @@ class Coba:
         quality = np.empty(N)
         quality[:head] = 0.0  # estimate[:head] is rejected below and needs no value
         if k2 == 0.0:
-            # M is upper-triangular and h has one state: h_k = p h_{k-1} + k1 y_k with p = 1 - k1, so
-            # e_k = y_k - h_k = p (y_k - y_{k-1}) + p e_{k-1}, one pass without the cancellation y - h.
-            # g: the second state first (pole c), folded into the numerator of the first (pole p).
-            p_ = M[0, 0]
-            # s: numerator [b_s0, b_s1], pole c = M[1, 1]; then g: pole p
-            b_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]]
-            coba_fused = _fused_kernel()
-            # the three first-order passes, the gate (eq. 4.15) and the held estimate in one loop
-            coba_fused(
-                np.ascontiguousarray(y),
-                np.ascontiguousarray(v),
-                head,
-                p_,
-                float(b_s[0]),
-                float(b_s[1]),
-                float(M[1, 1]),
-                -p_ * h_init,  # the force error filter starts from h_{-1} = h_init
-                float(self.params.g_min),
-                float(self._initial_estimate),
-                estimate,
-                quality,
-            )
+            self._run_fused(y, v, head, M, b, h_init, estimate, quality)
             return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
         elif tail:
             e = y - linear_recursion(M, y, np.array([k1, k2]), np.array([h_init, 0.0]))
@@ -244,6 +214,57 @@ class Coba:
         accept = quality >= self.params.g_min if self.params.g_min > 0.0 else quality > 0.0
         fill_held(estimate, accept, self._initial_estimate)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
+
+    def _drive(self, signals: Mapping[str, np.ndarray], tail: int) -> np.ndarray:
+        """v_k = u_c[k-1-d] for k > d, the delayed command that drives the force state into sample
+        k (the first ``tail`` commands), plus the low-passed active state when compensating."""
+        v = np.asarray(signals["command"], dtype=np.float64)[:tail]
+        if self.params.compensate and tail:
+            from scipy.signal import lfilter  # imported here: scipy.signal takes most of a second
+
+            p = np.asarray(signals["active_state"], dtype=np.float64)[:tail]
+            a = self._alpha
+            # p_bar_k = p_bar_{k-1} + a (p_k - p_bar_{k-1}) from p_bar_{-1} = p_0, so p_bar_0 = p_0 (eq. 4.26)
+            p_lp, _ = lfilter([a], [1.0, -(1.0 - a)], p, zi=[(1.0 - a) * p[0]])
+            v = np.add(v, p_lp, out=p_lp)
+        return v
+
+    def _run_fused(
+        self,
+        y: np.ndarray,
+        v: np.ndarray,
+        head: int,
+        M: np.ndarray,
+        b: np.ndarray,
+        h_init: float,
+        estimate: np.ndarray,
+        quality: np.ndarray,
+    ) -> None:
+        """``run`` for k2 = 0, into ``estimate`` and ``quality``: the three first-order passes, the
+        gate (eq. 4.15) and the held estimate in one compiled loop.
+
+        M is upper-triangular and h has one state: h_k = p h_{k-1} + k1 y_k with p = 1 - k1, so
+        e_k = y_k - h_k = p (y_k - y_{k-1}) + p e_{k-1}, one pass without the cancellation y - h.
+        g: the second state first (pole c), folded into the numerator of the first (pole p).
+        """
+        p_ = M[0, 0]
+        # s: numerator [b_s0, b_s1], pole c = M[1, 1]; then g: pole p
+        b_s = [b[0], M[0, 1] * b[1] - b[0] * M[1, 1]]
+        coba_fused = _fused_kernel()
+        coba_fused(
+            np.ascontiguousarray(y),
+            np.ascontiguousarray(v),
+            head,
+            p_,
+            float(b_s[0]),
+            float(b_s[1]),
+            float(M[1, 1]),
+            -p_ * h_init,  # the force error filter starts from h_{-1} = h_init
+            float(self.params.g_min),
+            float(self._initial_estimate),
+            estimate,
+            quality,
+        )
 
 
 def _fused_kernel():  # type: ignore[no-untyped-def]

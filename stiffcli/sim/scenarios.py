@@ -57,19 +57,7 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     if name not in SCENARIOS:
         raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
     d = _DEFAULTS[name]
-    misplaced = [
-        flag
-        for flag, given, fits in (
-            ("--steps", options.steps, name in ("step", "contact", "hetero")),
-            ("--schedule", options.schedule, name != "contact"),
-            ("--sine", options.sine, name == "sine"),
-            ("--teleop", options.teleop, name == "teleop"),
-            ("--surface-gap", options.surface_gap, name == "contact"),
-        )
-        if given is not None and not fits
-    ]
-    if misplaced:
-        raise ConfigError(f"{', '.join(misplaced)} does not apply to the {name} scenario")
+    _check_options_fit(name, options)
     ksn = options.ksn if options.ksn is not None else d["ksn"]
     model = replace(model or ModelParams(), nominal_stiffness=float(ksn))
     duration = options.duration if options.duration is not None else d["duration"]
@@ -82,15 +70,7 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     else:
         ks = options.ks if options.ks is not None else d["ks"]
         schedule = options.schedule or ((0.0, float(ks)),)
-    input_force: InputForce
-    if name == "sine":
-        amp, freq, offset = options.sine or (2.5, 0.5, -2.5)
-        input_force = SineInput(amplitude=amp, frequency=freq, offset=offset)
-    elif name == "teleop":
-        mean, std, bandwidth = options.teleop or (-4.0, 1.5, 2.0)
-        input_force = TeleopInput(mean=mean, std=std, bandwidth=bandwidth)
-    else:
-        input_force = StepInput(steps=options.steps or d["steps"])
+    input_force = _input_force(name, options)
     surface = name == "contact"
     gap = options.surface_gap if options.surface_gap is not None else d.get("surface_gap", 0.0)
     if gap < 0:
@@ -109,3 +89,31 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
         disturbance=options.disturbance,
         seed=options.seed,
     )
+
+
+def _check_options_fit(name: str, options: ScenarioOptions) -> None:
+    """Refuse the options of another scenario (``--sine`` for ``step``, ...), naming their flags."""
+    misplaced = [
+        flag
+        for flag, given, fits in (
+            ("--steps", options.steps, name in ("step", "contact", "hetero")),
+            ("--schedule", options.schedule, name != "contact"),
+            ("--sine", options.sine, name == "sine"),
+            ("--teleop", options.teleop, name == "teleop"),
+            ("--surface-gap", options.surface_gap, name == "contact"),
+        )
+        if given is not None and not fits
+    ]
+    if misplaced:
+        raise ConfigError(f"{', '.join(misplaced)} does not apply to the {name} scenario")
+
+
+def _input_force(name: str, options: ScenarioOptions) -> InputForce:
+    """The scenario's input force f_r: its options over its defaults."""
+    if name == "sine":
+        amp, freq, offset = options.sine or (2.5, 0.5, -2.5)
+        return SineInput(amplitude=amp, frequency=freq, offset=offset)
+    if name == "teleop":
+        mean, std, bandwidth = options.teleop or (-4.0, 1.5, 2.0)
+        return TeleopInput(mean=mean, std=std, bandwidth=bandwidth)
+    return StepInput(steps=options.steps or _DEFAULTS[name]["steps"])

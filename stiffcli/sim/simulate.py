@@ -136,12 +136,7 @@ def simulate(config: SimConfig, *, estimator: OnlineEstimator | None = None) -> 
     Raises:
         ConfigError: if ``config.adapt`` is set and no estimator is given.
     """
-    adapter = None
-    if config.adapt is not None:
-        if estimator is None:
-            raise ConfigError(f"adapting K_sn needs the {config.adapt.estimator} estimator")
-        adapter = Adapter(config.adapt, config.model.ts)
-        estimator.reset()
+    adapter = _adapter(config, estimator)
     m = config.model
     rng = np.random.default_rng(config.seed)
     N = config.n_samples
@@ -175,13 +170,7 @@ def simulate(config: SimConfig, *, estimator: OnlineEstimator | None = None) -> 
         bias = config.bias_after_contact if (touched and config.bias_after_contact is not None) else config.bias
         y = F + bias + noise[k]
         u = controller.step(y, f[k])
-        if dist.kind == "constant":
-            p_o = dist.level
-        elif dist.kind == "two_level":
-            p_o = -dist.level if V < 0 else dist.level
-        else:
-            p_o = 0.0
-        delay_line.append(u + p_o)
+        delay_line.append(u + _disturbance(dist, V))
         out["force"][k] = y
         out["command"][k] = u
         out["reference"][k] = f[k]
@@ -190,14 +179,41 @@ def simulate(config: SimConfig, *, estimator: OnlineEstimator | None = None) -> 
         out["nominal_stiffness"][k] = controller.K_sn
         out["stiffness"][k] = K_true[k] if (not surface or in_contact) else 0.0
         if adapter is not None and estimator is not None:
-            sample = {
-                "force": y,
-                "command": u,
-                "reference": float(f[k]),
-                "active_state": controller.aob.p_hat,
-                "nominal_stiffness": controller.K_sn,
-            }
-            K_next = adapter.update(k, float(t[k]), estimator.step(sample), controller.K_sn)
-            if K_next != controller.K_sn:
-                controller.retune(K_next)  # acts from sample k + 1
+            _adapt(adapter, estimator, controller, k, float(t[k]), {"force": y, "command": u, "reference": float(f[k])})
     return SimResult(t=t, signals=out, config=config)
+
+
+def _adapter(config: SimConfig, estimator: OnlineEstimator | None) -> Adapter | None:
+    """The K_sn adapter of ``config.adapt`` (None without it), with ``estimator`` reset."""
+    if config.adapt is None:
+        return None
+    if estimator is None:
+        raise ConfigError(f"adapting K_sn needs the {config.adapt.estimator} estimator")
+    adapter = Adapter(config.adapt, config.model.ts)
+    estimator.reset()
+    return adapter
+
+
+def _disturbance(dist: Disturbance, V: float) -> float:
+    """The input disturbance p_o added to the command at velocity V (``config.disturbance``)."""
+    if dist.kind == "constant":
+        return dist.level
+    if dist.kind == "two_level":
+        return -dist.level if V < 0 else dist.level
+    return 0.0
+
+
+def _adapt(
+    adapter: Adapter,
+    estimator: OnlineEstimator,
+    controller: ForceController,
+    k: int,
+    t_k: float,
+    sample: dict[str, float],
+) -> None:
+    """Sample k's estimate, from the logged ``sample`` and the controller's state; retune the
+    controller when the adaptation rule moves K_sn (it acts from sample k + 1)."""
+    sample = {**sample, "active_state": controller.aob.p_hat, "nominal_stiffness": controller.K_sn}
+    K_next = adapter.update(k, t_k, estimator.step(sample), controller.K_sn)
+    if K_next != controller.K_sn:
+        controller.retune(K_next)

@@ -140,13 +140,8 @@ def write_anne_suite(
     Every run is a spring environment (always in contact, from rest), ``duration`` [s] long, under
     the ``model`` control design (default: Table 7.1; its nominal stiffness is replaced per run)
     with force-sensor noise of std ``noise_std`` [N] and no bias, driven by the band-limited
-    ``teleop`` input force. Each run gets its own input realisation: its seed is derived from
-    ``seed``, the split and the run's index, and no two runs of the suite share a seed, so the test
-    inputs are not used in training. A draw whose noise-free contact force would become positive
-    somewhere is replaced by the next one, so every run pushes throughout; that happens where the
-    loop rings after a strong underestimation of K_s (with Table 7.1, K_sn = 400 N/m becomes
-    unstable from K_s = 1480 N/m: Table 6.4's runs at K_s = 1500-1600 N/m oscillate with growing
-    amplitude, bounded over 1 s). The same arguments give byte-identical files.
+    ``teleop`` input force. Each run gets its own input realisation, drawn so that it pushes
+    throughout (:func:`_pick_seed`). The same arguments give byte-identical files.
 
     Raises:
         ConfigError: for a bad stiffness list, seed, duration, noise or input, or a run for which
@@ -155,67 +150,94 @@ def write_anne_suite(
         OutputError: if ``outdir`` is a file, or a non-empty folder and ``force`` is False (nothing is
             written then), or it cannot be written.
     """
-    model = model or ModelParams()
-    train_k_t = _stiffnesses(k_t, "k_t")
-    train_k_s = _stiffnesses(k_s, "k_s")
-    test_ksn = _stiffnesses(test_k_sn, "test_k_sn", allow_empty=True)
-    test_ks = _stiffnesses(test_k_s, "test_k_s", allow_empty=True)
+    grids = (
+        _stiffnesses(k_t, "k_t"),
+        _stiffnesses(k_s, "k_s"),
+        _stiffnesses(test_k_sn, "test_k_sn", allow_empty=True),
+        _stiffnesses(test_k_s, "test_k_s", allow_empty=True),
+    )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"the suite seed must be a non-negative whole number, got {seed!r}")
     if not teleop.mean < 0:
         raise ConfigError(f"the suite's input force must push: its mean must be negative, got {teleop.mean!r} N")
+    plans = _plan_runs(model or ModelParams(), grids, float(duration), teleop, float(noise_std))
+    _check_outdir(outdir, force)
+
+    from stiffcli.io.atomic import staged_dir  # the writers load only when a suite is written
+
+    with staged_dir(outdir, force=force, owned=(*_SPLITS, SUITE_FILE)) as tmp:
+        runs = _write_runs(tmp, plans, seed, teleop)
+        n = plans[0][0][1].n_samples
+        manifest = _manifest(
+            runs, seed=seed, noise_std=float(noise_std), duration=float(duration), samples=n, teleop=teleop, grids=grids
+        )
+        (tmp / SUITE_FILE).write_text(json.dumps(manifest, indent=2, allow_nan=False) + "\n")
+    return SuiteResult(outdir=outdir, runs=tuple(runs), samples_per_run=n)
+
+
+def _check_outdir(outdir: Path, force: bool) -> None:
+    """Refuse a file, or a non-empty folder without ``force``, before anything is simulated."""
+    if outdir.exists() and not outdir.is_dir():
+        raise OutputError(f"{outdir} is a file, not a folder; give the suite a folder")
+    if outdir.is_dir() and any(outdir.iterdir()) and not force:
+        raise OutputError(f"folder {outdir} is not empty; pass --force to replace its suite or choose another folder")
+
+
+def _plan_runs(
+    model: ModelParams,
+    grids: tuple[tuple[float, ...], ...],
+    duration: float,
+    teleop: TeleopInput,
+    noise_std: float,
+) -> list[list[tuple[str, SimConfig]]]:
+    """Per split (train, test), each run's file name and configuration, without its seed yet."""
+    train_k_t, train_k_s, test_ksn, test_ks = grids
     plans: list[list[tuple[str, SimConfig]]] = [[], []]
     for split, (nominal, true, prefix) in enumerate(((train_k_t, train_k_s, "kt"), (test_ksn, test_ks, "ksn"))):
         for K_sn in nominal:
             for K_s in true:
                 config = SimConfig(
                     model=replace(model, nominal_stiffness=K_sn),
-                    duration=float(duration),
+                    duration=duration,
                     stiffness=((0.0, K_s),),
                     environment="spring",
                     input_force=teleop,
-                    noise_std=float(noise_std),
+                    noise_std=noise_std,
                 )
                 name = f"{prefix}{_label(K_sn)}_ks{_label(K_s)}.csv"
                 if any(name == other for other, _ in plans[split]):
                     raise ConfigError(f"two runs would both be named {name}; give stiffnesses that differ in mN/m")
                 plans[split].append((name, config))
-    if outdir.exists() and not outdir.is_dir():
-        raise OutputError(f"{outdir} is a file, not a folder; give the suite a folder")
-    if outdir.is_dir() and any(outdir.iterdir()) and not force:
-        raise OutputError(f"folder {outdir} is not empty; pass --force to replace its suite or choose another folder")
+    return plans
 
-    from stiffcli.io.atomic import staged_dir  # the writers load only when a suite is written
+
+def _write_runs(tmp: Path, plans: list[list[tuple[str, SimConfig]]], seed: int, teleop: TeleopInput) -> list[SuiteRun]:
+    """Simulate every planned run with its seed into ``tmp``/<split>/<name> (log and sidecar)."""
     from stiffcli.pipeline import simulate_to_file
 
     runs: list[SuiteRun] = []
     used: set[int] = set()
-    with staged_dir(outdir, force=force, owned=(*_SPLITS, SUITE_FILE)) as tmp:
-        for split, plan in enumerate(plans):
-            (tmp / _SPLITS[split]).mkdir()
-            for index, (name, config) in enumerate(plan):
-                path = Path(_SPLITS[split]) / name
-                run_seed = _pick_seed(config, seed, split, index, used, teleop.start, path.as_posix())
-                used.add(run_seed)
-                simulate_to_file(replace(config, seed=run_seed), tmp / path, scenario="teleop")
-                runs.append(
-                    SuiteRun(path, _SPLITS[split], config.model.nominal_stiffness, config.stiffness[0][1], run_seed)
-                )
-        n = plans[0][0][1].n_samples
-        manifest = _manifest(
-            runs,
-            seed=seed,
-            noise_std=float(noise_std),
-            duration=float(duration),
-            samples=n,
-            teleop=teleop,
-            grids=(train_k_t, train_k_s, test_ksn, test_ks),
-        )
-        (tmp / SUITE_FILE).write_text(json.dumps(manifest, indent=2, allow_nan=False) + "\n")
-    return SuiteResult(outdir=outdir, runs=tuple(runs), samples_per_run=n)
+    for split, plan in enumerate(plans):
+        (tmp / _SPLITS[split]).mkdir()
+        for index, (name, config) in enumerate(plan):
+            path = Path(_SPLITS[split]) / name
+            run_seed = _pick_seed(config, seed, split, index, used, teleop.start, path.as_posix())
+            used.add(run_seed)
+            simulate_to_file(replace(config, seed=run_seed), tmp / path, scenario="teleop")
+            runs.append(
+                SuiteRun(path, _SPLITS[split], config.model.nominal_stiffness, config.stiffness[0][1], run_seed)
+            )
+    return runs
 
 
 def _pick_seed(config: SimConfig, seed: int, split: int, index: int, used: set[int], ramp: float, name: str) -> int:
+    """The seed of one run's input realisation, derived from the suite's ``seed``, the split and
+    the run's index; no two runs of the suite share a seed, so the test inputs are not used in
+    training. A draw whose noise-free contact force would become positive somewhere is replaced by
+    the next one, so every run pushes throughout; that happens where the loop rings after a strong
+    underestimation of K_s (with Table 7.1, K_sn = 400 N/m becomes unstable from K_s = 1480 N/m:
+    Table 6.4's runs at K_s = 1500-1600 N/m oscillate with growing amplitude, bounded over 1 s).
+    """
     for draw in range(_MAX_DRAWS):
         candidate = _run_seed(seed, split, index, draw)
         if candidate not in used and _pushes(replace(config, seed=candidate), ramp):
