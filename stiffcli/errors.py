@@ -22,6 +22,7 @@ __all__ = [
     "BadSamplesError",
     "TimeStampError",
     "OutputError",
+    "ModelFileError",
 ]
 
 
@@ -63,6 +64,10 @@ class TimeStampError(LogFormatError):
 
 class OutputError(StiffcliError, OSError):
     """Outputs cannot be written where asked (for example a non-empty folder without --force)."""
+
+
+class ModelFileError(StiffcliError, ValueError):
+    """An ANNE model file is missing, corrupt or not a stiffcli model."""
 
 
 def did_you_mean(word: str, choices: Sequence[str]) -> str:

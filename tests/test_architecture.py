@@ -1,5 +1,6 @@
 """The house rules of docs/architecture.md, read from the package's source with ``ast``: imports go
-one way, down the layers, and no module imports itself back through others."""
+one way, down the layers, and no module imports itself back through others; no function is longer
+than 60 lines; no module takes another's private names; each estimator is named in one module."""
 
 from __future__ import annotations
 
@@ -117,3 +118,53 @@ def test_each_estimator_is_named_in_one_module():
         where = sorted(str(p.relative_to(PACKAGE)) for p, found in constants.items() if name in found)
         own = str(Path(sys.modules[spec.cls.__module__].__file__).resolve().relative_to(PACKAGE))
         assert where == [own], f"{name!r} is written in {where}, not only in {own}"
+
+
+# --- the shape of the code ------------------------------------------------------------------------
+
+MAX_LINES = 60  # from the def line to the function's last line, docstring included
+
+
+def _sources() -> list[tuple[str, ast.Module]]:
+    return [
+        (path.relative_to(PACKAGE).as_posix(), ast.parse(path.read_text(encoding="utf-8"), filename=str(path)))
+        for path in sorted(PACKAGE.rglob("*.py"))
+    ]
+
+
+def _long_functions(files: list[tuple[str, ast.Module]]) -> list[str]:
+    return [
+        f"stiffcli/{name}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1} lines)"
+        for name, tree in files
+        for node in ast.walk(tree)
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+        and node.end_lineno is not None
+        and node.end_lineno - node.lineno + 1 > MAX_LINES
+    ]
+
+
+def test_the_checks_see_every_module_and_measure_from_the_def_line():
+    files = dict(_sources())
+    assert {"estimators/coba.py", "cli/estimate.py", "__init__.py"} <= set(files)
+    tree = ast.parse("@decorator\ndef f():\n" + '    """doc"""\n' + "    x = 1\n" * (MAX_LINES - 2))
+    assert _long_functions([("x.py", tree)]) == []
+    tree = ast.parse("def f():\n" + '    """doc"""\n' + "    x = 1\n" * (MAX_LINES - 1))
+    assert _long_functions([("x.py", tree)]) == [f"stiffcli/x.py:1 f ({MAX_LINES + 1} lines)"]
+
+
+def test_no_function_is_longer_than_60_lines():
+    offenders = _long_functions(_sources())
+    assert not offenders, "split these functions by what they do:\n" + "\n".join(offenders)
+
+
+def test_no_module_imports_another_modules_private_names():
+    """A helper two modules share is public in a module both import (e.g. estimators.recursions)."""
+    offenders = [
+        f"stiffcli/{name}:{node.lineno} imports {alias.name} from {node.module}"
+        for name, tree in _sources()
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("stiffcli")
+        for alias in node.names
+        if alias.name.startswith("_") and not alias.name.startswith("__")
+    ]
+    assert not offenders, "\n".join(offenders)

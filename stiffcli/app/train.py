@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stiffcli.anne.train import TRUTH, TrainingRun, TrainOptions, TrainReport, build_datasets, train_bank
+from stiffcli.anne.train import TRUTH, TrainingRun, TrainOptions, TrainReport, build_datasets, require_torch, train_bank
 from stiffcli.app.estimate import estimate_log
 from stiffcli.config import UserConfig
 from stiffcli.errors import OutputError, StiffcliError
@@ -60,9 +60,10 @@ def train_anne(
     """Build the data sets, train the bank and write the model file (whole or not at all).
 
     Raises:
-        StiffcliError: see ``training_runs`` and ``build_datasets``; OutputError if ``out`` exists
-            and ``force`` is False.
+        StiffcliError: see ``training_runs`` and ``build_datasets``, and when PyTorch is not
+            installed; OutputError if ``out`` exists and ``force`` is False.
     """
+    require_torch()
     if out.exists() and not force:
         raise OutputError(f"{out} exists; pass --force to overwrite it")
     datasets, report = build_datasets(training_runs(paths, options.labels, user or UserConfig()), options)

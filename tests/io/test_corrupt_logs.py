@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from message_logs import invoke, one_line_error
 
 from stiffcli.app.estimate import estimate_log
 from stiffcli.app.inspect import inspect_log
 from stiffcli.errors import StiffcliError
 from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
+from tests.cli_helpers import invoke, one_line_error
 
 # stem -> (log name, simulate format, ROS 2 storage)
 FORMATS = {

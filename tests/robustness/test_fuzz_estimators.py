@@ -20,8 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fuzzkit import ROBUST, ROBUST_KNOWN_BUGS
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from stiffcli.config import Config
@@ -31,6 +30,7 @@ from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
 from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
+from tests.robustness.fuzzkit import ROBUST
 
 # extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
 NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": set()}
@@ -106,17 +106,9 @@ def _check_trace(name, trace, n):
 # the same properties must hold for every physically possible magnitude.
 physical = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_subnormal=True)
 
-ARBITRARY_XFAIL: dict[str, str] = {}  # none left: huge magnitudes give BadSamplesError
 
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=ARBITRARY_XFAIL[n])) if n in ARBITRARY_XFAIL else n
-        for n in NAMES
-    ],
-)
-@ROBUST_KNOWN_BUGS
+@pytest.mark.parametrize("name", NAMES)
+@ROBUST
 @given(values=signal_sets())
 def test_run_on_arbitrary_finite_signals_works_or_raises_our_error(base_config, name, values):
     est = base_config.estimator(name)
@@ -127,9 +119,22 @@ def test_run_on_arbitrary_finite_signals_works_or_raises_our_error(base_config, 
     _check_trace(name, trace, len(values["force"]))
 
 
+# Found by the generator only when other tests had loaded more modules first (hypothesis draws
+# constants from every local module in sys.modules): a subnormal position made rls-joint's slope
+# subnormal and X_0 = X_r - c/a overflow. Given explicitly, it runs in every order.
+SUBNORMAL_SLOPE = {
+    "force": np.array([0.0, 0.0, 1.0, 2.0]),
+    "command": np.zeros(4),
+    "reference": np.zeros(4),
+    "position": np.array([0.0, 0.0, 0.0, 5e-324]),
+    "active_state": np.zeros(4),
+}
+
+
 @pytest.mark.parametrize("name", NAMES)
 @ROBUST
 @given(values=signal_sets(magnitude=physical, bound=1e6))
+@example(values=SUBNORMAL_SLOPE)
 def test_run_on_physical_magnitudes_is_finite_and_warning_free(base_config, name, values):
     est = base_config.estimator(name)
     signals = _signals_for(est, values)
