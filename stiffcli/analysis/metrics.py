@@ -87,9 +87,7 @@ def estimator_metrics(
     estimate = np.asarray(estimate, dtype=float)
     _check_inputs(t, estimate, force, truth, episodes, band, free_space_threshold)
     N = estimate.shape[0]
-    in_contact = np.zeros(N, dtype=bool)
-    for e in episodes:
-        in_contact[e.start : e.stop] = True
+    in_contact = _inside(episodes, N)
     medians = [_median(estimate[e.start : e.stop]) for e in episodes]
     out: dict[str, float | int | None | list] = {
         "time_to_band_s": None,
@@ -120,6 +118,14 @@ def estimator_metrics(
         out["rmse"] = _float(float(np.sqrt(np.mean(err**2))))
         out["median_relative_error"] = _float(float(np.median(np.abs(err) / K[judged])))
     return out
+
+
+def _inside(episodes: list[Episode], n: int) -> np.ndarray:
+    """True for the samples inside an episode, shape (n,)."""
+    inside = np.zeros(n, dtype=bool)
+    for e in episodes:
+        inside[e.start : e.stop] = True
+    return inside
 
 
 def _check_inputs(
