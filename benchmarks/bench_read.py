@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from stiffcli.io import open_message_log
-from stiffcli.io.paths import parse_path
-from stiffcli.io.topics import extract
+from stiffcli.io.messages.paths import parse_path
+from stiffcli.io.messages.topics import extract
 from stiffcli.io.writers import EPOCH_NS, write_message_log
 
 TOPIC = "/ft_sensor/wrench"

@@ -22,9 +22,13 @@ from stiffcli.estimators.asba import AsbaParams
 from stiffcli.estimators.coba import CobaParams
 from stiffcli.estimators.coba_window import CobaWindowParams
 from stiffcli.estimators.rls import RlsParams
+from stiffcli.io import AXES, CANONICAL_SIGNALS, LogOptions
+from stiffcli.io.options import number as _number
+from stiffcli.io.options import toml_key as _toml_key
 from stiffcli.model.params import ModelParams
 
 __all__ = [
+    "AXES",
     "CANONICAL_SIGNALS",
     "Config",
     "LogOptions",
@@ -35,71 +39,8 @@ __all__ = [
     "with_signals",
 ]
 
-CANONICAL_SIGNALS = (
-    "t",
-    "force",
-    "command",
-    "reference",
-    "position",
-    "active_state",
-    "nominal_stiffness",
-    "stiffness",
-)
-
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
 _TABLES = ("model", "coba", "coba-window", "asba", "rls", "anne", "signals", "log", "simulate")
-
-
-@dataclass(frozen=True)
-class LogOptions:
-    """How to read a message log (MCAP, ROS bag); the [log] table.
-
-    Attributes:
-        axis: task axis for automatic force/position mapping ("x", "y" or "z"), or several
-            (("x", "y", "z"), also written "x,y,z"): each is estimated on its own (``axes``).
-        time: "auto" (header stamp when present and non-zero, else log time), "header" or "log".
-        offsets: seconds added to the stamps of each named signal ([log.offsets]).
-        resample: put logs with gaps, irregular, repeated or out-of-order stamps on a uniform grid
-            at the model's ts instead of stopping with an error.
-    """
-
-    axis: str | tuple[str, ...] = "z"
-    time: str = "auto"
-    offsets: Mapping[str, float] = field(default_factory=dict)
-    resample: bool = False
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "axis", _axes(self.axis))
-        if self.time not in ("auto", "header", "log"):
-            raise ConfigError(f"[log] time must be auto, header or log, got {self.time!r}")
-        for name, value in self.offsets.items():
-            if name not in CANONICAL_SIGNALS[1:]:
-                raise ConfigError(
-                    f"[log.offsets] {_toml_key(name)}: not a signal; signals are: {', '.join(CANONICAL_SIGNALS[1:])}"
-                )
-            _number("log.offsets", name, value)
-
-    @property
-    def axes(self) -> tuple[str, ...]:
-        """The task axes to estimate, in the order given."""
-        return (self.axis,) if isinstance(self.axis, str) else tuple(self.axis)
-
-
-AXES = ("x", "y", "z")
-
-
-def _axes(value: Any) -> str | tuple[str, ...]:
-    """One axis as a string, several as a tuple; from "z", "x,y,z" or ["x", "y", "z"]."""
-    items = value.split(",") if isinstance(value, str) else value
-    if not isinstance(items, (list, tuple)) or not items:
-        raise ConfigError(f"[log] axis must be x, y or z, or a list of them, got {value!r}")
-    axes = tuple(a.strip() if isinstance(a, str) else a for a in items)
-    for a in axes:
-        if a not in AXES:
-            raise ConfigError(f"[log] axis must be x, y or z, or a list of them such as x,y,z; got {value!r}")
-    if len(set(axes)) != len(axes):
-        raise ConfigError(f"[log] axis names an axis twice: {value!r}")
-    return axes[0] if len(axes) == 1 else axes
 
 
 @dataclass(frozen=True)
@@ -177,23 +118,9 @@ def merge_tables(*layers: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str
     return out
 
 
-def _toml_key(name: str) -> str:
-    """A key as TOML writes it: bare when it can be, else quoted, so that a line break or a control
-    character in a file's key cannot split an error message over lines."""
-    return name if name and all(c.isascii() and (c.isalnum() or c in "-_") for c in name) else json.dumps(name)
-
-
 def _suggest(word: str, choices: tuple[str, ...] | list[str]) -> str:
     close = difflib.get_close_matches(word, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
-
-
-def _number(table: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"[{table}] {key} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"[{table}] {key} must be finite, got {value!r}")
-    return float(value)
 
 
 def _numbers(table: str, key: str, value: Any) -> tuple[float, ...]:

@@ -220,6 +220,21 @@ def reading_config(
     )
 
 
+def _with_sidecar(path: Path, logs: dict[str, Log]) -> dict[str, Log]:
+    """Each Log with the log's sidecar config (if any) merged over its own metadata, and a note
+    naming where the model parameters came from."""
+    first = next(iter(logs.values()))
+    meta, meta_sources = first.meta, first.meta_sources
+    side = sidecar_path(path)
+    if side.is_file() and side != path:
+        meta = merge_tables(meta, load_toml(side))
+        meta_sources += (str(side),)
+    if not meta_sources:
+        return logs
+    note = "model parameters from " + " and ".join(Path(s).name for s in meta_sources)
+    return {a: replace(log, meta=meta, meta_sources=meta_sources, notes=log.notes + (note,)) for a, log in logs.items()}
+
+
 def _trim_leading(log: Log, names: Sequence[str], start: int | None = None) -> Log:
     """Drop the samples before every signal in ``names`` has had its first message (or before
     ``start``, if given: a later start shared by several axes)."""
@@ -268,7 +283,7 @@ def estimate_log(
     user = load_toml(config_path) if config_path is not None else {}
     log_cli = {k: v for k, v in (("axis", axis), ("time", time_source), ("resample", resample)) if v is not None}
     reading = reading_config(path, user, overrides, log_cli)
-    logs = read_log_axes(path, reading.signals, reading.log)
+    logs = _with_sidecar(path, read_log_axes(path, reading.signals, reading.log))
     first = next(iter(logs.values()))
     sources = first.meta_sources + ((str(config_path),) if config_path else ())
     base = resolve_config(first.meta, user, overrides, sources)
@@ -628,8 +643,7 @@ def inspect_log(
         StiffcliError: for unreadable logs; an ambiguous or missing mapping is reported, not raised.
     """
     from stiffcli.io import open_message_log, sniff
-    from stiffcli.io.messages import resolve_signal_map
-    from stiffcli.io.topics import numeric_fields
+    from stiffcli.io.messages import numeric_fields, resolve_signal_map
 
     user = load_toml(config_path) if config_path is not None else {}
     reading = reading_config(path, user, signal_overrides or {}, {"axis": axis} if axis else {})

@@ -19,10 +19,11 @@ from stiffcli.errors import (
     TimeStampError,
 )
 from stiffcli.estimators.coba import Coba, CobaParams
-from stiffcli.io import csv_text, read_log, write_csv_log
+from stiffcli.io import LogOptions, csv_text, read_log, read_log_axes, write_csv_log
 from stiffcli.model.params import ModelParams
 from stiffcli.pipeline import (
     ESTIMATORS,
+    _with_sidecar,
     estimate_log,
     estimates_table,
     make_estimator,
@@ -63,7 +64,42 @@ def test_simulate_to_file_writes_log_and_sidecar(tmp_path):
     assert side["simulate"]["noise_std"] == 0.04
     assert side["simulate"]["stiffness_schedule"] == [[0.0, 2000.0]]
     assert side["simulate"]["input_steps"] == [[0.2, -5.0]]
-    assert log.meta == side
+    assert _with_sidecar(out, {"z": log})["z"].meta == side
+
+
+def test_with_sidecar_attaches_the_sidecar(tmp_path):
+    result = simulate(_step_config(duration=0.1))
+    path = tmp_path / "run.csv"
+    write_csv_log(path, result.t, result.signals)
+    (tmp_path / "run.toml").write_text('[model]\nts = 0.0012\nkd = 12.5\n\n[simulate]\nscenario = "step"\n')
+    log = _with_sidecar(path, {"z": read_log(path)})["z"]
+    assert log.meta == {"model": {"ts": 0.0012, "kd": 12.5}, "simulate": {"scenario": "step"}}
+    assert log.meta_sources == (str(tmp_path / "run.toml"),)
+    assert log.notes == ("model parameters from run.toml",)
+    assert np.array_equal(log.signals["force"], result.signals["force"])
+
+
+def test_with_sidecar_merges_over_the_metadata_record_and_notes_last(tmp_path):
+    out = tmp_path / "run.mcap"
+    simulate_to_file(_step_config(duration=0.1), out, scenario="step", fmt="mcap")
+    (tmp_path / "run.toml").write_text("[model]\nkd = 12.5\n")
+    logs = read_log_axes(out, options=LogOptions(axis=("x", "z")))
+    merged = _with_sidecar(out, logs)
+    for axis, log in merged.items():
+        assert log.meta["model"]["kd"] == 12.5
+        assert {k: v for k, v in log.meta["model"].items() if k != "kd"} == {
+            k: v for k, v in logs[axis].meta["model"].items() if k != "kd"
+        }
+        assert log.meta_sources == (f"{out} (metadata record)", str(tmp_path / "run.toml"))
+        assert log.notes == logs[axis].notes + ("model parameters from run.mcap (metadata record) and run.toml",)
+
+
+def test_with_sidecar_without_any_metadata_changes_nothing(tmp_path):
+    result = simulate(_step_config(duration=0.1))
+    path = tmp_path / "run.csv"
+    write_csv_log(path, result.t, result.signals)
+    logs = {"z": read_log(path)}
+    assert _with_sidecar(path, logs) is logs
 
 
 def test_simulate_to_file_refuses_overwrite(tmp_path):

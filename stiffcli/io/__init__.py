@@ -1,4 +1,9 @@
-"""Reading and writing logs. ``read_log`` picks the reader by content."""
+"""Reading and writing logs: the facade of the package. ``read_log`` picks the reader by content.
+
+One package per message container (``mcap``, ``rosbag1``, ``rosbag2``) over the shared
+``messages`` pieces; ``csv`` for CSV logs. A Log carries only its container's own metadata (an
+MCAP file's metadata record); the sidecar config is the caller's to add.
+"""
 
 from __future__ import annotations
 
@@ -6,24 +11,29 @@ from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 
-from stiffcli.config import load_toml, merge_tables
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
 from stiffcli.io.detect import sniff
+from stiffcli.io.discover import find_logs
 from stiffcli.io.log import Log
 from stiffcli.io.mcap import read_mcap
-from stiffcli.io.messages import LogOptions, MessageLog, assemble_axes
-from stiffcli.io.rosbag import read_rosbag
+from stiffcli.io.messages import MessageLog, assemble_axes
+from stiffcli.io.options import AXES, CANONICAL_SIGNALS, LogOptions
+from stiffcli.io.rosbag1 import read_rosbag1
+from stiffcli.io.rosbag2 import read_rosbag2
 from stiffcli.io.timebase import TimeInfo, check_timebase
 
 __all__ = [
+    "AXES",
+    "CANONICAL_SIGNALS",
     "Log",
     "LogOptions",
     "MessageLog",
-    "open_message_log",
     "TimeInfo",
     "check_timebase",
     "csv_text",
+    "find_logs",
+    "open_message_log",
     "read_log",
     "read_log_axes",
     "sidecar_path",
@@ -55,15 +65,14 @@ def open_message_log(path: Path, kind: str | None = None) -> MessageLog:
     if kind == "rosbag1":
         if path.suffix != ".bag":
             raise LogFormatError(f"{path} is a ROS 1 bag; name it *.bag so that it opens as one")
-        return read_rosbag(path, ros1=True)
+        return read_rosbag1(path)
     if kind in ("sqlite", "rosbag2-folder"):
-        return read_rosbag(path, ros1=False)
+        return read_rosbag2(path)
     raise LogFormatError(f"{path} is a CSV log, not a message log")
 
 
 def read_log(path: Path, signal_map: Mapping[str, str] | None = None, options: LogOptions | None = None) -> Log:
-    """Read the log at ``path`` (CSV, MCAP, ROS 1 or ROS 2 bag) with its sidecar config, if any, for
-    the first axis of ``options``.
+    """Read the log at ``path`` (CSV, MCAP, ROS 1 or ROS 2 bag) for the first axis of ``options``.
 
     Raises:
         LogNotFoundError, LogFormatError, MissingSignalError, TimeStampError: see the readers.
@@ -77,7 +86,7 @@ def read_log_axes(
     path: Path, signal_map: Mapping[str, str] | None = None, options: LogOptions | None = None
 ) -> dict[str, Log]:
     """Read the log at ``path`` once and return one Log per axis of ``options.axes`` (in that order),
-    each with the sidecar config.
+    each with the log's own metadata (an MCAP metadata record) in ``meta`` and ``meta_sources``.
 
     Raises:
         LogNotFoundError, LogFormatError, MissingSignalError, TimeStampError, ConfigError: see the
@@ -86,18 +95,10 @@ def read_log_axes(
     options = options or LogOptions()
     kind = sniff(path)
     if kind == "csv":
-        logs = read_csv_axes(path, signal_map, options.axes)
-    else:
-        logs = assemble_axes(open_message_log(path, kind), signal_map or {}, options)
+        return read_csv_axes(path, signal_map, options.axes)
+    logs = assemble_axes(open_message_log(path, kind), signal_map or {}, options)
     first = next(iter(logs.values()))
-    meta_sources: tuple[str, ...] = (f"{path} (metadata record)",) if first.meta else ()
-    meta = first.meta
-    side = sidecar_path(path)
-    if side.is_file() and side != path:
-        meta = merge_tables(meta, load_toml(side))
-        meta_sources += (str(side),)
-    notes: tuple[str, ...] = ()
-    if meta_sources:
-        names = " and ".join(Path(s).name for s in meta_sources)
-        notes = (f"model parameters from {names}",)
-    return {a: replace(log, meta=meta, meta_sources=meta_sources, notes=log.notes + notes) for a, log in logs.items()}
+    if not first.meta:
+        return logs
+    sources = (f"{path} (metadata record)",)
+    return {a: replace(log, meta_sources=sources) for a, log in logs.items()}

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from stiffcli.config import CANONICAL_SIGNALS
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError
 from stiffcli.io.log import Log
+from stiffcli.io.options import AXIS_PLACEHOLDER, CANONICAL_SIGNALS, SHARED_SIGNALS
 
 __all__ = [
     "read_csv_log",
@@ -29,12 +29,7 @@ __all__ = [
     "write_csv_columns",
     "csv_columns",
     "csv_text",
-    "SHARED_SIGNALS",
 ]
-
-# In a run of several axes these may come from one column for every axis; the others are per axis.
-SHARED_SIGNALS = ("nominal_stiffness", "stiffness")
-AXIS_PLACEHOLDER = "{axis}"
 
 
 def _leading_comments(path: Path) -> int:

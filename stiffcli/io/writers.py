@@ -1,7 +1,8 @@
 """Writing simulated runs as a ROS 2 force controller would record them: MCAP, ROS 1 and ROS 2 bags.
 
 Messages are real ROS types serialised by ``rosbags``; files are written by the formats' own
-writers (``mcap.writer.Writer``, ``rosbags.rosbag1.Writer``, ``rosbags.rosbag2.Writer``).
+writers (``mcap.writer.Writer``, ``rosbags.rosbag1.Writer``, ``rosbags.rosbag2.Writer``), each
+container's in its package (``mcap.writer``, ``rosbag1.writer``, ``rosbag2.writer``).
 
 Topics: the F/T sensor's ``geometry_msgs/WrenchStamped`` (force on one axis, frame
 ``ft_sensor_link``), the end effector's ``geometry_msgs/PoseStamped``, and ``std_msgs/Float64`` for
@@ -160,12 +161,19 @@ def write_message_log(
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = _tmp_beside(out, folder=fmt == "rosbag2")
     try:
+        topics = _topics(signals)
         if fmt == "mcap":
-            _write_mcap(tmp, t_ns, signals, axis, metadata_toml)
+            from stiffcli.io.mcap.writer import write_mcap
+
+            write_mcap(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), metadata_toml)
         elif fmt == "bag":
-            _write_rosbag1(tmp, t_ns, signals, axis)
+            from stiffcli.io.rosbag1.writer import write_rosbag1
+
+            write_rosbag1(tmp, topics, lambda ts: _messages(ts, True, t_ns, signals, axis))
         else:
-            _write_rosbag2(tmp, t_ns, signals, axis, storage)
+            from stiffcli.io.rosbag2.writer import write_rosbag2
+
+            write_rosbag2(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), storage)
         if out.is_dir():
             shutil.rmtree(out)
         os.replace(tmp, out)
@@ -176,62 +184,3 @@ def write_message_log(
             shutil.rmtree(tmp.parent, ignore_errors=True)
         elif tmp.exists():
             tmp.unlink()
-
-
-def _write_mcap(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str, metadata_toml: str) -> None:
-    from mcap.writer import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    with open(path, "wb") as fh:
-        writer = Writer(fh)
-        writer.start(profile="ros2", library="stiffcli")
-        channels: dict[str, int] = {}
-        schemas: dict[str, int] = {}
-        for topic, msgtype in _topics(signals):
-            if msgtype not in schemas:
-                text, _ = ts.generate_msgdef(msgtype, ros_version=2)
-                schemas[msgtype] = writer.register_schema(msgtype, "ros2msg", text.encode())
-            channels[topic] = writer.register_channel(topic, "cdr", schemas[msgtype])
-        for seq, (topic, msgtype, log_ns, msg) in enumerate(_messages(ts, False, t_ns, signals, axis)):
-            writer.add_message(
-                channels[topic],
-                log_time=log_ns,
-                data=bytes(ts.serialize_cdr(msg, msgtype)),
-                publish_time=log_ns,
-                sequence=seq,
-            )
-        if metadata_toml:
-            from stiffcli.io.mcap import METADATA_KEY, METADATA_NAME
-
-            writer.add_metadata(METADATA_NAME, {METADATA_KEY: metadata_toml})
-        writer.finish()
-
-
-def _write_rosbag1(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str) -> None:
-    from rosbags.rosbag1 import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS1_NOETIC)
-    bag = Writer(path)
-    bag.set_compression(Writer.CompressionFormat.LZ4)  # as `rosbag record --lz4`
-    with bag as writer:
-        _fill_bag(writer, ts, True, t_ns, signals, axis)
-
-
-def _write_rosbag2(path: Path, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str, storage: str) -> None:
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    with Writer(path, version=9, storage_plugin=plugin) as writer:
-        _fill_bag(writer, ts, False, t_ns, signals, axis)
-
-
-def _fill_bag(writer: Any, ts: Any, ros1: bool, t_ns: np.ndarray, signals: Mapping[str, np.ndarray], axis: str) -> None:
-    """Add the connections and every message to an open rosbags writer (ROS 1 or ROS 2)."""
-    conns = {topic: writer.add_connection(topic, msgtype, typestore=ts) for topic, msgtype in _topics(signals)}
-    serialize = ts.serialize_ros1 if ros1 else ts.serialize_cdr
-    for topic, msgtype, log_ns, msg in _messages(ts, ros1, t_ns, signals, axis):
-        writer.write(conns[topic], log_ns, bytes(serialize(msg, msgtype)))

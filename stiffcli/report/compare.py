@@ -17,42 +17,14 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.config import dump_toml
-from stiffcli.errors import ConfigError, LogNotFoundError, StiffcliError, UnavailableSignalError
+from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
+from stiffcli.io import find_logs
 from stiffcli.io.atomic import staged_dir
 from stiffcli.report.colours import ESTIMATOR_COLOURS, PNG_METADATA
 
 __all__ = ["LogComparison", "Comparison", "find_logs", "compare_logs", "write_comparison"]
 
-LOG_SUFFIXES = (".csv", ".mcap", ".bag", ".db3")
 COMPARE_FILES = ("metrics.csv", "tracking.csv", "summary.json", "report.html", "report.md")
-
-
-def find_logs(paths: Sequence[Path]) -> list[Path]:
-    """Logs named on the command line; a folder stands for the logs directly inside it (files with a
-    log suffix and ROS 2 bag folders).
-
-    Raises:
-        LogNotFoundError: a path that does not exist, or a folder without logs.
-    """
-    out: list[Path] = []
-    for path in paths:
-        if not path.exists():
-            raise LogNotFoundError(f"log not found: {path} (check the path)")
-        if path.is_dir() and not (path / "metadata.yaml").is_file():
-            found = sorted(
-                p
-                for p in path.iterdir()
-                if (p.is_file() and p.suffix.lower() in LOG_SUFFIXES and not p.name.startswith("."))
-                or (p.is_dir() and (p / "metadata.yaml").is_file())
-            )
-            if not found:
-                raise LogNotFoundError(
-                    f"no logs in {path} (looked for {', '.join(LOG_SUFFIXES)} and ROS 2 bag folders)"
-                )
-            out.extend(found)
-        else:
-            out.append(path)
-    return list(dict.fromkeys(out))
 
 
 @dataclass

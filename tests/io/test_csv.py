@@ -167,13 +167,12 @@ def test_empty_file(tmp_path):
         read_csv_log(path)
 
 
-def test_read_log_attaches_sidecar(tmp_path, sim):
+def test_read_log_leaves_the_sidecar_to_the_pipeline(tmp_path, sim):
     path = tmp_path / "run.csv"
     write_csv_log(path, sim.t, sim.signals)
     (tmp_path / "run.toml").write_text('[model]\nts = 0.0012\nkd = 12.5\n\n[simulate]\nscenario = "step"\n')
     log = read_log(path)
-    assert log.meta == {"model": {"ts": 0.0012, "kd": 12.5}, "simulate": {"scenario": "step"}}
-    assert any("run.toml" in note for note in log.notes)
+    assert log.meta == {} and log.meta_sources == () and log.notes == ()
     assert np.array_equal(log.signals["force"], sim.signals["force"])
 
 

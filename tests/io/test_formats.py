@@ -37,8 +37,9 @@ from message_logs import (
 
 from stiffcli.errors import LogFormatError, MissingSignalError
 from stiffcli.io import LogOptions, csv_text, open_message_log, read_log, sniff
-from stiffcli.io.paths import parse_path
-from stiffcli.io.topics import extract
+from stiffcli.io.messages.paths import parse_path
+from stiffcli.io.messages.topics import extract
+from stiffcli.pipeline import estimate_log
 from stiffcli.sim import ScenarioOptions, build_scenario
 
 KS, KSN = SIM_KS, SIM_KSN
@@ -106,7 +107,10 @@ def test_mcap_carries_the_model_and_no_sidecar_is_written(simulated):
     meta = open_message_log(paths["run_mcap"]).meta
     assert meta["model"]["nominal_stiffness"] == KSN
     assert meta["simulate"]["noise_std"] == 0.04 and meta["simulate"]["seed"] == 7
-    assert any("model parameters" in n and "metadata" in n for n in read_log(paths["run_mcap"]).notes)
+    log = read_log(paths["run_mcap"])
+    assert log.meta == meta and log.meta_sources == (f"{paths['run_mcap']} (metadata record)",)
+    assert not any("model parameters" in n for n in log.notes)  # the pipeline names where the model came from
+    assert any("model parameters" in n and "metadata" in n for n in estimate_log(paths["run_mcap"]).log.notes)
 
 
 def test_estimates_are_byte_identical_across_formats(estimated):

@@ -1,4 +1,4 @@
-"""``stiffcli compare`` as a library: find_logs, compare_logs and write_comparison.
+"""``stiffcli compare`` as a library: compare_logs and write_comparison (find_logs: tests/io/test_discover.py).
 
 Every log is simulated in ``tmp_path`` with the thesis loop; ASBA's curve bank is cached under a
 temporary XDG_CACHE_HOME, never in the user's home.
@@ -16,11 +16,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from stiffcli.errors import ConfigError, LogNotFoundError, OutputError, StiffcliError
+from stiffcli.errors import ConfigError, OutputError, StiffcliError
 from stiffcli.io import csv_text
 from stiffcli.pipeline import ESTIMATORS, estimate_log, simulate_to_file
 from stiffcli.report import compare as compare_module
-from stiffcli.report.compare import Comparison, compare_logs, find_logs, write_comparison
+from stiffcli.report.compare import Comparison, compare_logs, write_comparison
 from stiffcli.report.metrics import estimator_metrics
 from stiffcli.report.summary import contact_episodes
 from stiffcli.sim import ScenarioOptions, build_scenario
@@ -115,65 +115,6 @@ def _csv_rows(path: Path) -> list[dict[str, str]]:
 
 def _csv_number(text: str) -> float | None:
     return None if text == "" else float(text)
-
-
-# --- find_logs -----------------------------------------------------------------------------------
-
-
-def _touch(path: Path, data: bytes = b"t,force\n") -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(data)
-    return path
-
-
-@pytest.fixture
-def log_folder(tmp_path) -> Path:
-    d = tmp_path / "logs"
-    for name in ("a.csv", "b.MCAP", "c.bag", "d.db3", "a.toml", "a.png", "README.md", ".hidden.csv", "notes.txt"):
-        _touch(d / name)
-    _touch(d / "bag2" / "metadata.yaml", b"rosbag2_bagfile_information: {}\n")
-    _touch(d / "bag2" / "bag2_0.db3")
-    _touch(d / "nested" / "deep.csv")  # a folder without metadata.yaml is not a log, nor searched
-    (d / "folder.csv").mkdir()  # a folder named like a log file is not one
-    return d
-
-
-def test_find_logs_in_a_folder(log_folder):
-    d = log_folder
-    assert find_logs([d]) == [d / "a.csv", d / "b.MCAP", d / "bag2", d / "c.bag", d / "d.db3"]
-
-
-def test_find_logs_keeps_files_and_bag_folders_given_directly(log_folder):
-    d = log_folder
-    # a file is kept whatever its suffix (the reader decides by content); a bag folder is one log
-    assert find_logs([d / "notes.txt", d / "bag2", d / "nested" / "deep.csv"]) == [
-        d / "notes.txt",
-        d / "bag2",
-        d / "nested" / "deep.csv",
-    ]
-
-
-def test_find_logs_removes_duplicates_in_order(log_folder):
-    d = log_folder
-    found = find_logs([d / "c.bag", d, d / "a.csv", d])
-    assert found == [d / "c.bag", d / "a.csv", d / "b.MCAP", d / "bag2", d / "d.db3"]
-
-
-def test_find_logs_missing_path(log_folder):
-    missing = log_folder / "nope.csv"
-    with pytest.raises(LogNotFoundError, match="nope.csv"):
-        find_logs([log_folder, missing])
-
-
-@pytest.mark.parametrize("contents", [(), ("README.md", "run.toml", "plot.png", ".hidden.csv")])
-def test_find_logs_folder_without_logs(tmp_path, contents):
-    d = tmp_path / "empty"
-    d.mkdir()
-    for name in contents:
-        _touch(d / name)
-    (d / "sub").mkdir()
-    with pytest.raises(LogNotFoundError, match="no logs in"):
-        find_logs([d])
 
 
 # --- compare_logs --------------------------------------------------------------------------------

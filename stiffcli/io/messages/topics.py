@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import LogFormatError, MissingSignalError
-from stiffcli.io.paths import Field, Index, SignalPath
-from stiffcli.io.rosfast import FixedTopic, fixed_topic
+from stiffcli.io.messages.fixed import FixedTopic, fixed_topic
+from stiffcli.io.messages.paths import Field, Index, SignalPath
 
 __all__ = ["TopicInfo", "TopicData", "normalize_msgtype", "numeric_fields", "extract"]
 

@@ -19,14 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from stiffcli.config import AXES, CANONICAL_SIGNALS, LogOptions
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError, TimeStampError
-from stiffcli.io.csv import AXIS_PLACEHOLDER, SHARED_SIGNALS
 from stiffcli.io.log import Log
-from stiffcli.io.paths import SignalPath, parse_path
-from stiffcli.io.topics import TopicData, TopicInfo, extract
+from stiffcli.io.messages.merge import time_order
+from stiffcli.io.messages.paths import SignalPath, parse_path
+from stiffcli.io.messages.topics import TopicData, TopicInfo, extract
+from stiffcli.io.options import AXES, AXIS_PLACEHOLDER, CANONICAL_SIGNALS, SHARED_SIGNALS, LogOptions
 
-__all__ = ["LogOptions", "MessageLog", "SignalMap", "assemble", "assemble_axes", "resolve_signal_map", "NUMERIC_TYPES"]
+__all__ = ["MessageLog", "SignalMap", "assemble", "assemble_axes", "resolve_signal_map", "NUMERIC_TYPES"]
 
 SIGNAL_NAMES = CANONICAL_SIGNALS[1:]
 
@@ -111,23 +111,7 @@ def resolve_signal_map(
             no force topic, or several.
         ConfigError: a path that does not parse, or one path for several axes.
     """
-    paths: dict[str, SignalPath] = {}
-    for name, text in signal_map.items():
-        if name == "t":
-            raise ConfigError("the time of a message log comes from its stamps; --signal t= applies to CSV logs only")
-        if AXIS_PLACEHOLDER in text:
-            text = text.replace(AXIS_PLACEHOLDER, axis)
-        elif several and name not in SHARED_SIGNALS:
-            raise ConfigError(
-                f"[signals] {name} = {text!r} is one path for every axis; with several axes put {{axis}} in it "
-                f'(e.g. {name} = "/topic.wrench.force.{{axis}}" or "/topic/{name}_{{axis}}.data")'
-            )
-        path = parse_path(text)
-        if path.topic not in mlog.topics:
-            raise MissingSignalError(
-                f"topic {path.topic} (for {name!r}) is not in {mlog.path}; topics: {_topic_list(mlog.topics)}"
-            )
-        paths[name] = path
+    paths = _mapped_paths(mlog, signal_map, axis, several)
     unresolved: dict[str, str] = {}
     for name in SIGNAL_NAMES:
         if name in paths:
@@ -150,17 +134,44 @@ def resolve_signal_map(
                 f"map one with --signal {name}=/TOPIC.FIELD (stiffcli inspect lists the fields)"
             )
     if "force" not in paths:
-        have = [a for a in AXES if any(t.name.rstrip("/").endswith(f"/force_{a}") for t in mlog.topics.values())]
-        if have and axis not in have:
-            raise MissingSignalError(
-                f"{mlog.path} has no axis {axis!r} (no WrenchStamped topic and no topic force_{axis}); "
-                f"axes in the log: {', '.join(have)}"
-            )
-        raise MissingSignalError(
-            f"no force topic in {mlog.path} (no WrenchStamped topic and no numeric topic named 'force'); "
-            f"topics: {_topic_list(mlog.topics)}; map one with --signal force=/TOPIC.FIELD"
-        )
+        raise _no_force(mlog, axis)
     return SignalMap(paths=paths, unresolved=unresolved)
+
+
+def _mapped_paths(mlog: MessageLog, signal_map: Mapping[str, str], axis: str, several: bool) -> dict[str, SignalPath]:
+    """The paths of the signal map, ``{axis}`` replaced, each checked to name a topic of the log."""
+    paths: dict[str, SignalPath] = {}
+    for name, text in signal_map.items():
+        if name == "t":
+            raise ConfigError("the time of a message log comes from its stamps; --signal t= applies to CSV logs only")
+        if AXIS_PLACEHOLDER in text:
+            text = text.replace(AXIS_PLACEHOLDER, axis)
+        elif several and name not in SHARED_SIGNALS:
+            raise ConfigError(
+                f"[signals] {name} = {text!r} is one path for every axis; with several axes put {{axis}} in it "
+                f'(e.g. {name} = "/topic.wrench.force.{{axis}}" or "/topic/{name}_{{axis}}.data")'
+            )
+        path = parse_path(text)
+        if path.topic not in mlog.topics:
+            raise MissingSignalError(
+                f"topic {path.topic} (for {name!r}) is not in {mlog.path}; topics: {_topic_list(mlog.topics)}"
+            )
+        paths[name] = path
+    return paths
+
+
+def _no_force(mlog: MessageLog, axis: str) -> MissingSignalError:
+    """The error for a log in which no topic gives ``force`` on ``axis``."""
+    have = [a for a in AXES if any(t.name.rstrip("/").endswith(f"/force_{a}") for t in mlog.topics.values())]
+    if have and axis not in have:
+        return MissingSignalError(
+            f"{mlog.path} has no axis {axis!r} (no WrenchStamped topic and no topic force_{axis}); "
+            f"axes in the log: {', '.join(have)}"
+        )
+    return MissingSignalError(
+        f"no force topic in {mlog.path} (no WrenchStamped topic and no numeric topic named 'force'); "
+        f"topics: {_topic_list(mlog.topics)}; map one with --signal force=/TOPIC.FIELD"
+    )
 
 
 def _stamps(topic: TopicData, mode: str, *, clock: bool) -> tuple[np.ndarray, str]:
@@ -236,25 +247,11 @@ def _assemble_axis(
     for name, (stamps, values, source) in raw.items():
         if name == "force":
             continue
-        if (np.diff(stamps) < 0).any():
-            order = np.argsort(stamps, kind="stable")
-            stamps, values = stamps[order], values[order]
+        perm = time_order(stamps)
+        if perm is not None:
+            stamps, values = stamps[perm], values[perm]
             notes.append(f"{name}: messages out of time order on {paths[name].topic}; sorted by stamp")
-        idx = np.searchsorted(t_ns, stamps, side="right") - 1
-        before = idx < 0
-        idx = np.maximum(idx, 0)  # messages before the first force sample set the initial value
-        placed = np.zeros(n, dtype=bool)
-        last_value = np.empty(n)
-        last_value[idx] = values  # later messages on the same sample win
-        placed[idx] = True
-        kept = int(placed.sum())
-        dropped = int(values.shape[0]) - kept
-        held = np.where(placed, np.arange(n), -1)
-        np.maximum.accumulate(held, out=held)
-        signals[name] = np.where(held >= 0, last_value[np.maximum(held, 0)], np.nan)
-        first_valid[name] = int(np.argmax(held >= 0)) if (held >= 0).any() else n
-        after = ~before
-        lag = float(np.median(stamps[after] - t_ns[idx[after]])) / 1e9 if after.any() else None
+        signals[name], first_valid[name], lag, dropped = _on_force_clock(t_ns, stamps, values)
         timing[name] = _timing(paths[name], source, stamps, lag, dropped)
         if dropped:
             notes.append(f"{name}: {dropped} message(s) fell on a force sample that already had one; kept the last")
@@ -275,6 +272,31 @@ def _assemble_axis(
     )
 
 
+def _on_force_clock(
+    t_ns: np.ndarray, stamps: np.ndarray, values: np.ndarray
+) -> tuple[np.ndarray, int, float | None, int]:
+    """Messages (sorted ``stamps``, ``values``) put on the force samples ``t_ns``: each goes to the last
+    sample stamped at or before it, later ones on a sample win, and a sample without one holds the
+    previous value. Returns the samples, the first with a value, the median lag [s] of the messages
+    after the first sample, and how many messages were dropped."""
+    n = t_ns.shape[0]
+    idx = np.searchsorted(t_ns, stamps, side="right") - 1
+    before = idx < 0
+    idx = np.maximum(idx, 0)  # messages before the first force sample set the initial value
+    placed = np.zeros(n, dtype=bool)
+    last_value = np.empty(n)
+    last_value[idx] = values  # later messages on the same sample win
+    placed[idx] = True
+    dropped = int(values.shape[0]) - int(placed.sum())
+    held = np.where(placed, np.arange(n), -1)
+    np.maximum.accumulate(held, out=held)
+    samples = np.where(held >= 0, last_value[np.maximum(held, 0)], np.nan)
+    first_valid = int(np.argmax(held >= 0)) if (held >= 0).any() else n
+    after = ~before
+    lag = float(np.median(stamps[after] - t_ns[idx[after]])) / 1e9 if after.any() else None
+    return samples, first_valid, lag, dropped
+
+
 def _force_clock(
     stamps: np.ndarray, values: np.ndarray, path: SignalPath, *, sort: bool
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -284,8 +306,8 @@ def _force_clock(
     dt = np.diff(stamps)
     back = np.flatnonzero(dt < 0)
     if back.size and sort:
-        order = np.argsort(stamps, kind="stable")
-        stamps, values = stamps[order], values[order]
+        perm = time_order(stamps)
+        stamps, values = stamps[perm], values[perm]
         notes.append(f"force: {back.size} message(s) out of time order on {path.topic}; sorted by stamp")
         dt = np.diff(stamps)
     elif back.size:

@@ -29,7 +29,7 @@ from message_logs import (
 from stiffcli.errors import ConfigError, MissingSignalError, TimeStampError
 from stiffcli.io import LogOptions, read_log
 from stiffcli.io.messages import MessageLog, resolve_signal_map
-from stiffcli.io.topics import TopicInfo
+from stiffcli.io.messages.topics import TopicInfo
 from stiffcli.pipeline import estimate_log
 
 WRENCH, POSE, FLOAT64 = "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped", "std_msgs/msg/Float64"

@@ -12,30 +12,22 @@ data length u32, data; little-endian).
 
 from __future__ import annotations
 
-import bz2
-import mmap
 import struct
 from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from stiffcli.io.payloads import Payloads, ragged_take
+from stiffcli.io.messages.compression import Buffer, decompress
+from stiffcli.io.messages.errors import CorruptContainerError
+from stiffcli.io.messages.payloads import Payloads, ragged_take
 
-__all__ = ["MAGIC", "BagIndex", "BagScan", "CorruptBagError", "read_index", "scan_bag"]
+__all__ = ["MAGIC", "BagIndex", "BagScan", "read_index", "scan_bag"]
 
 MAGIC = b"#ROSBAG V2.0\n"
 _MSG_DATA, _BAG_HEADER, _INDEX_DATA, _CHUNK, _CHUNK_INFO, _CONNECTION = 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
 _U32 = struct.Struct("<I")
-Buffer = bytes | memoryview | mmap.mmap
-
-
-class CorruptBagError(Exception):
-    """The file is not a valid ROS 1 bag; ``truncated`` when it ends inside a record."""
-
-    def __init__(self, text: str, *, truncated: bool = False) -> None:
-        super().__init__(text)
-        self.truncated = truncated
+_CODECS = {"none": None, "bz2": "bz2", "lz4": "lz4"}
 
 
 @dataclass
@@ -54,15 +46,15 @@ def _fields(buf: Buffer, start: int, end: int) -> dict[str, bytes]:
     pos = start
     while pos < end:
         if pos + 4 > end:
-            raise CorruptBagError("a record header field runs past the header")
+            raise CorruptContainerError("a record header field runs past the header")
         (n,) = _U32.unpack_from(buf, pos)
         pos += 4
         if pos + n > end:
-            raise CorruptBagError("a record header field runs past the header")
+            raise CorruptContainerError("a record header field runs past the header")
         item = bytes(buf[pos : pos + n])
         name, eq, value = item.partition(b"=")
         if not eq:
-            raise CorruptBagError("a record header field has no '='")
+            raise CorruptContainerError("a record header field has no '='")
         out[name.decode("ascii", "replace")] = value
         pos += n
     return out
@@ -70,7 +62,7 @@ def _fields(buf: Buffer, start: int, end: int) -> dict[str, bytes]:
 
 def _u(value: bytes, name: str, width: int) -> int:
     if len(value) != width:
-        raise CorruptBagError(f"the {name!r} field of a record header is {len(value)} bytes, not {width}")
+        raise CorruptContainerError(f"the {name!r} field of a record header is {len(value)} bytes, not {width}")
     return int.from_bytes(value, "little")
 
 
@@ -78,13 +70,13 @@ def _record_at(buf: Buffer, pos: int, end: int, *, top: bool) -> tuple[int, int]
     """Header and data length of the record at ``pos``, which must end by ``end``."""
     what = "it ends inside a record" if top else "a record runs past its chunk"
     if pos + 4 > end:
-        raise CorruptBagError(what, truncated=top)
+        raise CorruptContainerError(what, truncated=top)
     (hl,) = _U32.unpack_from(buf, pos)
     if pos + 8 + hl > end:
-        raise CorruptBagError(what, truncated=top)
+        raise CorruptContainerError(what, truncated=top)
     (dl,) = _U32.unpack_from(buf, pos + 4 + hl)
     if pos + 8 + hl + dl > end:
-        raise CorruptBagError(what, truncated=top)
+        raise CorruptContainerError(what, truncated=top)
     return hl, dl
 
 
@@ -95,7 +87,8 @@ def _walk(buf: Buffer, start: int, end: int, *, top: bool) -> list[tuple[int, in
     unpack = _U32.unpack_from
     while pos < end:
         if pos + 8 > end:
-            raise CorruptBagError("it ends inside a record" if top else "a record runs past its chunk", truncated=top)
+            what = "it ends inside a record" if top else "a record runs past its chunk"
+            raise CorruptContainerError(what, truncated=top)
         (hl,) = unpack(buf, pos)
         if pos + 8 + hl > end:
             _record_at(buf, pos, end, top=top)  # raises
@@ -104,27 +97,6 @@ def _walk(buf: Buffer, start: int, end: int, *, top: bool) -> list[tuple[int, in
         pos += 8 + hl + dl
     if pos > end:
         _record_at(buf, out[-1][0], end, top=top)  # raises
-    return out
-
-
-def _decompress(compression: bytes, data: memoryview, size: int) -> Buffer:
-    try:
-        if compression == b"none":
-            out: Buffer = data
-        elif compression == b"bz2":
-            out = bz2.decompress(data)
-        elif compression == b"lz4":
-            import lz4.frame
-
-            out = lz4.frame.decompress(bytes(data))
-        else:
-            raise CorruptBagError(f"chunk compression {compression.decode('ascii', 'replace')!r} is not supported")
-    except CorruptBagError:
-        raise
-    except Exception as err:  # OSError/ValueError from bz2, RuntimeError from lz4: a damaged chunk
-        raise CorruptBagError(f"a {compression.decode('ascii', 'replace')} chunk does not decompress ({err})") from err
-    if len(out) != size:
-        raise CorruptBagError(f"a chunk decompresses to {len(out)} bytes, its header says {size}")
     return out
 
 
@@ -145,7 +117,8 @@ class _Scanner:
         """The records of one chunk; ``index`` holds the message offsets its index data records give."""
         size = _u(fields.get("size", b""), "size", 4)
         at = pos + 8 + hl
-        data = _decompress(fields.get("compression", b""), memoryview(self.buf)[at : at + dl], size)
+        compression = fields.get("compression", b"").decode("ascii", "replace")
+        data = decompress(compression, memoryview(self.buf)[at : at + dl], size, codecs=_CODECS)
         arr = np.frombuffer(data, dtype=np.uint8)
         rec = _indexed_records(data, arr, index) if index else None
         if rec is None:  # no usable index: walk the records one by one
@@ -245,7 +218,7 @@ def _indexed_records(data: Buffer, arr: np.ndarray, index: list[np.ndarray]) -> 
         for a, b in gaps:
             if b > a:
                 extra.extend(_walk(data, a, b, top=False))
-    except CorruptBagError:
+    except CorruptContainerError:
         return None
     rec = np.stack([P, hl, dl], axis=1)
     if extra:
@@ -274,27 +247,29 @@ def _field_layout(buf: Buffer, start: int, end: int) -> dict[str, tuple[int, int
 def _bag_header(buf: Buffer) -> tuple[int, int]:
     """Where the records after the bag header start, and the index position."""
     if bytes(buf[: len(MAGIC)]) != MAGIC:
-        raise CorruptBagError("it does not start with '#ROSBAG V2.0'")
+        raise CorruptContainerError("it does not start with '#ROSBAG V2.0'")
     end = len(buf)
     pos = len(MAGIC)
     hl, dl = _record_at(buf, pos, end, top=True)
     head = _fields(buf, pos + 4, pos + 4 + hl)
     if _u(head.get("op", b""), "op", 1) != _BAG_HEADER:
-        raise CorruptBagError("its first record is not the bag header")
+        raise CorruptContainerError("its first record is not the bag header")
     index_pos = _u(head.get("index_pos", b""), "index_pos", 8)
     data_start = pos + 8 + hl + dl
     if index_pos == 0:
-        raise CorruptBagError("it is not indexed (the recording did not finish); run 'rosbag reindex' on a copy")
+        raise CorruptContainerError("it is not indexed (the recording did not finish); run 'rosbag reindex' on a copy")
     if not data_start <= index_pos <= end:
-        raise CorruptBagError("its index position lies outside the file; reindex it with 'rosbag reindex'")
+        raise CorruptContainerError("its index position lies outside the file; reindex it with 'rosbag reindex'")
     return data_start, index_pos
 
 
 @dataclass
 class BagIndex:
-    """The index section of a bag: connection id -> (topic, message type), and messages per connection."""
+    """The index section of a bag: connection id -> (topic, message type), its message definition,
+    and messages per connection."""
 
     connections: dict[int, tuple[str, str]] = field(default_factory=dict)
+    definitions: dict[int, str] = field(default_factory=dict)
     counts: dict[int, int] = field(default_factory=dict)
 
 
@@ -302,7 +277,7 @@ def read_index(buf: Buffer) -> BagIndex:
     """The connections and message counts of the ROS 1 bag ``buf``, from its index section.
 
     Raises:
-        CorruptBagError: the file is truncated or corrupt.
+        CorruptContainerError: the file is truncated or corrupt.
     """
     _, index_pos = _bag_header(buf)
     out = BagIndex()
@@ -314,10 +289,11 @@ def read_index(buf: Buffer) -> BagIndex:
             info = _fields(buf, pos + 8 + hl, pos + 8 + hl + dl)
             topic = fields.get("topic", b"").decode("utf-8", "replace")
             out.connections[conn] = (topic, info.get("type", b"").decode("utf-8", "replace"))
+            out.definitions[conn] = info.get("message_definition", b"").decode("utf-8", "replace")
             out.counts.setdefault(conn, 0)
         elif op == bytes([_CHUNK_INFO]):
             if dl % 8:
-                raise CorruptBagError("a chunk info record's data is not whole (connection, count) pairs")
+                raise CorruptContainerError("a chunk info record's data is not whole (connection, count) pairs")
             pairs = np.frombuffer(buf, dtype="<u4", count=dl // 4, offset=pos + 8 + hl).reshape(-1, 2)
             for conn, count in pairs.tolist():
                 out.counts[conn] = out.counts.get(conn, 0) + count
@@ -328,7 +304,7 @@ def scan_bag(buf: Buffer, topics: set[str]) -> BagScan:
     """One pass over the chunks of the ROS 1 bag ``buf``; payloads of the connections on ``topics``.
 
     Raises:
-        CorruptBagError: the file is truncated or corrupt.
+        CorruptContainerError: the file is truncated or corrupt.
     """
     data_start, index_pos = _bag_header(buf)
     end = len(buf)

@@ -11,7 +11,6 @@ Record layouts: https://mcap.dev/spec (opcode u8, length u64, then the fields, l
 
 from __future__ import annotations
 
-import mmap
 import struct
 import zlib
 from collections import defaultdict
@@ -19,24 +18,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stiffcli.io.payloads import Payloads, ragged_take
+from stiffcli.io.messages.compression import Buffer, decompress
+from stiffcli.io.messages.errors import CorruptContainerError
+from stiffcli.io.messages.payloads import Payloads, ragged_take
 
-__all__ = ["MAGIC", "CorruptMcapError", "McapScan", "RawChannel", "RawSchema", "scan_mcap"]
+__all__ = ["MAGIC", "McapScan", "RawChannel", "RawSchema", "scan_mcap"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 _METADATA, _DATA_END = 0x0C, 0x0F
 _RECORD = struct.Struct("<BQ")
-Buffer = bytes | memoryview | mmap.mmap
 _MESSAGE_FIXED = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
-
-
-class CorruptMcapError(Exception):
-    """The file is not valid MCAP; ``truncated`` when it ends inside a record."""
-
-    def __init__(self, text: str, *, truncated: bool = False) -> None:
-        super().__init__(text)
-        self.truncated = truncated
 
 
 @dataclass(frozen=True)
@@ -79,7 +71,7 @@ class _Fields:
         at = self.pos
         self.pos += n
         if self.pos > self.end:
-            raise CorruptMcapError("a record's fields run past its end")
+            raise CorruptContainerError("a record's fields run past its end")
         return at
 
     def u16(self) -> int:
@@ -99,37 +91,24 @@ class _Fields:
         try:
             return self.raw(self.u32()).decode("utf-8")
         except UnicodeDecodeError as err:
-            raise CorruptMcapError(f"a string field is not UTF-8 ({err.reason})") from err
+            raise CorruptContainerError(f"a string field is not UTF-8 ({err.reason})") from err
 
     def string_map(self) -> dict[str, str]:
         n = self.u32()
         end = self.pos + n
         if end > self.end:
-            raise CorruptMcapError("a map field runs past its record's end")
+            raise CorruptContainerError("a map field runs past its record's end")
         out = {}
         while self.pos < end:
             key = self.string()
             out[key] = self.string()
         if self.pos != end:
-            raise CorruptMcapError("a map field's length disagrees with its entries")
+            raise CorruptContainerError("a map field's length disagrees with its entries")
         return out
 
 
-def _decompress(compression: str, data: memoryview, size: int) -> Buffer:
-    try:
-        if compression == "":
-            return data
-        if compression == "zstd":
-            import zstandard
-
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-        if compression == "lz4":
-            import lz4.frame
-
-            return lz4.frame.decompress(bytes(data))
-    except Exception as err:  # zstd.ZstdError, RuntimeError from lz4: a damaged chunk
-        raise CorruptMcapError(f"a {compression} chunk does not decompress ({err})") from err
-    raise CorruptMcapError(f"chunk compression {compression!r} is not supported (only zstd and lz4 are)")
+_CODECS = {"": None, "zstd": "zstd", "lz4": "lz4"}
+_ONLY = " (only zstd and lz4 are)"
 
 
 class _Scanner:
@@ -165,13 +144,13 @@ class _Scanner:
         unpack = _RECORD.unpack_from
         while pos < end:
             if pos + 9 > end:
-                raise CorruptMcapError("it ends inside a record header", truncated=top)
+                raise CorruptContainerError("it ends inside a record header", truncated=top)
             op, length = unpack(buf, pos)
             body, stop = pos + 9, pos + 9 + length
             if stop > end:
                 if top:
-                    raise CorruptMcapError("it ends inside a record", truncated=True)
-                raise CorruptMcapError("a record runs past the end of its chunk")
+                    raise CorruptContainerError("it ends inside a record", truncated=True)
+                raise CorruptContainerError("a record runs past the end of its chunk")
             if op == _MESSAGE:
                 messages.append(pos)
             elif op == _SCHEMA:
@@ -187,7 +166,7 @@ class _Scanner:
             elif top and op == _DATA_END:
                 crc = _Fields(buf, body, stop).u32()
                 if crc and zlib.crc32(buf[:pos]) != crc:
-                    raise CorruptMcapError("the data section's CRC does not match its content")
+                    raise CorruptContainerError("the data section's CRC does not match its content")
                 self.messages(buf, messages)
                 return pos
             elif top and op == _FOOTER:
@@ -203,11 +182,9 @@ class _Scanner:
         compression = f.string()
         n = f.u64()
         at = f._take(n)
-        data = _decompress(compression, memoryview(self.buf)[at : at + n], size)
-        if len(data) != size:
-            raise CorruptMcapError(f"a chunk decompresses to {len(data)} bytes, its header says {size}")
+        data = decompress(compression, memoryview(self.buf)[at : at + n], size, codecs=_CODECS, only=_ONLY)
         if crc and zlib.crc32(data) != crc:
-            raise CorruptMcapError("a chunk's CRC does not match its content")
+            raise CorruptContainerError("a chunk's CRC does not match its content")
         self.records(data, 0, len(data), top=False)
 
     def messages(self, buf: Buffer, positions: list[int]) -> None:
@@ -217,11 +194,11 @@ class _Scanner:
         pos = np.asarray(positions, dtype=np.int64)
         length = _gather(arr, pos + 1, "<u8").astype(np.int64)
         if (length < _MESSAGE_FIXED).any():
-            raise CorruptMcapError("a message record is shorter than its fixed fields")
+            raise CorruptContainerError("a message record is shorter than its fixed fields")
         cid = _gather(arr, pos + 9, "<u2").astype(np.int64)
         unknown = set(np.unique(cid).tolist()) - set(self.scan.channels)
         if unknown:
-            raise CorruptMcapError(f"messages on channel {min(unknown)}, which no channel record defines")
+            raise CorruptContainerError(f"messages on channel {min(unknown)}, which no channel record defines")
         ids, counts = np.unique(cid, return_counts=True)
         for c, k in zip(ids.tolist(), counts.tolist(), strict=True):
             self.counts[c] += k
@@ -246,14 +223,14 @@ def scan_mcap(buf: Buffer, topics: set[str] | None = None) -> McapScan:
     (all channels when None).
 
     Raises:
-        CorruptMcapError: the file is truncated or corrupt, or a CRC does not match.
+        CorruptContainerError: the file is truncated or corrupt, or a CRC does not match.
     """
     if bytes(buf[:8]) != MAGIC:
-        raise CorruptMcapError("it does not start with the MCAP magic")
+        raise CorruptContainerError("it does not start with the MCAP magic")
     s = _Scanner(buf, topics)
     stop = s.records(buf, 8, len(buf), top=True)
     if stop == len(buf):
-        raise CorruptMcapError("it ends before its Data End and Footer records", truncated=True)
+        raise CorruptContainerError("it ends before its Data End and Footer records", truncated=True)
     scan = s.scan
     scan.counts = dict(s.counts)
     for cid in s.want_ids:

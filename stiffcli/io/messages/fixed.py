@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stiffcli.io.payloads import Payloads
+from stiffcli.io.messages.payloads import Payloads
 
 __all__ = ["FixedTopic", "fixed_topic", "FAST_TYPES"]
 

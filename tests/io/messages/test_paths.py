@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from stiffcli.errors import ConfigError
-from stiffcli.io.paths import Field, Index, NameIndex, parse_path
+from stiffcli.io.messages.paths import Field, Index, NameIndex, parse_path
 
 
 @pytest.mark.parametrize(

@@ -14,10 +14,10 @@ import pytest
 from message_logs import ROS1, ROS2, float64, leaf, multiarray, pose_stamped, wrench_stamped
 
 from stiffcli.errors import LogFormatError, MissingSignalError
-from stiffcli.io.paths import parse_path
-from stiffcli.io.payloads import Payloads, ragged_take
-from stiffcli.io.rosfast import FAST_TYPES, fixed_topic
-from stiffcli.io.topics import TopicData, TopicInfo, extract, numeric_fields
+from stiffcli.io.messages.fixed import FAST_TYPES, fixed_topic
+from stiffcli.io.messages.paths import parse_path
+from stiffcli.io.messages.payloads import Payloads, ragged_take
+from stiffcli.io.messages.topics import TopicData, TopicInfo, extract, numeric_fields
 
 N = 64
 STORES = {"cdr": ROS2, "ros1": ROS1}
