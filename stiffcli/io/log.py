@@ -19,7 +19,8 @@ class Log:
         path: where it was read from.
         t: sample times [s], shape (N,).
         signals: canonical signal name -> samples, each of shape (N,).
-        meta: config tables that came with the log (its sidecar), lowest precedence.
+        meta: config tables that came with the log, lowest precedence: its container's own (an MCAP
+            metadata record); the pipeline merges the log's sidecar over them.
         sources: for each canonical signal, the column or topic path it was read from.
         notes: what the reader noticed and repaired, for the report.
         first_valid: per signal, the first sample that has a value (message logs: samples before
