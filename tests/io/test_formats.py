@@ -1,5 +1,6 @@
 """MCAP files, ROS 1 bags and ROS 2 bags (sqlite3 and mcap storage): writer -> reader round trips and
-clear errors on bad input.
+clear errors on bad input (the raw readers against the libraries' readers: tests/io/mcap,
+tests/io/rosbag1, tests/io/rosbag2).
 
 One simulated run is written in all five formats by ``simulate_to_file``; every format must read back
 to the very arrays the simulator produced and give byte-identical estimates. Logs recorded by other
@@ -24,7 +25,6 @@ from message_logs import (
     TS_NS,
     float64,
     invoke,
-    leaf,
     multiarray,
     ok,
     one_line_error,
@@ -37,8 +37,6 @@ from message_logs import (
 
 from stiffcli.errors import LogFormatError, MissingSignalError
 from stiffcli.io import LogOptions, csv_text, open_message_log, read_log, sniff
-from stiffcli.io.messages.paths import parse_path
-from stiffcli.io.messages.topics import extract
 from stiffcli.pipeline import estimate_log
 from stiffcli.sim import ScenarioOptions, build_scenario
 
@@ -624,195 +622,3 @@ def test_dropped_force_messages_are_counted_in_the_timing(tmp_path):
     bag, _ = _clock_bag(tmp_path / "dup", stamps)
     timing = read_log(bag).timing["force"]
     assert timing["dropped"] == 2 and timing["messages"] == 62, timing
-
-
-# --- the raw readers against the libraries' own readers ---------------------------------------------
-#
-# stiffcli reads MCAP chunks, ROS 1 bag chunks and ROS 2 sqlite3 tables itself. Each file here is
-# written by the format's own writer with its options (chunk sizes, compressions, no chunks at all,
-# data CRCs, several connections on one topic, messages written out of time order), and every topic's
-# log times, payloads and decoded fields must be those the library's reader gives.
-
-JOINTS = "sensor_msgs/msg/JointState"
-N_RAW = 240
-
-
-def _raw_messages(store, rng):
-    """(log_ns, topic, msgtype, msg) in write order: log times distinct, partly out of order."""
-    from message_logs import pose_stamped
-
-    log = T0_NS + np.arange(N_RAW, dtype=np.int64) * TS_NS
-    swap = rng.choice(N_RAW - 1, size=20, replace=False)
-    log[swap], log[swap + 1] = log[swap + 1].copy(), log[swap].copy()  # some messages written late
-    v = rng.normal(size=(N_RAW, 4))
-    frames = ["ft", "ft_sensor_link", "a", "abc"]  # several layouts in one topic
-    out = []
-    for k in range(N_RAW):
-        t = int(log[k])
-        out.append((t, "/ft", WRENCH, wrench_stamped(store, t - 50_000, v[k, :3], frame_id=frames[k % 4], seq=k)))
-        out.append((t + 1, "/cmd", FLOAT64, float64(store, v[k, 3])))
-        out.append((t + 2, "/arr", ARRAY, multiarray(store, v[k, : 2 + k % 2])))  # two array lengths
-        out.append((t + 3, "/pose", "geometry_msgs/msg/PoseStamped", pose_stamped(store, t, v[k, :3], seq=k)))
-        if k % 3 == 0:
-            out.append((t + 4, "/js", JOINTS, _joints(store, t, v[k])))
-    return out
-
-
-def _joints(store, t, v):
-    from message_logs import joint_state
-
-    return joint_state(store, t, ["a", "b"], v[:2], v[2:])
-
-
-def _agrees_with(mlog, expected, deserialize):
-    """Every topic of ``mlog``: the library's (log_ns, payload) list, and fast columns equal to the
-    library's decoded fields."""
-    data = mlog.load(set(expected))
-    for topic, rows in expected.items():
-        got = data[topic]
-        assert np.array_equal(got.log_ns, [t for t, _ in rows]), topic
-        assert list(got.payloads) == [p for _, p in rows], topic
-        msgs = [deserialize(p, topic) for _, p in rows]
-        if topic in ("/ft", "/cmd", "/pose"):
-            assert got.fixed is not None, topic
-            for f in got.fixed.fields():
-                assert np.array_equal(got.fixed.column(f), [float(leaf(m, f)) for m in msgs]), (topic, f)
-        if topic == "/ft":
-            assert len(got.fixed.groups) > 1  # the frame_ids give several layouts
-        if topic in ("/arr", "/js"):  # arrays of several lengths, JointState: message by message
-            assert got.fixed is None
-            first = parse_path(f"{topic}.{'data[1]' if topic == '/arr' else 'position[1]'}")
-            want = [m.data[1] if topic == "/arr" else m.position[1] for m in msgs]
-            assert np.array_equal(extract(got, first), want)
-
-
-def _mcap_reference(path):
-    from mcap.reader import make_reader
-
-    rows: dict[str, list] = {}
-    with open(path, "rb") as fh:
-        for _, channel, message in make_reader(fh, validate_crcs=True).iter_messages(log_time_order=True):
-            rows.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
-    return rows
-
-
-MCAP_OPTIONS = {
-    "zstd": {},
-    "lz4-small-chunks": {"compression": "LZ4", "chunk_size": 2048},
-    "uncompressed-small-chunks": {"compression": "NONE", "chunk_size": 1500},
-    "no-chunks": {"use_chunking": False},
-    "no-summary": {"use_statistics": False, "use_summary_offsets": False, "chunk_size": 4096},
-    "data-crcs": {"enable_data_crcs": True, "chunk_size": 8192},
-    "no-crcs": {"enable_crcs": False, "compression": "NONE"},
-}
-
-
-@pytest.mark.parametrize("options", list(MCAP_OPTIONS))
-@pytest.mark.parametrize("ros1", [False, True])
-def test_raw_mcap_reading_equals_the_mcap_library(tmp_path, options, ros1):
-    from mcap.writer import CompressionType, Writer
-
-    store = ROS1 if ros1 else ROS2
-    kw = dict(MCAP_OPTIONS[options])
-    if "compression" in kw:
-        kw["compression"] = getattr(CompressionType, kw["compression"])
-    path = tmp_path / "raw.mcap"
-    rows = _raw_messages(store, np.random.default_rng(11))
-    with open(path, "wb") as fh:
-        writer = Writer(fh, **kw)
-        writer.start(profile="ros1" if ros1 else "ros2", library="stiffcli-tests")
-        channels = {}
-        for _, topic, msgtype, _ in rows:
-            if topic not in channels:
-                text, _ = store.generate_msgdef(msgtype, ros_version=1 if ros1 else 2)
-                name = msgtype.replace("/msg/", "/") if ros1 else msgtype
-                schema = writer.register_schema(name, "ros1msg" if ros1 else "ros2msg", text.encode())
-                channels[topic] = writer.register_channel(topic, "ros1" if ros1 else "cdr", schema)
-        for seq, (log_ns, topic, msgtype, msg) in enumerate(rows):
-            data = store.serialize_ros1(msg, msgtype) if ros1 else store.serialize_cdr(msg, msgtype)
-            writer.add_message(channels[topic], log_time=log_ns, data=bytes(data), publish_time=log_ns, sequence=seq)
-        writer.finish()
-    types = {topic: msgtype for _, topic, msgtype, _ in rows}
-
-    def deserialize(data, topic):
-        return store.deserialize_ros1(data, types[topic]) if ros1 else store.deserialize_cdr(data, types[topic])
-
-    _agrees_with(open_message_log(path), _mcap_reference(path), deserialize)
-
-
-def _anyreader_reference(path, ros1):
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    rows: dict[str, list] = {}
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    with AnyReader([path], default_typestore=store) as reader:
-        for conn, stamp, raw in reader.messages():
-            rows.setdefault(conn.topic, []).append((stamp, bytes(raw)))
-    return rows
-
-
-@pytest.mark.parametrize("compression", ["none", "bz2", "lz4"])
-@pytest.mark.parametrize("chunk_threshold", [1 << 20, 3000])
-def test_raw_ros1_bag_reading_equals_rosbags(tmp_path, compression, chunk_threshold):
-    from rosbags.rosbag1 import Writer
-
-    rows = _raw_messages(ROS1, np.random.default_rng(12))
-    path = tmp_path / "raw.bag"
-    bag = Writer(path)
-    if compression != "none":
-        bag.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
-    bag.chunk_threshold = chunk_threshold
-    with bag as writer:
-        conns = {}
-        for k, (log_ns, topic, msgtype, msg) in enumerate(rows):
-            key = (topic, k % 2 if topic == "/cmd" else 0)  # two publishers on /cmd
-            if key not in conns:
-                conns[key] = writer.add_connection(topic, msgtype, typestore=ROS1, callerid=f"/node{key[1]}")
-            writer.write(conns[key], log_ns, bytes(ROS1.serialize_ros1(msg, msgtype)))
-    types = {topic: msgtype for _, topic, msgtype, _ in rows}
-    mlog = open_message_log(path)
-    assert mlog.topics["/cmd"].count == N_RAW
-    _agrees_with(mlog, _anyreader_reference(path, True), lambda data, t: ROS1.deserialize_ros1(data, types[t]))
-
-
-@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
-def test_raw_ros2_bag_reading_equals_rosbags(tmp_path, storage):
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    rows = _raw_messages(ROS2, np.random.default_rng(13))
-    if storage == "sqlite3":  # equal time stamps: the sqlite3 order is (timestamp, id), as rosbags reads it
-        rows = [(t - t % 3 if topic == "/cmd" else t, topic, m, msg) for t, topic, m, msg in rows]
-    path = tmp_path / "raw"
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    with Writer(path, version=9, storage_plugin=plugin) as writer:
-        conns = {}
-        for log_ns, topic, msgtype, msg in rows:
-            if topic not in conns:
-                conns[topic] = writer.add_connection(topic, msgtype, typestore=ROS2)
-            writer.write(conns[topic], log_ns, bytes(ROS2.serialize_cdr(msg, msgtype)))
-    types = {topic: msgtype for _, topic, msgtype, _ in rows}
-    expected = _anyreader_reference(path, False)
-    if storage == "mcap":  # the mcap storage goes through stiffcli's MCAP path: log time order
-        expected = {t: sorted(r, key=lambda x: x[0]) for t, r in expected.items()}
-    _agrees_with(open_message_log(path), expected, lambda data, t: ROS2.deserialize_cdr(data, types[t]))
-
-
-@pytest.mark.parametrize("mode", ["MESSAGE", "FILE"])
-def test_compressed_ros2_bag_goes_through_rosbags_and_agrees(tmp_path, mode):
-    """zstd-compressed ROS 2 bags are not read directly: rosbags' loop reads them, to the same result."""
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
-
-    rows = _raw_messages(ROS2, np.random.default_rng(14))
-    path = tmp_path / "zstd"
-    writer = Writer(path, version=9)
-    writer.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
-    with writer:
-        conns = {}
-        for log_ns, topic, msgtype, msg in rows:
-            if topic not in conns:
-                conns[topic] = writer.add_connection(topic, msgtype, typestore=ROS2)
-            writer.write(conns[topic], log_ns, bytes(ROS2.serialize_cdr(msg, msgtype)))
-    types = {topic: msgtype for _, topic, msgtype, _ in rows}
-    expected = _anyreader_reference(path, False)
-    _agrees_with(open_message_log(path), expected, lambda data, t: ROS2.deserialize_cdr(data, types[t]))

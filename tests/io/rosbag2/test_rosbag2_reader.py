@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from message_logs import ROS2, T0_NS, TS_NS, float64, write_rosbag2
+from raw_references import agrees_with, anyreader_reference, raw_messages
 
 from stiffcli.io import open_message_log
 from stiffcli.io.messages.payloads import Payloads
@@ -52,3 +54,45 @@ def test_an_unknown_storage_goes_through_rosbags(tmp_path, monkeypatch):
     data = open_message_log(folder).load({"/u"})["/u"]
     assert calls == [folder]
     assert [m.data for m in data.messages()] == [float(k) for k in range(N)]
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_raw_ros2_bag_reading_equals_rosbags(tmp_path, storage):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    rows = raw_messages(ROS2, np.random.default_rng(13))
+    if storage == "sqlite3":  # equal time stamps: the sqlite3 order is (timestamp, id), as rosbags reads it
+        rows = [(t - t % 3 if topic == "/cmd" else t, topic, m, msg) for t, topic, m, msg in rows]
+    path = tmp_path / "raw"
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        conns = {}
+        for log_ns, topic, msgtype, msg in rows:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=ROS2)
+            writer.write(conns[topic], log_ns, bytes(ROS2.serialize_cdr(msg, msgtype)))
+    types = {topic: msgtype for _, topic, msgtype, _ in rows}
+    expected = anyreader_reference(path, False)
+    if storage == "mcap":  # the mcap storage goes through stiffcli's MCAP path: log time order
+        expected = {t: sorted(r, key=lambda x: x[0]) for t, r in expected.items()}
+    agrees_with(open_message_log(path), expected, lambda data, t: ROS2.deserialize_cdr(data, types[t]))
+
+
+@pytest.mark.parametrize("mode", ["MESSAGE", "FILE"])
+def test_compressed_ros2_bag_goes_through_rosbags_and_agrees(tmp_path, mode):
+    """zstd-compressed ROS 2 bags are not read directly: rosbags' loop reads them, to the same result."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
+
+    rows = raw_messages(ROS2, np.random.default_rng(14))
+    path = tmp_path / "zstd"
+    writer = Writer(path, version=9)
+    writer.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
+    with writer:
+        conns = {}
+        for log_ns, topic, msgtype, msg in rows:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=ROS2)
+            writer.write(conns[topic], log_ns, bytes(ROS2.serialize_cdr(msg, msgtype)))
+    types = {topic: msgtype for _, topic, msgtype, _ in rows}
+    expected = anyreader_reference(path, False)
+    agrees_with(open_message_log(path), expected, lambda data, t: ROS2.deserialize_cdr(data, types[t]))
