@@ -395,7 +395,7 @@ def _custom_bag(path: Path, n=30):
 
 
 def test_custom_type_is_decoded_from_the_definition_in_the_bag(tmp_path):
-    """rosbags' AnyReader registers the stored definition, so the generic decoder reads it."""
+    """The generic decoder's type store registers the definition stored in the bag, and reads it."""
     load = _custom_bag(tmp_path / "custom")
     log = read_log(
         tmp_path / "custom", {"force": "/sensor.load", "position": "/sensor.vec[2]", "stiffness": "/sensor.count"}

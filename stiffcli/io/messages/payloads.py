@@ -1,6 +1,6 @@
 """The raw payloads of one topic as one byte array and message offsets (a ragged array).
 
-The raw readers (``mcapraw``, ``bagraw``, the ROS 2 sqlite3 query) slice every message of a topic out
+The raw readers (``mcap.raw``, ``rosbag1.raw``, the ROS 2 sqlite3 query) slice every message of a topic out
 of decompressed chunks with numpy, so a topic of a million messages is two arrays, not a million
 ``bytes`` objects; ``Payloads`` still behaves as a sequence of ``bytes`` for the generic decoders.
 """
