@@ -1,4 +1,4 @@
-"""Finding the logs named on a command line: files, and the logs inside a folder."""
+"""Finding the logs that paths name: files with a log suffix and ROS 2 bag folders."""
 
 from __future__ import annotations
 

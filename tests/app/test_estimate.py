@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from stiffcli.app.estimate import estimate_log
-from stiffcli.config import CommandLine, UserConfig, config_from_tables, dump_toml
+from stiffcli.app.prepare import with_meta
+from stiffcli.config import CommandLine, Resolver, UserConfig, config_from_tables, dump_toml
 from stiffcli.errors import (
     BadSamplesError,
     ConfigError,
@@ -21,7 +22,7 @@ from stiffcli.errors import (
 )
 from stiffcli.estimators.coba import Coba, CobaParams
 from stiffcli.estimators.registry import ESTIMATORS
-from stiffcli.io import csv_text, read_log, write_csv_log
+from stiffcli.io import LogOptions, csv_text, read_log, read_log_axes, write_csv_log
 from stiffcli.model.params import ModelParams
 from stiffcli.report.estimate_files import estimates_table, summary_json, write_estimate_outputs
 from stiffcli.sim import ScenarioOptions, SimConfig, StepInput, build_scenario, simulate, simulate_to_file
@@ -59,6 +60,45 @@ def test_simulate_to_file_writes_log_and_sidecar(tmp_path):
     assert side["simulate"]["input_steps"] == [[0.2, -5.0]]
     assert log.meta == {}  # the reader knows nothing of sidecars; estimate_log adds it
     assert estimate_log(out).axes[0].log.meta == side
+
+
+def _with_sidecar(path, logs):
+    return with_meta(logs, Resolver(path, UserConfig(), CommandLine()))
+
+
+def test_with_meta_attaches_the_sidecar(tmp_path):
+    result = simulate(_step_config(duration=0.1))
+    path = tmp_path / "run.csv"
+    write_csv_log(path, result.t, result.signals)
+    (tmp_path / "run.toml").write_text('[model]\nts = 0.0012\nkd = 12.5\n\n[simulate]\nscenario = "step"\n')
+    log = _with_sidecar(path, {"z": read_log(path)})["z"]
+    assert log.meta == {"model": {"ts": 0.0012, "kd": 12.5}, "simulate": {"scenario": "step"}}
+    assert log.meta_sources == (str(tmp_path / "run.toml"),)
+    assert log.notes == ("model parameters from run.toml",)
+    assert np.array_equal(log.signals["force"], result.signals["force"])
+
+
+def test_with_meta_merges_the_sidecar_over_the_metadata_record_and_notes_last(tmp_path):
+    out = tmp_path / "run.mcap"
+    simulate_to_file(_step_config(duration=0.1), out, scenario="step", fmt="mcap")
+    (tmp_path / "run.toml").write_text("[model]\nkd = 12.5\n")
+    logs = read_log_axes(out, options=LogOptions(axis=("x", "z")))
+    merged = _with_sidecar(out, logs)
+    for axis, log in merged.items():
+        assert log.meta["model"]["kd"] == 12.5
+        assert {k: v for k, v in log.meta["model"].items() if k != "kd"} == {
+            k: v for k, v in logs[axis].meta["model"].items() if k != "kd"
+        }
+        assert log.meta_sources == (f"{out} (metadata record)", str(tmp_path / "run.toml"))
+        assert log.notes == logs[axis].notes + ("model parameters from run.mcap (metadata record) and run.toml",)
+
+
+def test_with_meta_without_any_metadata_changes_nothing(tmp_path):
+    result = simulate(_step_config(duration=0.1))
+    path = tmp_path / "run.csv"
+    write_csv_log(path, result.t, result.signals)
+    logs = {"z": read_log(path)}
+    assert _with_sidecar(path, logs) == logs
 
 
 def test_simulate_to_file_refuses_overwrite(tmp_path):

@@ -173,7 +173,8 @@ def test_the_sidecar_comes_with_the_log_in_estimate_not_in_the_reader(tmp_path, 
     path = tmp_path / "run.csv"
     write_csv_log(path, sim.t, sim.signals)
     (tmp_path / "run.toml").write_text('[model]\nts = 0.0012\nkd = 12.5\n\n[simulate]\nscenario = "step"\n')
-    assert read_log(path).meta == {}
+    log = read_log(path)
+    assert log.meta == {} and log.meta_sources == () and log.notes == ()
     log = estimate_log(path).axes[0].log
     assert log.meta == {"model": {"ts": 0.0012, "kd": 12.5}, "simulate": {"scenario": "step"}}
     assert any("run.toml" in note for note in log.notes)

@@ -19,7 +19,7 @@ from stiffcli.config import UserConfig
 from stiffcli.errors import ConfigError, MissingSignalError, TimeStampError
 from stiffcli.io import LogOptions, read_log
 from stiffcli.io.messages import MessageLog, resolve_signal_map
-from stiffcli.io.topics import TopicInfo
+from stiffcli.io.messages.topics import TopicInfo
 from tests.cli_helpers import invoke, ok, one_line_error
 from tests.message_logs import (
     ROS2,
