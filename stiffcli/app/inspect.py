@@ -13,7 +13,7 @@ from stiffcli.errors import MissingSignalError, StiffcliError
 from stiffcli.io import open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
 from stiffcli.io.messages import MessageLog, resolve_signal_map
-from stiffcli.io.topics import TopicData, numeric_fields
+from stiffcli.io.messages.topics import TopicData, numeric_fields
 
 __all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_log"]
 

@@ -9,7 +9,6 @@ import pytest
 
 from stiffcli.errors import LogNotFoundError
 from stiffcli.io import find_logs
-from stiffcli.report import compare
 
 
 def _touch(path: Path, data: bytes = b"t,force\n") -> Path:
@@ -66,7 +65,3 @@ def test_find_logs_folder_without_logs(tmp_path, contents):
     (d / "sub").mkdir()
     with pytest.raises(LogNotFoundError, match="no logs in"):
         find_logs([d])
-
-
-def test_compare_keeps_its_name_for_find_logs():
-    assert compare.find_logs is find_logs

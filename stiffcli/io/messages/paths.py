@@ -50,11 +50,6 @@ class SignalPath:
         return self.text
 
     @property
-    def is_plain(self) -> bool:
-        """Only field names (no indices): eligible for the fixed-layout decoders."""
-        return all(isinstance(s, Field) for s in self.steps)
-
-    @property
     def field_path(self) -> str:
         """The steps without the topic, e.g. ``wrench.force.z`` or ``data[2]``."""
         return self.text[len(self.topic) :].lstrip(".")

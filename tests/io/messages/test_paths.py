@@ -51,7 +51,6 @@ def test_joint_name_index_quoted_and_bare(text):
     path = parse_path(text)
     assert path.topic == "/joint_states"
     assert path.steps == (Field("position"), NameIndex("elbow_joint"))
-    assert not path.is_plain  # an index: not a plain field path for the fixed-layout decoders
 
 
 def test_quoted_name_may_hold_characters_a_bare_name_cannot():
@@ -63,11 +62,6 @@ def test_digits_are_an_index_and_a_name_is_a_name():
     assert parse_path("/js.position[1]").steps[1] == Index(1)
     assert parse_path("/js.position[j1]").steps[1] == NameIndex("j1")
     assert parse_path('/js.position["1"]').steps[1] == NameIndex("1")  # quoted: a joint called "1"
-
-
-def test_plain_paths_are_plain():
-    assert parse_path("/ft.wrench.force.z").is_plain
-    assert not parse_path("/cmd.data[0]").is_plain
 
 
 @pytest.mark.parametrize(
