@@ -7,30 +7,27 @@ from pathlib import Path
 
 import click
 
-from stiffcli.cli.options import EstimatorChoice, command_line, config_option, reading_options, setup_logging, verbosity
-from stiffcli.estimators.registry import DEFAULT_ESTIMATOR
+from stiffcli.cli.options import (
+    EstimatorChoice,
+    command_line,
+    config_option,
+    estimator_options,
+    reading_options,
+    setup_logging,
+    verbosity,
+)
 
 __all__ = ["compare"]
 
 
 @click.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="LOG_OR_DIR...")
-@click.option(
-    "-e",
-    "--estimator",
-    "estimators",
-    type=EstimatorChoice(),
-    multiple=True,
-    default=(DEFAULT_ESTIMATOR,),
-    show_default=True,
-    help="Estimator to compare (repeatable).",
-)
+@estimator_options("compare")
 @click.option(
     "--baseline",
     type=EstimatorChoice(),
     help="Position-based baseline to compare with: rls or rls-joint (needs position).",
 )
-@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne).")
 @config_option("TOML config for every log.")
 @click.option(
     "-o",

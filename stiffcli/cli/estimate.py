@@ -8,9 +8,15 @@ from pathlib import Path
 
 import click
 
-from stiffcli.cli.options import EstimatorChoice, command_line, config_option, reading_options, setup_logging, verbosity
+from stiffcli.cli.options import (
+    command_line,
+    config_option,
+    estimator_options,
+    reading_options,
+    setup_logging,
+    verbosity,
+)
 from stiffcli.errors import StiffcliError
-from stiffcli.estimators.registry import DEFAULT_ESTIMATOR
 
 __all__ = ["estimate"]
 
@@ -32,17 +38,7 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
 
 @click.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option(
-    "-e",
-    "--estimator",
-    "estimators",
-    type=EstimatorChoice(),
-    multiple=True,
-    default=(DEFAULT_ESTIMATOR,),
-    show_default=True,
-    help="Estimator to run (repeatable).",
-)
-@click.option("--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne).")
+@estimator_options("run")
 @config_option("TOML config with [model], [coba], [signals] and [log] tables.")
 @click.option(
     "-o",

@@ -17,6 +17,7 @@ __all__ = [
     "EstimatorChoice",
     "command_line",
     "config_option",
+    "estimator_options",
     "pairs",
     "reading_options",
     "setup_logging",
@@ -100,6 +101,30 @@ def reading_options(command: F) -> F:
                 "--resample/--no-resample",
                 default=None,
                 help="Interpolate a log with gaps or irregular stamps onto a uniform grid at the model's ts.",
+            ),
+        ],
+        command,
+    )
+
+
+def estimator_options(verb: str) -> Callable[[F], F]:
+    """-e/--estimator NAME (repeatable, the registry's names) and --model FILE (for -e anne)."""
+    from stiffcli.estimators.registry import DEFAULT_ESTIMATOR
+
+    return lambda command: _apply(
+        [
+            click.option(
+                "-e",
+                "--estimator",
+                "estimators",
+                type=EstimatorChoice(),
+                multiple=True,
+                default=(DEFAULT_ESTIMATOR,),
+                show_default=True,
+                help=f"Estimator to {verb} (repeatable).",
+            ),
+            click.option(
+                "--model", "anne_model", type=click.Path(path_type=Path), help="ANNE model file (for -e anne)."
             ),
         ],
         command,
