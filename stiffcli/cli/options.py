@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 import click
 
 from stiffcli.errors import StiffcliError, did_you_mean
-from stiffcli.estimators.registry import ESTIMATORS
+from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, ESTIMATORS
 
 __all__ = [
     "EstimatorChoice",
@@ -109,8 +109,6 @@ def reading_options(command: F) -> F:
 
 def estimator_options(verb: str) -> Callable[[F], F]:
     """-e/--estimator NAME (repeatable, the registry's names) and --model FILE (for -e anne)."""
-    from stiffcli.estimators.registry import DEFAULT_ESTIMATOR
-
     return lambda command: _apply(
         [
             click.option(
