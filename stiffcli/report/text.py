@@ -4,16 +4,19 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from stiffcli.analysis.summary import EstimateSummary
-from stiffcli.anne.train import TrainReport
-from stiffcli.app.compare import Comparison
-from stiffcli.app.estimate import EstimateResult
-from stiffcli.app.inspect import CsvInspection, MessageLogInspection
-from stiffcli.app.simulate import SimulatedRun
-from stiffcli.estimators.anne import AnneModel
 from stiffcli.io import sidecar_path
-from stiffcli.sim import SuiteResult
+
+if TYPE_CHECKING:  # the results rendered here; each command imports only its own application module
+    from stiffcli.analysis.summary import EstimateSummary
+    from stiffcli.anne.train import TrainReport
+    from stiffcli.app.compare import Comparison
+    from stiffcli.app.estimate import EstimateResult
+    from stiffcli.app.inspect import CsvInspection, MessageLogInspection
+    from stiffcli.app.simulate import SimulatedRun
+    from stiffcli.estimators.anne import AnneModel
+    from stiffcli.sim import SuiteResult
 
 __all__ = [
     "comparison_lines",
@@ -155,6 +158,8 @@ def _csv_text(info: CsvInspection) -> Iterator[str]:
 
 def inspect_text(info: CsvInspection | MessageLogInspection) -> str:
     """What ``inspect`` prints without ``--json``."""
+    from stiffcli.app.inspect import CsvInspection, MessageLogInspection
+
     lines = list(_csv_text(info) if isinstance(info, CsvInspection) else _topics_text(info))
     if info.sidecar:
         lines.append(f"model parameters: {info.sidecar}")
