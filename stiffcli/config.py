@@ -130,7 +130,7 @@ def load_toml(path: Path) -> dict[str, Any]:
     """Read a TOML config file.
 
     Raises:
-        ConfigError: if the file is missing, unreadable or not valid TOML.
+        ConfigError: if the file is missing, unreadable, not valid TOML or nested too deeply.
     """
     try:
         with open(path, "rb") as fh:
@@ -139,6 +139,11 @@ def load_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"config file not found: {path}") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"config file {path} is not valid TOML: {err}") from err
+    except RecursionError as err:  # tomllib recurses once per nested array or inline table
+        raise ConfigError(
+            f"config file {path}: the TOML nests too deeply (arrays or inline tables inside each other); "
+            "a stiffcli config needs at most two levels"
+        ) from err
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"cannot read config file {path}: {err}") from err
     for name, value in data.items():

@@ -333,3 +333,31 @@ def test_estimate_reads_the_sidecar_once(tmp_path, monkeypatch):
 def test_a_bad_command_line_signal_is_refused_before_the_log_is_read(tmp_path):
     with pytest.raises(ConfigError, match="unknown signal 'forse'"):
         Resolver(tmp_path / "missing.csv", UserConfig(), CommandLine(signals={"forse": "F"}))
+
+
+# --- TOML nested too deeply ------------------------------------------------------------------------
+
+_DEEP_TOML = "[model]\nts = " + "[" * 5000 + "]" * 5000 + "\n"
+
+
+def test_a_toml_nested_too_deeply_is_one_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="nests too deeply"):
+        load_toml(_toml(tmp_path, _DEEP_TOML))
+
+
+@pytest.mark.parametrize("where", ["-c", "sidecar", "inspect", "simulate -c"])
+def test_every_command_reports_a_toml_nested_too_deeply_in_one_line(tmp_path, where):
+    from tests.cli_helpers import invoke, one_line_error
+
+    log = tmp_path / "run.csv"
+    log.write_text(Path("sample_logs/matched_ks1000.csv").read_text())
+    deep = _toml(tmp_path, _DEEP_TOML, "deep.toml")
+    if where in ("sidecar", "inspect"):
+        deep.rename(tmp_path / "run.toml")
+    args = {
+        "-c": ("estimate", log, "-c", deep, "-o", tmp_path / "out"),
+        "sidecar": ("estimate", log, "-o", tmp_path / "out"),
+        "inspect": ("inspect", log),
+        "simulate -c": ("simulate", tmp_path / "sim.csv", "-c", deep),
+    }[where]
+    one_line_error(invoke(*args), "nests too deeply")

@@ -141,6 +141,11 @@ def _metadata(path: Path, records: Iterable[tuple[str, Mapping[str, str]]]) -> d
                 return tomllib.loads(values[METADATA_KEY])
             except tomllib.TOMLDecodeError as err:
                 raise LogFormatError(f"{path}: the stiffcli metadata record is not valid TOML: {err}") from err
+            except RecursionError as err:  # tomllib recurses once per nested array or inline table
+                raise LogFormatError(
+                    f"{path}: the stiffcli metadata record's TOML nests too deeply (arrays or inline tables "
+                    "inside each other); rewrite the record with the tables stiffcli simulate writes"
+                ) from err
     return {}
 
 

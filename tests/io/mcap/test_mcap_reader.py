@@ -52,3 +52,19 @@ def test_raw_mcap_reading_equals_the_mcap_library(tmp_path, options, ros1):
         return store.deserialize_ros1(data, types[topic]) if ros1 else store.deserialize_cdr(data, types[topic])
 
     agrees_with(open_message_log(path), mcap_reference(path), deserialize)
+
+
+@pytest.mark.parametrize("statistics", [True, False])
+def test_a_metadata_record_nested_too_deeply_is_a_log_format_error(tmp_path, statistics):
+    from stiffcli.errors import LogFormatError
+    from stiffcli.io.mcap import METADATA_KEY, METADATA_NAME
+    from tests.message_logs import float64, write_mcap
+
+    deep = "[model]\nts = " + "[" * 5000 + "]" * 5000 + "\n"
+    topics = {"/force": ("std_msgs/msg/Float64", [(k * 1_200_000, float64(ROS2, 1.0)) for k in range(5)])}
+    path = write_mcap(
+        tmp_path / "deep.mcap", topics, metadata={METADATA_NAME: {METADATA_KEY: deep}}, statistics=statistics
+    )
+    with pytest.raises(LogFormatError, match="nests too deeply") as info:
+        open_message_log(path)
+    assert "corrupt" not in str(info.value)
