@@ -24,7 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from stiffcli.errors import ConfigError, ModelError
-from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 from stiffcli.estimators.recursions import fill_held, linear_recursion
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize, force_block
@@ -154,6 +154,8 @@ class Coba:
         """Take one sample (``force`` y_k [N], ``command`` u_k, optionally ``active_state``) and
         return the estimate K_s,k [N/m]; the quality |G_k| [m] is left in ``self.quality``."""
         y = float(sample["force"])
+        if any(abs(float(sample[name])) > MAX_MAGNITUDE for name in self.required_signals):
+            check_magnitudes(sample, self.required_signals, "coba")
         if self._x is None:
             x0 = np.zeros(self._n)
             if self.params.initial_state == "first_sample":
@@ -183,6 +185,7 @@ class Coba:
         g are filtered; everything else is a few element-wise passes into preallocated arrays.
         """
         require_signals(signals, self.required_signals, "coba")
+        check_magnitudes(signals, self.required_signals, "coba")
         y = np.asarray(signals["force"], dtype=np.float64)
         N = y.shape[0]
         for name in self.required_signals:

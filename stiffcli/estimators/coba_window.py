@@ -45,7 +45,7 @@ from typing import ClassVar
 import numpy as np
 
 from stiffcli.errors import ConfigError
-from stiffcli.estimators.base import EstimatorTrace, require_signals
+from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 from stiffcli.estimators.recursions import hold_last, linear_recursion
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
@@ -132,6 +132,8 @@ class CobaWindow:
         """Take one sample (``force`` y_k [N], ``command`` u_k) and return the estimate [N/m];
         the standard error of the window's fit [N/m] is left in ``self.std_error``."""
         y = float(sample["force"])
+        if any(abs(float(sample[name])) > MAX_MAGNITUDE for name in self.required_signals):
+            check_magnitudes(sample, self.required_signals, self.name)
         if self._k > 0:
             v = self._commands[0]  # the delayed command acting between k-1 and k
             self._state = self._A @ self._state + self._g * v  # eq. 4.2 with K_sc = 1, K_c = 0
@@ -160,6 +162,7 @@ class CobaWindow:
         ``excitation``, the RMS deviation of the model displacement over the window [m].
         """
         require_signals(signals, self.required_signals, self.name)
+        check_magnitudes(signals, self.required_signals, self.name)
         y = np.asarray(signals["force"], dtype=float)
         N = y.shape[0]
         u = np.asarray(signals["command"], dtype=float)
