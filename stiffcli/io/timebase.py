@@ -8,10 +8,24 @@ import numpy as np
 
 from stiffcli.errors import TimeStampError
 
-__all__ = ["TimeInfo", "check_timebase", "resample_uniform", "JITTER_TOLERANCE", "RATE_TOLERANCE"]
+__all__ = [
+    "TimeInfo",
+    "check_timebase",
+    "resample_uniform",
+    "JITTER_TOLERANCE",
+    "RATE_TOLERANCE",
+    "RESAMPLE_FACTOR",
+    "RESAMPLE_FLOOR",
+    "RESAMPLE_MAX",
+]
 
 JITTER_TOLERANCE = 0.25  # a period may differ from T_s by this fraction and still count as regular
 RATE_TOLERANCE = 0.01  # the median period may differ from T_s by this fraction
+# A resampled grid holds at most RESAMPLE_FACTOR times the log's own samples (but may always hold
+# RESAMPLE_FLOOR, 20 minutes at 1.2 ms), and never more than RESAMPLE_MAX (800 MB per signal).
+RESAMPLE_FACTOR = 100
+RESAMPLE_FLOOR = 1_000_000
+RESAMPLE_MAX = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -123,7 +137,8 @@ def resample_uniform(
     Returns the new time base, the signals and a note saying what was done.
 
     Raises:
-        TimeStampError: if fewer than two distinct finite stamps remain.
+        TimeStampError: if fewer than two distinct finite stamps remain, or the grid would be far
+            larger than the log (see ``RESAMPLE_FACTOR``): stamps not in seconds.
     """
     ok = np.isfinite(t)
     order = np.argsort(t[ok], kind="stable")
@@ -132,8 +147,22 @@ def resample_uniform(
     t_sorted = t_sorted[keep]
     if t_sorted.shape[0] < 2:
         raise TimeStampError("fewer than two distinct time stamps; nothing to resample")
-    n = int(np.floor((t_sorted[-1] - t_sorted[0]) / ts + 1e-9)) + 1
+    n = _grid_size(float(t_sorted[0]), float(t_sorted[-1]), ts, t.shape[0])
     t_new = t_sorted[0] + np.arange(n) * ts
     out = {name: np.interp(t_new, t_sorted, v[ok][order][keep]) for name, v in signals.items()}
     note = f"resampled {t.shape[0]} samples onto {n} at {1 / ts:.6g} Hz (linear interpolation)"
     return t_new, out, note
+
+
+def _grid_size(first: float, last: float, ts: float, samples: int) -> int:
+    """The number of grid points from ``first`` to ``last`` at ``ts``, refused beyond the bound."""
+    limit = min(RESAMPLE_MAX, max(RESAMPLE_FACTOR * samples, RESAMPLE_FLOOR))
+    span = (last - first) / ts  # inf when the stamps span more than the float range
+    if not np.isfinite(span) or span + 1 > limit:
+        raise TimeStampError(
+            f"resampling would put {samples} samples onto a grid of {span + 1:.3g} at ts = {ts:g} s "
+            f"(stamps from {first:.6g} to {last:.6g}), more than the {limit:.3g} allowed "
+            f"({RESAMPLE_FACTOR} times the log, at most {RESAMPLE_MAX:.0e}); the time stamps are probably not "
+            "in seconds (ns or ms?) or one is far off: fix the time column or the log's units"
+        )
+    return int(np.floor(span + 1e-9)) + 1

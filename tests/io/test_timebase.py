@@ -122,3 +122,44 @@ def test_input_is_not_changed():
     with pytest.raises(TimeStampError):
         check_timebase(t, TS)
     assert np.array_equal(t, before)
+
+
+# --- a resampled grid far larger than the log ------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "t",
+    [
+        np.arange(100) * 1_200_000.0,  # stamps in ns, read as s
+        np.concatenate([np.arange(99) * 0.0012, [1e308]]),
+        np.concatenate([[-1e308], np.arange(99) * 0.0012, [1e308]]),
+        np.concatenate([np.arange(99) * 0.0012, [1e6]]),
+    ],
+)
+def test_resampling_refuses_a_grid_far_larger_than_the_log(t):
+    from stiffcli.io.timebase import resample_uniform
+
+    signals = {"force": np.ones(t.shape[0])}
+    with pytest.raises(TimeStampError, match="probably not in seconds"):
+        resample_uniform(t, signals, 0.0012)
+
+
+def test_resampling_a_log_with_gaps_still_works():
+    from stiffcli.io.timebase import resample_uniform
+
+    t = np.concatenate([np.arange(50) * 0.0012, 1.0 + np.arange(50) * 0.0012])  # a 1 s gap: 9x the samples
+    t_new, out, _ = resample_uniform(t, {"force": np.ones(100)}, 0.0012)
+    assert t_new.shape[0] == 883 and out["force"].shape == (883,)
+
+
+def test_estimate_resample_refuses_nanosecond_stamps_in_one_line(tmp_path):
+    from tests.cli_helpers import invoke, one_line_error
+
+    lines = open("sample_logs/matched_ks1000.csv").read().splitlines()
+    rows = [line.split(",") for line in lines[1:]]
+    for row in rows:
+        row[0] = repr(float(row[0]) * 1e9)
+    rows[3], rows[4] = rows[4], rows[3]  # out of order: only --resample reads it
+    log = tmp_path / "ns.csv"
+    log.write_text("\n".join([lines[0], *(",".join(r) for r in rows)]) + "\n")
+    one_line_error(invoke("estimate", log, "--resample", "-o", tmp_path / "out"), "probably not in seconds")
