@@ -23,6 +23,7 @@ import numpy as np
 
 from stiffcli.errors import ConfigError
 from stiffcli.estimators.coba import Coba
+from stiffcli.sim.inputs import STIFFNESS_LIMIT, TIME_LIMIT, bounded
 
 __all__ = ["AdaptRule", "Adapter", "OnlineEstimator"]
 
@@ -72,6 +73,11 @@ class AdaptRule:
         grid = tuple(float(v) for v in self.grid)
         if not all(math.isfinite(v) and v > 0 for v in grid):
             raise ConfigError("adapt grid values must be positive stiffnesses")
+        bounded("adapt period", self.period, 0.0, TIME_LIMIT, "s", open_low=True)
+        bounded("adapt start", self.start, -TIME_LIMIT, TIME_LIMIT, "s")
+        bounded("adapt high", self.high, 0.0, STIFFNESS_LIMIT, "N/m", open_low=True)
+        for value in grid:
+            bounded("an adapt grid value", value, 0.0, STIFFNESS_LIMIT, "N/m", open_low=True)
         object.__setattr__(self, "grid", tuple(sorted(grid)))
 
 

@@ -9,7 +9,36 @@ import numpy as np
 
 from stiffcli.errors import ConfigError
 
-__all__ = ["StepInput", "SineInput", "TeleopInput", "InputForce"]
+__all__ = [
+    "StepInput",
+    "SineInput",
+    "TeleopInput",
+    "InputForce",
+    "bounded",
+    "FORCE_LIMIT",
+    "POSITION_LIMIT",
+    "TIME_LIMIT",
+    "STIFFNESS_LIMIT",
+    "FREQUENCY_LIMIT",
+]
+
+# Physical bounds of the simulator's numbers (docs/troubleshooting.md): beyond them a run is a typo
+# (or a unit error), and its log would be full of inf or NaN.
+FORCE_LIMIT = 1e6  # |force| [N]: input forces, sensor bias and noise, disturbances
+POSITION_LIMIT = 1e3  # |position| [m]
+TIME_LIMIT = 1e6  # |time| [s] of an event (a step, a schedule entry, a start)
+STIFFNESS_LIMIT = 1e9  # stiffness [N/m]
+FREQUENCY_LIMIT = 1e6  # frequency [Hz]
+
+
+def bounded(what: str, value: float, low: float, high: float, unit: str, *, open_low: bool = False) -> float:
+    """``value`` as a float if it is a finite number in [low, high] ((low, high] with ``open_low``),
+    else a ConfigError naming ``what``, its unit and the range."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or not (low < value if open_low else low <= value) or value > high:
+        bracket = "(" if open_low else "["
+        raise ConfigError(f"{what} must be a finite number in {bracket}{low:g}, {high:g}] {unit}, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -22,6 +51,9 @@ class StepInput:
         times = [t for t, _ in self.steps]
         if not self.steps or any(not (math.isfinite(t) and math.isfinite(f)) for t, f in self.steps):
             raise ConfigError(f"steps must be finite TIME:FORCE pairs, got {self.steps!r}")
+        for t, f in self.steps:
+            bounded("a step time", t, -TIME_LIMIT, TIME_LIMIT, "s")
+            bounded("a step force", f, -FORCE_LIMIT, FORCE_LIMIT, "N")
         if times != sorted(times):
             raise ConfigError(f"step times must be increasing, got {times}")
 
@@ -44,6 +76,10 @@ class SineInput:
     def __post_init__(self) -> None:
         if not (self.frequency > 0 and math.isfinite(self.frequency)):
             raise ConfigError(f"the sine frequency must be positive, got {self.frequency!r}")
+        bounded("the sine frequency", self.frequency, 0.0, FREQUENCY_LIMIT, "Hz", open_low=True)
+        bounded("the sine amplitude", self.amplitude, -FORCE_LIMIT, FORCE_LIMIT, "N")
+        bounded("the sine offset", self.offset, -FORCE_LIMIT, FORCE_LIMIT, "N")
+        bounded("the sine start", self.start, -TIME_LIMIT, TIME_LIMIT, "s")
 
     def sample(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         f = self.offset + self.amplitude * np.sin(2 * math.pi * self.frequency * (t - self.start))
@@ -69,6 +105,10 @@ class TeleopInput:
             raise ConfigError(f"the teleoperation bandwidth must be positive, got {self.bandwidth!r}")
         if not (self.std >= 0 and math.isfinite(self.std)):
             raise ConfigError(f"the teleoperation std must be non-negative, got {self.std!r}")
+        bounded("the teleoperation bandwidth", self.bandwidth, 0.0, FREQUENCY_LIMIT, "Hz", open_low=True)
+        bounded("the teleoperation mean", self.mean, -FORCE_LIMIT, FORCE_LIMIT, "N")
+        bounded("the teleoperation std", self.std, 0.0, FORCE_LIMIT, "N")
+        bounded("the teleoperation start", self.start, -TIME_LIMIT, TIME_LIMIT, "s")
 
     def sample(self, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         n = t.shape[0]

@@ -7,7 +7,7 @@ from typing import Any
 
 from stiffcli.errors import ConfigError
 from stiffcli.model.params import ModelParams
-from stiffcli.sim.inputs import InputForce, SineInput, StepInput, TeleopInput
+from stiffcli.sim.inputs import POSITION_LIMIT, InputForce, SineInput, StepInput, TeleopInput, bounded
 from stiffcli.sim.simulate import Disturbance, SimConfig
 
 __all__ = ["SCENARIOS", "ScenarioOptions", "build_scenario"]
@@ -73,8 +73,7 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     input_force = _input_force(name, options)
     surface = name == "contact"
     gap = options.surface_gap if options.surface_gap is not None else d.get("surface_gap", 0.0)
-    if gap < 0:
-        raise ConfigError(f"the surface gap must be non-negative, got {gap!r}")
+    bounded("the surface gap", gap, 0.0, POSITION_LIMIT, "m")
     return SimConfig(
         model=model,
         duration=float(duration),

@@ -25,9 +25,21 @@ from stiffcli.model.aob import ForceController
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 from stiffcli.sim.adapt import Adapter, AdaptRule, OnlineEstimator
-from stiffcli.sim.inputs import InputForce, StepInput
+from stiffcli.sim.inputs import (
+    FORCE_LIMIT,
+    POSITION_LIMIT,
+    STIFFNESS_LIMIT,
+    TIME_LIMIT,
+    InputForce,
+    StepInput,
+    bounded,
+)
 
-__all__ = ["Disturbance", "SimConfig", "SimResult", "simulate", "time_base", "SIGNALS"]
+__all__ = ["Disturbance", "SimConfig", "SimResult", "simulate", "time_base", "SIGNALS", "MAX_DURATION", "MAX_SAMPLES"]
+
+MAX_DURATION = 86_400.0  # a run is at most 24 h [s]...
+MAX_SAMPLES = 100_000_000  # ...and at most 1e8 samples (800 MB per signal)
+SEED_LIMIT = 2**63  # seeds are whole numbers in [0, 2**63): numpy's generator takes them, TOML stores them
 
 SIGNALS = CANONICAL_SIGNALS[1:]  # what a simulated run records besides t
 
@@ -48,6 +60,7 @@ class Disturbance:
             raise ConfigError(f"disturbance kind must be none, constant or two_level, got {self.kind!r}")
         if not math.isfinite(self.level):
             raise ConfigError(f"disturbance level must be finite, got {self.level!r}")
+        bounded("disturbance level", self.level, -FORCE_LIMIT, FORCE_LIMIT, "N")
 
 
 @dataclass(frozen=True)
@@ -87,6 +100,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ConfigError(f"duration must be positive, got {self.duration!r}")
+        self._check_size()
         if self.environment not in ("spring", "surface"):
             raise ConfigError(f"environment must be 'spring' or 'surface', got {self.environment!r}")
         if not self.stiffness:
@@ -94,11 +108,29 @@ class SimConfig:
         times = [t for t, _ in self.stiffness]
         if times != sorted(times):
             raise ConfigError(f"stiffness schedule times must be increasing, got {times}")
-        for _, k in self.stiffness:
+        for t, k in self.stiffness:
             if not (math.isfinite(k) and k >= 0):
                 raise ConfigError(f"stiffness values must be non-negative, got {k!r}")
+            bounded("a stiffness value", k, 0.0, STIFFNESS_LIMIT, "N/m")
+            bounded("a stiffness schedule time", t, -TIME_LIMIT, TIME_LIMIT, "s")
         if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
             raise ConfigError(f"noise std must be non-negative, got {self.noise_std!r}")
+        bounded("noise std", self.noise_std, 0.0, FORCE_LIMIT, "N")
+        bounded("bias", self.bias, -FORCE_LIMIT, FORCE_LIMIT, "N")
+        if self.bias_after_contact is not None:
+            bounded("bias after contact", self.bias_after_contact, -FORCE_LIMIT, FORCE_LIMIT, "N")
+        bounded("surface position", self.surface_position, -POSITION_LIMIT, POSITION_LIMIT, "m")
+        bounded("start position", self.start_position, -POSITION_LIMIT, POSITION_LIMIT, "m")
+
+    def _check_size(self) -> None:
+        """The duration within MAX_DURATION and MAX_SAMPLES; the seed one numpy's generator takes."""
+        if self.duration > MAX_DURATION or self.duration / self.model.ts + 1 > MAX_SAMPLES:
+            raise ConfigError(
+                f"duration must be at most {MAX_DURATION:g} s (24 h) and {MAX_SAMPLES:.0e} samples at ts = "
+                f"{self.model.ts:g} s, got {self.duration!r} s; simulate shorter runs"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < SEED_LIMIT:
+            raise ConfigError(f"seed must be a whole number in [0, 2**63), got {self.seed!r}")
 
     @property
     def n_samples(self) -> int:
