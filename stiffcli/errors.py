@@ -11,6 +11,7 @@ import difflib
 from collections.abc import Sequence
 
 __all__ = [
+    "check_range",
     "did_you_mean",
     "StiffcliError",
     "ConfigError",
@@ -75,3 +76,21 @@ def did_you_mean(word: str, choices: Sequence[str]) -> str:
     an error message about an unknown name."""
     close = difflib.get_close_matches(word, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def check_range(
+    where: str,
+    value: float,
+    low: float,
+    high: float,
+    unit: str = "",
+    *,
+    error: type[StiffcliError] = ConfigError,
+    open_low: bool = False,
+) -> None:
+    """Raise ``error`` naming ``where`` (e.g. ``[coba] g_min``) unless ``value`` is in [low, high]
+    ((low, high] with ``open_low``): the physical bound of a parameter (docs/troubleshooting.md)."""
+    inside = (low < value if open_low else low <= value) and value <= high  # False for NaN
+    if not inside:
+        span = f"{'(' if open_low else '['}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
+        raise error(f"{where} must be within {span}, got {value!r}")

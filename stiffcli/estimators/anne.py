@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from stiffcli.errors import ConfigError, ModelFileError
+from stiffcli.errors import ConfigError, ModelFileError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 
 __all__ = ["AnneNetwork", "AnneModel", "AnneParams", "Anne", "input_windows", "fuse", "MODEL_FORMAT"]
@@ -296,6 +296,12 @@ class AnneParams:
                 raise ConfigError(f"[anne] {name} must be a whole number {bound}, got {v!r}")
         if self.neighbours <= self.order:
             raise ConfigError(f"[anne] neighbours ({self.neighbours}) must exceed order ({self.order})")
+        check_range("[anne] order", self.order, 0, 20)
+        check_range("[anne] neighbours", self.neighbours, 1, 1000, "networks")
+        if self.initial_estimate is not None:
+            if not isinstance(self.initial_estimate, (int, float)) or isinstance(self.initial_estimate, bool):
+                raise ConfigError(f"[anne] initial_estimate must be a stiffness [N/m], got {self.initial_estimate!r}")
+            check_range("[anne] initial_estimate", self.initial_estimate, 0.0, 1e9, "N/m")
 
 
 _BLOCK = 16384  # windows evaluated at once by Anne.run

@@ -27,10 +27,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from stiffcli.errors import ConfigError, StiffcliError
+from stiffcli.errors import ConfigError, StiffcliError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 from stiffcli.model.controller import design_force_loop
-from stiffcli.model.params import ModelParams
+from stiffcli.model.params import MAX_STIFFNESS, ModelParams
 from stiffcli.model.plant import discretize
 
 __all__ = ["AsbaParams", "Asba", "CurveBank", "active_state_step_response", "default_cache_dir"]
@@ -93,6 +93,20 @@ class AsbaParams:
             raise ConfigError(
                 f"[asba] initial_estimate must be a non-negative stiffness, got {self.initial_estimate!r}"
             )
+        self._check_bounds()
+
+    def _check_bounds(self) -> None:
+        """The physical bounds of the keys (docs/troubleshooting.md)."""
+        for v in self.candidates:
+            check_range("[asba] candidates", v, 0.0, MAX_STIFFNESS, "N/m", open_low=True)
+        check_range("[asba] t_i", self.t_i, 0.0, 60.0, "s", open_low=True)
+        check_range("[asba] t_l", self.t_l, 0.0, 1e6, open_low=True)
+        for name in ("w", "w2", "t_u", "t_o"):
+            if getattr(self, name) is not None:
+                check_range(f"[asba] {name}", getattr(self, name), 0, 10_000_000, "samples")
+        check_range("[asba] t_lse", self.t_lse, 1, 100_000, "samples")
+        if self.initial_estimate is not None:
+            check_range("[asba] initial_estimate", self.initial_estimate, 0.0, MAX_STIFFNESS, "N/m")
 
 
 def _steady_gain(design, params: ModelParams) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -206,6 +220,9 @@ class CurveBank:
             pass  # a cache that cannot be written only costs time
 
 
+MAX_CURVE = 1_000_000  # samples of a step response (t_i / ts): the bank holds one per candidate and K_sn
+
+
 class Asba:
     """ASBA over one task axis; needs ``reference`` (the input force f_k) and ``active_state``.
 
@@ -218,6 +235,11 @@ class Asba:
 
     def __init__(self, params: AsbaParams, model: ModelParams, *, cache_dir: Path | None = None) -> None:
         self.params, self.model = params, model
+        if params.t_i / model.ts > MAX_CURVE:
+            raise ConfigError(
+                f"[asba] t_i = {params.t_i!r} s is {params.t_i / model.ts:.3g} samples at ts = {model.ts:g} s, "
+                f"more than the {MAX_CURVE:.0e} allowed; use a shorter t_i"
+            )
         self.n_curve = int(round(params.t_i / model.ts)) + 1
         self.w = min(params.w if params.w is not None else self.n_curve, self.n_curve)
         self.bank = CurveBank(model, params.candidates, self.n_curve, cache=params.cache, cache_dir=cache_dir)

@@ -23,10 +23,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from stiffcli.errors import ConfigError, ModelError
+from stiffcli.errors import ConfigError, ModelError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 from stiffcli.estimators.recursions import fill_held, linear_recursion
-from stiffcli.model.params import ModelParams
+from stiffcli.model.params import MAX_STIFFNESS, ModelParams
 from stiffcli.model.plant import discretize, force_block
 
 __all__ = ["CobaParams", "Coba", "fob_eigenvalues"]
@@ -81,6 +81,18 @@ class CobaParams:
             raise ConfigError(f"[coba] initial_state must be 'first_sample' or 'zero', got {self.initial_state!r}")
         object.__setattr__(self, "candidates", cand)
         object.__setattr__(self, "gains", gains)
+        self._check_bounds()
+
+    def _check_bounds(self) -> None:
+        """The physical bounds of the keys (docs/troubleshooting.md)."""
+        for v in self.candidates:
+            check_range("[coba] candidates", v, 0.0, MAX_STIFFNESS, "N/m")
+        for v in self.gains:
+            check_range("[coba] gains", v, -1e6, 1e6)
+        check_range("[coba] g_min", self.g_min, 0.0, 1e3, "m")
+        check_range("[coba] compensation_tau", self.compensation_tau, 0.0, 1e6, "s", open_low=True)
+        if self.initial_estimate is not None:
+            check_range("[coba] initial_estimate", self.initial_estimate, 0.0, MAX_STIFFNESS, "N/m")
 
 
 def _stable_gains_hint(gains: tuple[float, float], model: ModelParams) -> str:

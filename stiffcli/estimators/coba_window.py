@@ -44,10 +44,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from stiffcli.errors import ConfigError
+from stiffcli.errors import ConfigError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 from stiffcli.estimators.recursions import hold_last, linear_recursion
-from stiffcli.model.params import ModelParams
+from stiffcli.model.params import MAX_STIFFNESS, ModelParams
 from stiffcli.model.plant import discretize
 
 __all__ = ["CobaWindowParams", "CobaWindow"]
@@ -88,6 +88,11 @@ class CobaWindowParams:
             raise ConfigError(
                 f"[coba-window] initial_estimate must be a non-negative stiffness, got {self.initial_estimate!r}"
             )
+        check_range("[coba-window] window", self.window, 0.0, MAX_WINDOW, "s", open_low=True)
+        check_range("[coba-window] rel_error", self.rel_error, 0.0, 1e6)
+        check_range("[coba-window] abs_error", self.abs_error, 0.0, MAX_STIFFNESS, "N/m")
+        if self.initial_estimate is not None:
+            check_range("[coba-window] initial_estimate", self.initial_estimate, 0.0, MAX_STIFFNESS, "N/m")
 
 
 # The smallest spread of the displacement over a window, relative to the displacement itself, that
@@ -96,9 +101,23 @@ class CobaWindowParams:
 _RESOLUTION = 1e-6
 
 
+MAX_WINDOW = 3600.0  # [s]: an hour of memory...
+MAX_WINDOW_SAMPLES = 10_000_000  # ...and at most 1e7 samples (two 80 MB buffers)
+
+
 def window_samples(window: float, T_s: float) -> int:
-    """The window length in samples: ``window`` [s] over the sample time, at least 3."""
-    return max(3, int(round(window / T_s)))
+    """The window length in samples: ``window`` [s] over the sample time, at least 3.
+
+    Raises:
+        ConfigError: beyond MAX_WINDOW_SAMPLES.
+    """
+    samples = window / T_s
+    if not samples <= MAX_WINDOW_SAMPLES:
+        raise ConfigError(
+            f"[coba-window] window = {window!r} s is {samples:.3g} samples at ts = {T_s:g} s, more than the "
+            f"{MAX_WINDOW_SAMPLES:.0e} allowed; use a shorter window"
+        )
+    return max(3, int(round(samples)))
 
 
 class CobaWindow:

@@ -27,7 +27,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from stiffcli.errors import ConfigError
+from stiffcli.errors import ConfigError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 
 __all__ = ["RlsParams", "Rls", "RlsJoint"]
@@ -64,6 +64,9 @@ class RlsParams:
             raise ConfigError(
                 f"[rls] initial_covariance must be a positive finite number [1/m^2], got {self.initial_covariance!r}"
             )
+        check_range("[rls] threshold", self.threshold, 0.0, 1e6, "N")
+        check_range("[rls] forgetting", self.forgetting, 1e-6, 1.0)
+        check_range("[rls] initial_covariance", self.initial_covariance, 1e-12, 1e30, "1/m^2")
         object.__setattr__(self, "threshold", float(self.threshold))
         object.__setattr__(self, "forgetting", float(self.forgetting))
         object.__setattr__(self, "initial_covariance", float(self.initial_covariance))

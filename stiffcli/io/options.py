@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from stiffcli.errors import ConfigError
+from stiffcli.errors import ConfigError, check_range
 
 __all__ = ["AXES", "AXIS_PLACEHOLDER", "CANONICAL_SIGNALS", "LogOptions", "SHARED_SIGNALS"]
 
@@ -34,6 +34,9 @@ def toml_key(name: str) -> str:
     """A key as TOML writes it: bare when it can be, else quoted, so that a line break or a control
     character in a file's key cannot split an error message over lines."""
     return name if name and all(c.isascii() and (c.isalnum() or c in "-_") for c in name) else json.dumps(name)
+
+
+MAX_OFFSET = 1e6  # [s] of a [log.offsets] entry: about 11.6 days
 
 
 def number(table: str, key: str, value: Any) -> float:
@@ -73,6 +76,7 @@ class LogOptions:
                     f"[log.offsets] {toml_key(name)}: not a signal; signals are: {', '.join(CANONICAL_SIGNALS[1:])}"
                 )
             number("log.offsets", name, value)
+            check_range(f"[log.offsets] {toml_key(name)}", value, -MAX_OFFSET, MAX_OFFSET, "s")
 
     @property
     def axes(self) -> tuple[str, ...]:

@@ -5,9 +5,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from stiffcli.errors import ModelError
+from stiffcli.errors import ModelError, check_range
 
-__all__ = ["ModelParams"]
+__all__ = ["ModelParams", "MAX_STIFFNESS", "MAX_DELAY"]
+
+MAX_STIFFNESS = 1e9  # [N/m]: the stiffest contact any key may name (steel on steel is ~1e8)
+MAX_DELAY = 1000  # [samples]
+# key -> (low, high, unit, open_low): the physical bounds of [model] (docs/troubleshooting.md)
+_BOUNDS = {
+    "ts": (1e-6, 10.0, "s", False),  # controllers run at 0.1 Hz to 1 MHz
+    "kd": (0.0, 1e4, "1/s", False),
+    "tau_f": (0.0, 1e4, "s", True),
+    "nominal_stiffness": (0.0, MAX_STIFFNESS, "N/m", True),
+    "r_noise": (0.0, 1e12, "N^2", True),
+    "delay": (1, MAX_DELAY, "samples", False),
+}
 
 
 def _q_default() -> tuple[float, ...]:
@@ -51,6 +63,8 @@ class ModelParams:
             )
         if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 1:
             raise ModelError(f"[model] delay must be a whole number of samples >= 1, got {self.delay!r}")
+        for name, (low, high, unit, open_low) in _BOUNDS.items():
+            check_range(f"[model] {name}", getattr(self, name), low, high, unit, error=ModelError, open_low=open_low)
         q = tuple(float(v) for v in self.q_noise)
         if len(q) != 3 + self.delay:
             raise ModelError(
@@ -59,4 +73,6 @@ class ModelParams:
             )
         if any(not math.isfinite(v) or v < 0 for v in q):
             raise ModelError(f"[model] q_noise entries must be non-negative numbers, got {list(q)}")
+        for v in q:
+            check_range("[model] q_noise entries", v, 0.0, 1e12, error=ModelError)
         object.__setattr__(self, "q_noise", q)

@@ -272,7 +272,7 @@ def test_coba_with_any_valid_parameters_works_or_raises_our_error(coba, model, v
         RlsParams,
         threshold=st.floats(0, 1e3),
         forgetting=st.floats(1e-6, 1.0),
-        initial_covariance=st.floats(1e-12, 1e300),
+        initial_covariance=st.floats(1e-12, 1e30),  # its documented bound
     ),
     name=st.sampled_from(["rls", "rls-joint"]),
     values=signal_sets(magnitude=physical, bound=1e6, max_len=30),
