@@ -162,7 +162,8 @@ def _grid_size(first: float, last: float, ts: float, samples: int) -> int:
         raise TimeStampError(
             f"resampling would put {samples} samples onto a grid of {span + 1:.3g} at ts = {ts:g} s "
             f"(stamps from {first:.6g} to {last:.6g}), more than the {limit:.3g} allowed "
-            f"({RESAMPLE_FACTOR} times the log, at most {RESAMPLE_MAX:.0e}); the time stamps are probably not "
+            f"({RESAMPLE_FACTOR} times the log's samples, at least {RESAMPLE_FLOOR:.0e}, at most {RESAMPLE_MAX:.0e}); "
+            "the time stamps are probably not "
             "in seconds (ns or ms?) or one is far off: fix the time column or the log's units"
         )
     return int(np.floor(span + 1e-9)) + 1
