@@ -668,3 +668,34 @@ def test_estimate_online_replays_every_estimator_and_writes_the_same_files(tmp_p
     assert "the period is 1200 µs" in lines[0]
     for name in ("estimates.csv", "summary.json"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+# --- an output never replaces an input ---------------------------------------------------------------
+
+
+def _copy_sample(folder: Path, name: str) -> Path:
+    from tests.golden.commands import SAMPLES
+
+    folder.mkdir(parents=True, exist_ok=True)
+    log = folder / name
+    log.write_bytes((SAMPLES / "matched_ks1000.csv").read_bytes())
+    (folder / (Path(name).stem + ".toml")).write_bytes((SAMPLES / "matched_ks1000.toml").read_bytes())
+    return log
+
+
+@pytest.mark.parametrize(
+    ("command", "name"), [("estimate", "estimates.csv"), ("compare", "metrics.csv"), ("compare", "tracking.csv")]
+)
+def test_an_output_never_replaces_an_input_log_even_with_force(tmp_path, command, name):
+    log = _copy_sample(tmp_path / "dir", name)
+    before = tree(tmp_path)
+    line = one_line_error(invoke(command, log, "-o", tmp_path / "dir", "--force"), "is an input log", name)
+    assert "choose another folder with -o" in line
+    assert tree(tmp_path) == before
+
+
+def test_train_anne_never_writes_its_model_over_a_run(tmp_path):
+    log = _copy_sample(tmp_path / "runs", "run.csv")
+    before = tree(tmp_path)
+    one_line_error(invoke("train-anne", tmp_path / "runs", "-o", log, "--force"), "is one of the training runs")
+    assert tree(tmp_path) == before

@@ -64,9 +64,12 @@ def train_anne(
             installed; OutputError if ``out`` exists and ``force`` is False.
     """
     require_torch()
+    runs = find_logs(paths)
+    if out.resolve() in {p.resolve() for p in runs}:
+        raise OutputError(f"{out} is one of the training runs; outputs never replace an input: choose another -o")
     if out.exists() and not force:
         raise OutputError(f"{out} exists; pass --force to overwrite it")
-    datasets, report = build_datasets(training_runs(paths, options.labels, user or UserConfig()), options)
+    datasets, report = build_datasets(training_runs(runs, options.labels, user or UserConfig()), options)
     model = train_bank(datasets, options, report, progress)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)

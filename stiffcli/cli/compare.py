@@ -71,11 +71,12 @@ def compare(
     from stiffcli.config import UserConfig
     from stiffcli.io import find_logs
     from stiffcli.io.atomic import check_output_dir
-    from stiffcli.report.compare_files import write_comparison
+    from stiffcli.report.compare_files import COMPARE_FILES, write_comparison
     from stiffcli.report.text import comparison_lines
 
-    check_output_dir(outdir, force=force)
-    n_logs = len(find_logs(logs))
+    found = find_logs(logs)
+    check_output_dir(outdir, force=force, owned=COMPARE_FILES, inputs=found)
+    n_logs = len(found)
     show_bar = sys.stderr.isatty() and not quiet
     with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
         comparison = compare_logs(

@@ -81,12 +81,12 @@ def estimate(
     from stiffcli.app.estimate import estimate_log
     from stiffcli.config import UserConfig
     from stiffcli.io.atomic import check_output_dir
-    from stiffcli.report.estimate_files import write_estimate_outputs
+    from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
     from stiffcli.report.text import estimate_lines, source_lines
 
     targets = _targets(logs, outdir)
     for target in targets:
-        check_output_dir(target, force=force)
+        check_output_dir(target, force=force, owned=OUTPUT_FILES, inputs=logs)
     user = UserConfig.load(config_path)
     big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
     show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)

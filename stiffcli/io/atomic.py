@@ -6,7 +6,7 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from stiffcli.errors import OutputError
@@ -20,8 +20,17 @@ def _umask() -> int:
     return mask
 
 
-def check_output_dir(outdir: Path, *, force: bool) -> None:
-    """Raise OutputError if ``outdir`` is a file, or a non-empty folder and ``force`` is False."""
+def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), inputs: Sequence[Path] = ()) -> None:
+    """Raise OutputError if ``outdir`` is a file, or a non-empty folder and ``force`` is False, or
+    if one of the files it would write (``owned``) is one of the ``inputs``: an output never
+    replaces an input, even with ``force``."""
+    sources = {p.resolve() for p in inputs}
+    for name in owned:
+        if (outdir / name).resolve() in sources:
+            raise OutputError(
+                f"{outdir / name} is an input log, and this command writes {name} there; "
+                "outputs never replace an input: choose another folder with -o"
+            )
     if outdir.exists() and not outdir.is_dir():
         raise OutputError(f"output path {outdir} is a file, not a folder; choose another with -o")
     if outdir.is_dir() and any(outdir.iterdir()) and not force:
