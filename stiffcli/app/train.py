@@ -20,14 +20,14 @@ from stiffcli.io import find_logs
 __all__ = ["training_runs", "train_anne"]
 
 
-def training_runs(paths: Sequence[Path], labels: str, user: UserConfig) -> Iterator[TrainingRun]:
-    """Each run of ``paths`` (folders stand for the logs in them) read with COBA over it; labelled
+def training_runs(runs: Sequence[Path], labels: str, user: UserConfig) -> Iterator[TrainingRun]:
+    """Each of the logs ``runs`` (as ``find_logs`` gives them) read with COBA over it; labelled
     with its stiffness signal (``labels="truth"``) or with COBA's accepted estimates.
 
     Raises:
         StiffcliError: an unreadable run, one without labels, or one whose K_sn changes.
     """
-    for path in find_logs(paths):
+    for path in runs:
         result = estimate_log(path, estimators=(Coba.name,), user=user)
         on_axis = result.axes[0]
         log = on_axis.log

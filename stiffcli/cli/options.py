@@ -15,6 +15,7 @@ from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, ESTIMATORS
 
 __all__ = [
     "EstimatorChoice",
+    "apply_options",
     "command_line",
     "config_option",
     "estimator_options",
@@ -54,7 +55,8 @@ class EstimatorChoice(click.Choice):
             )
 
 
-def _apply(options: list[Callable[[F], F]], command: F) -> F:
+def apply_options(options: list[Callable[[F], F]], command: F) -> F:
+    """``command`` decorated with ``options``, the first outermost (as when stacked with @)."""
     for option in reversed(options):
         command = option(command)
     return command
@@ -74,7 +76,7 @@ def _axes(_ctx: click.Context, _param: click.Parameter, value: str | None) -> st
 
 def reading_options(command: F) -> F:
     """--signal, --axis, --time and --resample: how a log is read."""
-    return _apply(
+    return apply_options(
         [
             click.option(
                 "--signal",
@@ -109,7 +111,7 @@ def reading_options(command: F) -> F:
 
 def estimator_options(verb: str) -> Callable[[F], F]:
     """-e/--estimator NAME (repeatable, the registry's names) and --model FILE (for -e anne)."""
-    return lambda command: _apply(
+    return lambda command: apply_options(
         [
             click.option(
                 "-e",
@@ -136,7 +138,7 @@ def config_option(help_text: str) -> Callable[[F], F]:
 
 def verbosity(command: F) -> F:
     """-q/--quiet and -v/--verbose (the command calls ``setup_logging`` with them)."""
-    return _apply(
+    return apply_options(
         [
             click.option("-q", "--quiet", is_flag=True, help="Print errors only."),
             click.option("-v", "--verbose", count=True, help="Say more (repeat for debug output)."),

@@ -6,11 +6,11 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import click
 
-from stiffcli.cli.options import EstimatorChoice, config_option, pairs, setup_logging, triple, verbosity
+from stiffcli.cli.options import EstimatorChoice, apply_options, config_option, pairs, setup_logging, triple, verbosity
 from stiffcli.errors import StiffcliError
 from stiffcli.estimators.anne import Anne
 from stiffcli.estimators.registry import online_names
@@ -101,10 +101,7 @@ def _collect(into: str, cls: type, names: dict[str, str], options: list[Callable
             kwargs[into] = cls(**{f: kwargs.pop(p) for f, p in names.items()})
             return command(**kwargs)
 
-        out = wrapper
-        for option in reversed(options):
-            out = option(out)
-        return out  # type: ignore[return-value]
+        return apply_options(options, cast(F, wrapper))
 
     return decorate
 
