@@ -22,6 +22,7 @@ import os
 import zipfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import ClassVar
 
@@ -29,9 +30,10 @@ import numpy as np
 
 from stiffcli.errors import ConfigError, StiffcliError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
+from stiffcli.model.aob import steady_kalman_gain
 from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import MAX_STIFFNESS, ModelParams
-from stiffcli.model.plant import discretize
+from stiffcli.model.plant import advance
 
 __all__ = ["AsbaParams", "Asba", "CurveBank", "active_state_step_response", "default_cache_dir"]
 
@@ -109,23 +111,6 @@ class AsbaParams:
             check_range("[asba] initial_estimate", self.initial_estimate, 0.0, MAX_STIFFNESS, "N/m")
 
 
-def _steady_gain(design, params: ModelParams) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """Steady-state AOB Kalman gain: the recursion of eqs. 3.32-3.34 iterated to convergence."""
-    Q = np.diag(params.q_noise)
-    C = design.C_a
-    P = np.zeros_like(Q)
-    K = np.zeros(Q.shape[0])
-    for _ in range(200_000):
-        P1 = design.Phi_a @ P @ design.Phi_a.T + Q
-        PC = P1 @ C
-        K_new = PC / (C @ PC + params.r_noise)
-        P = P1 - np.outer(K_new, PC)
-        if np.max(np.abs(K_new - K)) <= 1e-15 * max(1.0, np.max(np.abs(K_new))):
-            return K_new
-        K = K_new
-    return K
-
-
 def active_state_step_response(params: ModelParams, K_sn: float, K_sc: np.ndarray, n: int) -> np.ndarray:
     """I^{K_sn,K_sc}: the active state after a unit step of the reference r at k = 0, shape (len(K_sc), n).
 
@@ -133,23 +118,22 @@ def active_state_step_response(params: ModelParams, K_sn: float, K_sc: np.ndarra
     with steady Kalman gains (a log's step comes long after the gains have converged).
     """
     design = design_force_loop(params, K_sn)
-    gain = _steady_gain(design, params)
+    gain = steady_kalman_gain(design, params)
     nx = design.plant.n
-    Phi_sn, Gamma, L_r = design.plant.Phi, design.plant.Gamma, design.L_r
+    L_r = design.L_r
     K_sc = np.atleast_1d(np.asarray(K_sc, dtype=float))
     m = K_sc.shape[0]
-    # the plant of each candidate, discretised as the observer's own model is (so I^{K_sn,K_sn} = 0)
-    Phi_true = np.stack([discretize(float(k), K_D=params.kd, T_s=params.ts, d=params.delay).Phi for k in K_sc])
-    Phi_nominal = np.broadcast_to(Phi_sn, Phi_true.shape)
+    # each candidate's plant is discretised as the observer's own model is (so I^{K_sn,K_sn} = 0)
+    step = partial(advance, K_D=params.kd, T_s=params.ts)
     x = np.zeros((m, nx))  # true plant states
     xh = np.zeros((m, nx + 1))  # AOB states
     u_prev = np.zeros(m)
     out = np.empty((m, n))
     for k in range(n):
         if k > 0:
-            x = np.einsum("mij,mj->mi", Phi_true, x) + Gamma[None, :] * u_prev[:, None]
+            x = step(x, u_prev, K_sc)
         # eq. 3.28, with the same kernel as the plant so that a candidate equal to K_sn gives exactly 0
-        pred = np.einsum("mij,mj->mi", Phi_nominal, xh[:, :nx]) + Gamma[None, :] * (u_prev + xh[:, nx])[:, None]
+        pred = step(xh[:, :nx], u_prev + xh[:, nx], design.K_sn)
         innovation = x[:, 0] - pred[:, 0]
         xh = np.concatenate([pred, xh[:, nx:]], axis=1) + innovation[:, None] * gain[None, :]
         u_prev = 1.0 - xh[:, :nx] @ L_r - xh[:, nx]  # u_k = r_k - L_r x_k - p_k with r = 1
@@ -180,7 +164,7 @@ class CurveBank:
     ) -> None:
         self.model, self.candidates, self.n = model, np.asarray(candidates, dtype=float), n
         key = {k: v for k, v in asdict(model).items() if k != "nominal_stiffness"}
-        key.update(candidates=list(candidates), n=n, version=2)
+        key.update(candidates=list(candidates), n=n, version=3)
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
         self.path = (cache_dir or default_cache_dir()) / f"asba-bank-{digest}.npz" if cache else None
         self.rows: dict[float, np.ndarray] = {}

@@ -13,17 +13,33 @@ import numpy as np
 from stiffcli.model.controller import ForceLoopDesign, design_force_loop
 from stiffcli.model.params import ModelParams
 
-__all__ = ["ActiveObserver", "ForceController", "kalman_gains", "replay_active_state"]
+__all__ = [
+    "ActiveObserver",
+    "ForceController",
+    "gain_settled",
+    "kalman_gains",
+    "replay_active_state",
+    "steady_kalman_gain",
+]
+
+
+_SETTLED = 1e-15  # relative change of the Kalman gain below which it is taken as constant
+
+
+def gain_settled(K: np.ndarray, K_prev: np.ndarray) -> bool:
+    """Whether the Kalman gain has stopped changing: max |K - K_prev| <= 1e-15 max |K|."""
+    return bool(np.max(np.abs(K - K_prev)) <= _SETTLED * np.max(np.abs(K)))
 
 
 class ActiveObserver:
-    """The AOB of one task axis, with a time-varying Kalman gain started from P_1 = Q_noise.
+    """The AOB of one task axis, with a time-varying Kalman gain started from P_1 = Q_noise, held
+    once it has settled to round-off (``gain_settled``), as ``replay_active_state`` holds it.
 
     State: x_hat = [force, force derivative, delayed inputs..., p_hat], shape (n + 1,).
     """
 
     def __init__(self, design: ForceLoopDesign, params: ModelParams) -> None:
-        self.design = design
+        self._design = design
         self.Q = np.diag(params.q_noise)
         self.R = float(params.r_noise)
         self.reset()
@@ -32,6 +48,17 @@ class ActiveObserver:
         n = self.design.plant.n
         self.x_hat = np.zeros(n + 1)
         self.P = np.zeros((n + 1, n + 1))
+        self._K_prev: np.ndarray | None = None
+        self._K_settled: np.ndarray | None = None
+
+    @property
+    def design(self) -> ForceLoopDesign:
+        return self._design
+
+    def retune(self, design: ForceLoopDesign) -> None:
+        """Use ``design`` from the next step on; x_hat and P are kept, the gains follow the new model."""
+        self._design = design
+        self._K_prev = self._K_settled = None
 
     def step(self, y_k: float, u_prev: float) -> np.ndarray:
         """Update with the measured force y_k [N] and the applied command u_{k-1}; return x_hat_k.
@@ -45,10 +72,15 @@ class ActiveObserver:
         x_pred = np.empty(n + 1)
         x_pred[:n] = d.plant.Phi @ self.x_hat[:n] + d.plant.Gamma * (u_prev + self.x_hat[n])  # eq. 3.28
         x_pred[n] = self.x_hat[n]
-        P1 = d.Phi_a @ self.P @ d.Phi_a.T + self.Q  # eq. 3.33 (augmented open-loop model)
-        PC = P1 @ d.C_a
-        K = PC / (d.C_a @ PC + self.R)  # eq. 3.32
-        self.P = P1 - np.outer(K, PC)  # eq. 3.34
+        K = self._K_settled
+        if K is None:  # the gains still change; once settled to round-off they are held (O(n^3) a step saved)
+            P1 = d.predict_covariance(self.P, self.Q)  # eq. 3.33 (augmented open-loop model)
+            PC = P1 @ d.C_a
+            K = PC / (d.C_a @ PC + self.R)  # eq. 3.32
+            self.P = P1 - np.outer(K, PC)  # eq. 3.34
+            if self._K_prev is not None and gain_settled(K, self._K_prev):
+                self._K_settled = K
+            self._K_prev = K
         y_pred = x_pred[0]  # eq. 3.29
         self.x_hat = x_pred + K * (y_k - y_pred)  # eq. 3.28 (correction)
         return self.x_hat
@@ -70,11 +102,48 @@ def kalman_gains(design: ForceLoopDesign, params: ModelParams, n_steps: int) -> 
     P = np.zeros_like(Q)
     out = np.empty((n_steps, Q.shape[0]))
     for k in range(n_steps):
-        P1 = design.Phi_a @ P @ design.Phi_a.T + Q
+        P1 = design.predict_covariance(P, Q)
         PC = P1 @ C
         out[k] = PC / (C @ PC + R)
         P = P1 - np.outer(out[k], PC)
     return out
+
+
+def steady_kalman_gain(design: ForceLoopDesign, params: ModelParams, *, doublings: int = 64) -> np.ndarray:
+    """The limit of ``kalman_gains``: K = P C'/(C P C' + R), shape (n + 1,).
+
+    P is the limit of the a-priori covariance of eqs. 3.32-3.34 from P = 0, the stabilising solution of
+    P = Phi P Phi' - Phi P C'(C P C' + R)^-1 C P Phi' + Q, found by the structure-preserving doubling
+    algorithm (Chu, Fan and Lin, 2005): with A_0 = Phi', G_0 = C'C/R, H_0 = Q,
+
+        W = I + G_k H_k,  A_{k+1} = A_k W^-1 A_k,  G_{k+1} = G_k + A_k W^-1 G_k A_k',
+        H_{k+1} = H_k + A_k' H_k W^-1 A_k,
+
+    H_k is the covariance after 2^k steps of the recursion. About a dozen doublings replace the
+    recursion's 1200 steps at the thesis parameters, each O(n^3), so a delay of hundreds of samples
+    stays cheap. Stops when H no longer changes, at most after ``doublings`` (2^64 steps).
+    """
+    import scipy.linalg
+
+    A = design.Phi_a.T.copy()
+    C = design.C_a
+    R = float(params.r_noise)
+    G = np.outer(C, C) / R
+    H = np.diag(np.asarray(params.q_noise, dtype=float))
+    eye = np.eye(A.shape[0])
+    for _ in range(doublings):
+        W = scipy.linalg.lu_factor(eye + G @ H)
+        WA, WG = scipy.linalg.lu_solve(W, A), scipy.linalg.lu_solve(W, G)
+        H_next = H + A.T @ H @ WA
+        G = G + A @ WG @ A.T
+        A = A @ WA
+        H_next = 0.5 * (H_next + H_next.T)  # symmetric in exact arithmetic; keep it so
+        settled = np.max(np.abs(H_next - H)) <= 1e-15 * np.max(np.abs(H_next))
+        H = H_next
+        if settled:
+            break
+    PC = H @ C
+    return PC / (C @ PC + R)
 
 
 class ForceController:
@@ -112,7 +181,7 @@ class ForceController:
         The AOB keeps its state estimate and covariance.
         """
         self.design = design_force_loop(self.params, K_sn)
-        self.aob.design = self.design
+        self.aob.retune(self.design)
 
 
 def replay_active_state(
@@ -149,9 +218,6 @@ def replay_active_state(
     return out
 
 
-_SETTLED = 1e-15  # relative change of the Kalman gain below which it is taken as constant
-
-
 def _replay_stretch(
     design: ForceLoopDesign,
     Q: np.ndarray,
@@ -166,7 +232,7 @@ def _replay_stretch(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Replay samples start..stop-1 with one design into ``out``; return the final x_hat and P."""
     nx = design.plant.n
-    Phi, Gamma, Phi_a, C_a = design.plant.Phi, design.plant.Gamma, design.Phi_a, design.C_a
+    Phi, Gamma, C_a = design.plant.Phi, design.plant.Gamma, design.C_a
     K_prev = None
     k = start
     while k < stop:  # the same operations as ActiveObserver.step
@@ -174,14 +240,14 @@ def _replay_stretch(
         x_pred = np.empty(nx + 1)
         x_pred[:nx] = Phi @ x_hat[:nx] + Gamma * (u_prev + x_hat[nx])  # eq. 3.28
         x_pred[nx] = x_hat[nx]
-        P1 = Phi_a @ P @ Phi_a.T + Q  # eq. 3.33
+        P1 = design.predict_covariance(P, Q)  # eq. 3.33
         PC = P1 @ C_a
         K = PC / (C_a @ PC + R)  # eq. 3.32
         P = P1 - np.outer(K, PC)  # eq. 3.34
         x_hat = x_pred + K * (y[k] - x_pred[0])
         out[k] = x_hat[nx]
         k += 1
-        if K_prev is not None and np.max(np.abs(K - K_prev)) <= _SETTLED * np.max(np.abs(K)):
+        if K_prev is not None and gain_settled(K, K_prev):
             break
         K_prev = K
     if k < stop:

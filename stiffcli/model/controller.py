@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,27 +20,36 @@ def ackermann(Phi: np.ndarray, Gamma: np.ndarray, poles: np.ndarray) -> np.ndarr
     """Return L with eig(Phi - Gamma L) = poles for a single-input system (Ackermann's formula).
 
     L = e_n^T W_c^{-1} phi_d(Phi), with W_c = [Gamma, Phi Gamma, ..., Phi^{n-1} Gamma] and phi_d
-    the desired characteristic polynomial.
+    the desired characteristic polynomial. Phi is used only in products with vectors, kept sparse:
+    the plant's Phi is a shift beyond its force block, so a delay line of hundreds of samples costs
+    O(n^2) products and one LU factorisation, not the O(n^4) of forming phi_d(Phi).
 
     Raises:
-        ModelError: if (Phi, Gamma) is not controllable.
+        ModelError: if (Phi, Gamma) is not controllable (W_c singular to working precision).
     """
+    import scipy.linalg
+    import scipy.sparse
+
     n = Phi.shape[0]
+    op = scipy.sparse.csr_array(Phi)
+    op_t = op.T.tocsr()
     Wc = np.empty((n, n))
     col = Gamma.astype(float)
     for i in range(n):
         Wc[:, i] = col
-        col = Phi @ col
-    if np.linalg.matrix_rank(Wc) < n:
-        raise ModelError("the nominal plant is not controllable (is the nominal stiffness zero?)")
-    coeffs = np.real(np.poly(poles))
-    phi_d = np.zeros((n, n))
-    for c in coeffs:  # Horner: phi_d = (((Phi + c1) Phi + c2) Phi ...)
-        phi_d = phi_d @ Phi + c * np.eye(n)
+        col = op @ col
     e_n = np.zeros(n)
     e_n[-1] = 1.0
-    v = np.linalg.solve(Wc.T, e_n)
-    return v @ phi_d
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", scipy.linalg.LinAlgWarning)
+            v = scipy.linalg.solve(Wc.T, e_n)  # e_n^T W_c^{-1}
+    except (np.linalg.LinAlgError, scipy.linalg.LinAlgWarning) as err:
+        raise ModelError("the nominal plant is not controllable (is the nominal stiffness zero?)") from err
+    L = np.zeros(n)
+    for c in np.real(np.poly(poles)):  # Horner on the row vector: v phi_d(Phi) = ((c_0 v Phi + c_1 v) Phi + ...)
+        L = op_t @ L + c * v
+    return L
 
 
 def desired_poles(params: ModelParams) -> np.ndarray:
@@ -73,6 +84,18 @@ class ForceLoopDesign:
     @property
     def L_1(self) -> float:
         return float(self.L_r[0])
+
+    @functools.cached_property
+    def _Phi_a_sparse(self):  # type: ignore[no-untyped-def]
+        import scipy.sparse
+
+        return scipy.sparse.csr_array(self.Phi_a)
+
+    def predict_covariance(self, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """Phi_a P Phi_a' + Q (eq. 3.33) for a symmetric P, as (Phi_a (Phi_a P)')' + Q with Phi_a sparse:
+        beyond its force block Phi_a is the delay line's shift, so a step costs O(n^2), not O(n^3)."""
+        Phi = self._Phi_a_sparse
+        return (Phi @ (Phi @ P).T).T + Q
 
 
 def design_force_loop(params: ModelParams, K_sn: float | None = None) -> ForceLoopDesign:

@@ -10,7 +10,7 @@ from stiffcli.errors import ModelError, check_range
 __all__ = ["ModelParams", "MAX_STIFFNESS", "MAX_DELAY"]
 
 MAX_STIFFNESS = 1e9  # [N/m]: the stiffest contact any key may name (steel on steel is ~1e8)
-MAX_DELAY = 1000  # [samples]
+MAX_DELAY = 200  # [samples]: the AOB covariance recursion costs O(delay^2) a step until its gains settle
 # key -> (low, high, unit, open_low): the physical bounds of [model] (docs/troubleshooting.md)
 _BOUNDS = {
     "ts": (1e-6, 10.0, "s", False),  # controllers run at 0.1 Hz to 1 MHz

@@ -23,7 +23,7 @@ import numpy as np
 
 from stiffcli.errors import ModelError
 
-__all__ = ["Plant", "discretize", "stiffness_sensitivity", "force_block"]
+__all__ = ["Plant", "advance", "discretize", "stiffness_sensitivity", "force_block"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,28 @@ def discretize(K_s: float, *, K_D: float, T_s: float, d: int = 1) -> Plant:
     C = np.zeros(n)
     C[0] = 1.0
     return Plant(Phi=Phi, Gamma=Gamma, C=C, K_s=K_s, K_D=K_D, T_s=T_s, d=d)
+
+
+def advance(x: np.ndarray, u: np.ndarray, K_s: np.ndarray | float, *, K_D: float, T_s: float) -> np.ndarray:
+    """Phi x + Gamma u for a batch of states, each row with its own stiffness, in O(m n).
+
+    Args:
+        x: states x_k, shape (m, 2 + d), d >= 1.
+        u: commands u_k, shape (m,).
+        K_s: stiffness of each row's plant [N/m], shape (m,) or a scalar.
+
+    Equal to ``discretize(K_s, ...).Phi @ x + Gamma u`` row by row; only the force block and the
+    delay line's shift are computed, so a long delay (d in the hundreds) costs O(d), not O(d^2).
+    """
+    a, c = force_block(K_D, T_s)
+    g1, g2 = _input_column(K_D, T_s)
+    K_s = np.asarray(K_s, dtype=float)
+    out = np.empty_like(x)
+    out[:, 0] = x[:, 0] + a * x[:, 1] + (K_s * g1) * x[:, 2]
+    out[:, 1] = c * x[:, 1] + (K_s * g2) * x[:, 2]
+    out[:, 2:-1] = x[:, 3:]  # u_{k-d+1} ... u_{k-1} move one place up the delay line
+    out[:, -1] = u
+    return out
 
 
 def stiffness_sensitivity(*, K_D: float, T_s: float, d: int = 1) -> np.ndarray:

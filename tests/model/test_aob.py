@@ -192,7 +192,7 @@ def _observer_loop(params: ModelParams, y: np.ndarray, u: np.ndarray, K_sn: np.n
     out, u_prev = np.empty(len(y)), 0.0
     for k in range(len(y)):
         if k > 0 and K_sn[k] != K_sn[k - 1]:
-            observer.design = design_force_loop(params, float(K_sn[k]))
+            observer.retune(design_force_loop(params, float(K_sn[k])))
         out[k] = observer.step(y[k], u_prev)[-1]
         u_prev = u[k]
     return out
@@ -233,3 +233,43 @@ def test_replay_of_an_empty_or_one_sample_log():
     assert replay_active_state(params, np.empty(0), np.empty(0)).shape == (0,)
     one = replay_active_state(params, np.array([0.7]), np.array([0.1]))
     np.testing.assert_array_equal(one, _observer_loop(params, np.array([0.7]), np.array([0.1]), np.array([1000.0])))
+
+
+@pytest.mark.parametrize(
+    ("K_sn", "delay", "q_noise"),
+    [
+        (200.0, 1, Q_THESIS),
+        (1000.0, 1, (1e-4, 1e-12, 1e-12, 1e-4)),
+        (5000.0, 3, (1e-5, 1e-12, 1e-12, 1e-12, 1e-12, 1e-5)),
+    ],
+)
+def test_the_doubled_steady_gain_is_the_limit_of_the_recursion_and_solves_the_dare(K_sn, delay, q_noise):
+    params = ModelParams(nominal_stiffness=K_sn, delay=delay, q_noise=q_noise)
+    design = design_force_loop(params)
+    K = aob.steady_kalman_gain(design, params)
+    np.testing.assert_allclose(K, kalman_gains(design, params, 20_000)[-1], rtol=1e-9)
+    np.testing.assert_allclose(K, _steady_gain(design.Phi_a, design.C_a, np.diag(q_noise), params.r_noise), rtol=1e-9)
+
+
+def test_the_observer_holds_its_gain_once_settled_and_follows_a_retune():
+    params = ModelParams(nominal_stiffness=1000.0, q_noise=(1e-4, 1e-12, 1e-12, 1e-4))
+    observer = ActiveObserver(design_force_loop(params), params)
+    for _ in range(3000):
+        observer.step(0.0, 0.0)
+    P_held = observer.P.copy()
+    observer.step(0.0, 0.0)
+    np.testing.assert_array_equal(observer.P, P_held)  # no covariance step once the gain is held
+    observer.retune(design_force_loop(params, 3000.0))
+    observer.step(0.0, 0.0)
+    assert np.max(np.abs(observer.P - P_held)) > 0  # a new model: the recursion runs again
+
+
+def test_the_sparse_covariance_step_equals_the_dense_one():
+    params = ModelParams(nominal_stiffness=800.0, delay=7, q_noise=(1e-4, 1e-12) + (1e-12,) * 7 + (1e-4,))
+    design = design_force_loop(params)
+    rng = np.random.default_rng(7)
+    M = rng.standard_normal((10, 10))
+    P, Q = M @ M.T, np.diag(params.q_noise)
+    np.testing.assert_allclose(
+        design.predict_covariance(P, Q), design.Phi_a @ P @ design.Phi_a.T + Q, rtol=1e-13, atol=1e-13
+    )

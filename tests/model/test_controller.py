@@ -139,3 +139,39 @@ def test_design_defaults_to_params_nominal_stiffness():
     np.testing.assert_array_equal(design_force_loop(params).L_r, design_force_loop(params, 2500.0).L_r)
     # A stiffer nominal environment needs less feedback gain on the force.
     assert design_force_loop(params, 5000.0).L_r[0] < design_force_loop(params, 500.0).L_r[0]
+
+
+@pytest.mark.parametrize("delay", [1, 4, 8])
+def test_ackermann_on_a_long_delay_line_equals_the_characteristic_polynomial_placement(delay):
+    """The row-vector Horner with sparse products is the textbook formula: the same L as placing
+    by the characteristic polynomial (tests/reference_models) to round-off."""
+    params = _params(800.0, delay)
+    plant = discretize(800.0, K_D=params.kd, T_s=params.ts, d=delay)
+    L = ackermann(plant.Phi, plant.Gamma, desired_poles(params))
+    want = place_by_charpoly(plant.Phi, plant.Gamma, desired_poles(params))
+    np.testing.assert_allclose(L, want, rtol=1e-9, atol=1e-12 * np.max(np.abs(want)))
+
+
+def test_ackermann_at_the_longest_delay_makes_the_delay_states_deadbeat():
+    """At d = MAX_DELAY the eigenvalues of a 200-fold zero pole cannot be computed, but Cayley-Hamilton
+    can be checked: phi_d(Phi - Gamma L) = (A_cl - p)^2 A_cl^d is zero, applied to every unit vector."""
+    from stiffcli.model.params import MAX_DELAY
+
+    params = _params(800.0, MAX_DELAY)
+    design = design_force_loop(params)
+    A_cl = design.Phi_n
+    p = desired_poles(params)[0]
+    v = np.eye(A_cl.shape[0])
+    for _ in range(MAX_DELAY):
+        v = A_cl @ v
+    v = (A_cl - p * np.eye(A_cl.shape[0])) @ ((A_cl - p * np.eye(A_cl.shape[0])) @ v)
+    assert np.max(np.abs(v)) <= 1e-9
+    # and (A_cl - p)^2 alone is far from zero: the check can fail
+    assert np.max(np.abs((A_cl - p * np.eye(A_cl.shape[0])) @ (A_cl - p * np.eye(A_cl.shape[0])))) > 0.1
+
+
+def test_the_delay_is_bounded_where_every_command_stays_fast():
+    from stiffcli.model.params import MAX_DELAY
+
+    with pytest.raises(ModelError, match=r"delay"):
+        _params(800.0, MAX_DELAY + 1)

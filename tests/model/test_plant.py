@@ -195,3 +195,16 @@ def test_model_params_q_noise_length_follows_delay():
     assert params.q_noise == (1e-4, 1e-12, 1e-12, 1e-12, 1e-4)  # stored as a tuple of floats
     with pytest.raises(ModelError, match="q_noise needs 5 values"):
         ModelParams(delay=2)
+
+
+@pytest.mark.parametrize("delay", [1, 2, 9])
+def test_advance_is_phi_x_plus_gamma_u_for_each_row_stiffness(delay):
+    from stiffcli.model.plant import advance
+
+    rng = np.random.default_rng(delay)
+    K = np.array([100.0, 800.0, 6000.0])
+    x, u = rng.standard_normal((3, 2 + delay)), rng.standard_normal(3)
+    got = advance(x, u, K, K_D=10.0, T_s=0.0012)
+    for row, K_s in enumerate(K):
+        plant = discretize(float(K_s), K_D=10.0, T_s=0.0012, d=delay)
+        np.testing.assert_allclose(got[row], plant.Phi @ x[row] + plant.Gamma * u[row], rtol=1e-14, atol=1e-16)
