@@ -43,9 +43,16 @@ def number(table: str, key: str, value: Any) -> float:
     """``value`` as a finite float, or a ConfigError naming ``[table] key``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"[{table}] {key} must be a number, got {value!r}")
-    if not math.isfinite(value):
+    try:
+        as_float = float(value)  # a TOML whole number may exceed the float range
+    except OverflowError:
+        digits = len(str(abs(value)))
+        raise ConfigError(
+            f"[{table}] {key} is beyond the range of a number (about 1.8e308): a {digits}-digit value"
+        ) from None
+    if not math.isfinite(as_float):
         raise ConfigError(f"[{table}] {key} must be finite, got {value!r}")
-    return float(value)
+    return as_float
 
 
 @dataclass(frozen=True)
