@@ -1,23 +1,267 @@
-"""Outputs appear whole or not at all."""
+"""Outputs appear whole or not at all, and a stop signal never leaves half of one.
+
+Every output is made in a staging folder ``.NAME.XXXXXXXX`` beside it, with a marker
+``.NAME.XXXXXXXX.pid`` naming this process and locked (``flock``) while it lives; the staging
+folder of a run that died without cleaning up (SIGKILL, power loss) is removed by the next run
+into the same output, but only when its marker is stiffcli's, from this host, unlocked, and its
+process is gone. The final step (check that the output is still free, then rename) holds the lock
+``.NAME.lock`` beside the output, so two runs into one output never both succeed without
+``force``, nor mix their files with it. ``stop_on_signals`` turns SIGINT, SIGTERM and SIGHUP into
+``Interrupted``, so that these clean-ups run; during a final step the signal waits for its end.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
+import re
 import shutil
+import signal
+import socket
 import tempfile
+import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from types import FrameType
 
 from stiffcli.errors import OutputError
 
-__all__ = ["check_output_dir", "staged_dir", "write_files_atomically"]
+__all__ = [
+    "STOP_SIGNALS",
+    "Interrupted",
+    "check_output_dir",
+    "staged_dir",
+    "staged_files",
+    "stop_on_signals",
+    "write_files_atomically",
+]
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class Interrupted(BaseException):
+    """A stop signal arrived (see ``stop_on_signals``). Not an ``Exception``: only ``finally`` and
+    context managers see it on its way out, so the clean-ups run and nothing takes it for an error."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
+
+
+class _Stop:
+    """The state of ``stop_on_signals``: whether a stop is under way, how deep in final steps the
+    main thread is, and a signal that came during one."""
+
+    stopping = False
+    depth = 0
+    pending: int | None = None
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    if _Stop.depth:  # in a final step: stop right after it
+        _Stop.pending = _Stop.pending or signum
+        return
+    if _Stop.stopping:  # already stopping: let the clean-ups finish
+        return
+    _Stop.stopping = True
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Within, SIGINT, SIGTERM and SIGHUP raise ``Interrupted`` in the main thread: once (the
+    signals that follow while it unwinds are ignored), and during a final step of an output only
+    after that step. A signal that is ignored on entry (``nohup``) stays ignored. Outside the main
+    thread this does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    for s, handler in old.items():
+        if handler is not signal.SIG_IGN:
+            signal.signal(s, _on_signal)
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        _Stop.stopping, _Stop.pending = False, None
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """A stop signal that arrives within waits until the end (a final step runs whole)."""
+    _Stop.depth += 1
+    try:
+        yield
+    finally:
+        _Stop.depth -= 1
+        if not _Stop.depth and _Stop.pending is not None:
+            signum, _Stop.pending = _Stop.pending, None
+            if not _Stop.stopping:
+                _Stop.stopping = True
+                raise Interrupted(signum)
 
 
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+_MARK = "stiffcli staging"
+_MARKER_SUFFIX = ".pid"
+
+
+class _Marker:
+    """``<staging>.pid`` beside a staging folder: the process and host that own it, locked while
+    the process lives (the kernel drops the lock when it dies, however it dies)."""
+
+    def __init__(self, staging: Path) -> None:
+        self.path = staging.with_name(staging.name + _MARKER_SUFFIX)
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX)
+            os.write(self.fd, f"{_MARK}\npid {os.getpid()}\nhost {socket.gethostname()}\n".encode())
+        except BaseException:
+            self.release()
+            raise
+
+    def release(self) -> None:
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove the staging folders of ``target`` that runs which died left beside it."""
+    pattern = re.compile(re.escape(f".{target.name}.") + r"[a-z0-9_]{8}" + re.escape(_MARKER_SUFFIX))
+    try:
+        names = os.listdir(target.parent)
+    except OSError:
+        return
+    for name in names:
+        if pattern.fullmatch(name):
+            _remove_if_stale(target.parent / name)
+
+
+def _remove_if_stale(marker: Path) -> None:
+    """Remove a marker and its staging folder if they are provably a dead run's: the marker is
+    stiffcli's, of this host, nobody holds its lock and its pid is not running."""
+    try:
+        fd = os.open(marker, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return  # held: its run is alive
+        if not _owner_is_gone(os.read(fd, 4096).decode("utf-8", "replace")):
+            return
+        staging = marker.with_name(marker.name.removesuffix(_MARKER_SUFFIX))
+        if staging.is_dir() and not staging.is_symlink():
+            shutil.rmtree(staging, ignore_errors=True)
+        if not staging.exists():
+            marker.unlink(missing_ok=True)
+    except OSError:
+        return
+    finally:
+        os.close(fd)
+
+
+def _owner_is_gone(text: str) -> bool:
+    lines = text.splitlines()
+    if not lines or lines[0] != _MARK:
+        return False
+    fields = dict(line.partition(" ")[::2] for line in lines[1:])
+    pid = fields.get("pid", "")
+    if fields.get("host") != socket.gethostname() or not pid.isdigit() or int(pid) == os.getpid():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # running under another user
+        return False
+    return False
+
+
+@contextlib.contextmanager
+def _locked(targets: Sequence[Path]) -> Iterator[None]:
+    """Hold the lock ``.NAME.lock`` beside each of ``targets`` (in name order, so two runs never
+    wait for each other's); each is removed when released."""
+    with contextlib.ExitStack() as stack:
+        for target in sorted(set(targets)):
+            stack.enter_context(_lock_one(target))
+        yield
+
+
+@contextlib.contextmanager
+def _lock_one(target: Path) -> Iterator[None]:
+    path = target.parent / f".{target.name}.lock"
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            if _same_file(fd, path):
+                break
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # its holder removed it while we waited: lock the one that is there now
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        os.close(fd)
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        here = os.stat(path)
+    except FileNotFoundError:
+        return False
+    mine = os.fstat(fd)
+    return (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino)
+
+
+@contextlib.contextmanager
+def _staging(targets: Sequence[Path], cannot: str) -> Iterator[Path]:
+    """A new staging folder with its marker beside ``targets`` (which share a parent), once the
+    stale ones of each target are gone; removed on the way out, with the parent folders made for
+    it unless a target exists then. ``cannot`` begins the OutputError of a failure to make it."""
+    parent = targets[0].parent
+    missing = [p for p in (parent, *parent.parents) if not p.exists()]
+    tmp, marker = None, None
+    try:
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            for target in targets:
+                _remove_stale(target)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{targets[0].name}.", dir=parent))
+            marker = _Marker(tmp)
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; outputs are ordinary files
+        except OSError as err:
+            raise OutputError(f"{cannot}: {err.strerror or err}") from err
+        yield tmp
+    finally:
+        with _signals_deferred():
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+            if marker is not None:
+                marker.release()
+            if not any(os.path.lexists(t) for t in targets):
+                for p in missing:  # deepest first
+                    with contextlib.suppress(OSError):
+                        p.rmdir()
 
 
 def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), inputs: Sequence[Path] = ()) -> None:
@@ -39,39 +283,42 @@ def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), 
 
 @contextlib.contextmanager
 def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Iterator[Path]:
-    """Yield a temporary folder beside ``outdir``; on success its entries move into ``outdir``.
+    """Yield a staging folder beside ``outdir``; on success its entries move into ``outdir``.
 
     Entries may be files or folders; a folder replaces the old entry of its name whole. Entries
     named in ``owned`` that the new run did not write are removed from ``outdir``, so a forced
-    rerun never leaves a stale output beside fresh ones. On any exception the temporary folder, and
-    any parent folder made for it, are removed and ``outdir`` is left as it was.
+    rerun never leaves a stale output beside fresh ones. On any exception (and ``Interrupted``) the
+    staging folder, and any parent folder made for it, are removed and ``outdir`` is left as it
+    was. The final step holds ``outdir``'s lock and checks again, without ``force``, that
+    ``outdir`` is still missing or empty: of two runs into one new folder one wins, the other
+    raises OutputError; with ``force`` the folder holds the whole output of one of them.
     """
     check_output_dir(outdir, force=force)
-    missing_parents = [p for p in (outdir.parent, *outdir.parent.parents) if not p.exists()]
-    parent = outdir.parent
+    with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
+        try:
+            yield tmp
+        except OutputError:
+            raise
+        except OSError as err:
+            raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
+        with _signals_deferred(), _locked([outdir]):
+            _commit_dir(tmp, outdir, force=force, owned=owned)
+
+
+def _commit_dir(tmp: Path, outdir: Path, *, force: bool, owned: tuple[str, ...]) -> None:
+    if not force and (outdir.is_file() or (outdir.is_dir() and any(outdir.iterdir()))):
+        raise OutputError(
+            f"output folder {outdir} was written by another run meanwhile; its results are kept: "
+            "pass --force to replace them or choose another with -o"
+        )
+    written = {item.name for item in tmp.iterdir()}
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; outputs are ordinary files
-    except OSError as err:
-        raise OutputError(f"cannot create output folder {outdir}: {err.strerror or err}") from err
-    done = False
-    try:
-        yield tmp
-        written = {item.name for item in tmp.iterdir()}
         if not outdir.exists():
             os.rename(tmp, outdir)
         else:
             _move_entries(tmp, outdir, drop=set(owned) - written)
-        done = True
     except OSError as err:
         raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if not done:
-            for p in missing_parents:  # deepest first
-                with contextlib.suppress(OSError):
-                    p.rmdir()
 
 
 def _move_entries(src: Path, outdir: Path, *, drop: set[str]) -> None:
@@ -120,25 +367,98 @@ def _move_entries(src: Path, outdir: Path, *, drop: set[str]) -> None:
         shutil.rmtree(aside, ignore_errors=True)
 
 
-def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:
-    """Write text files so that each appears whole; refuse to overwrite without ``force``."""
-    for path in files:
-        if path.exists() and not force:
+@contextlib.contextmanager
+def staged_files(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]]:
+    """Yield a staging path for each of ``targets``, not yet made: the caller writes a file or a
+    folder there. On success each replaces its target (a folder an old folder whole), all in one
+    final step under the targets' locks; on any exception (and ``Interrupted``) nothing changes.
+
+    Raises:
+        OutputError: a target exists and ``force`` is False (checked first, and again in the final
+            step: another run may have written it meanwhile), or the files cannot be written.
+    """
+    targets = list(targets)
+    for path in targets:
+        if os.path.lexists(path) and not force:
             raise OutputError(f"{path} exists; pass --force to overwrite it")
-    written: list[tuple[Path, Path]] = []
+    with contextlib.ExitStack() as stack:
+        tmps: dict[Path, Path] = {}  # a staging folder in each parent folder
+        for path in targets:
+            if path.parent not in tmps:
+                group = [p for p in targets if p.parent == path.parent]
+                tmps[path.parent] = stack.enter_context(_staging(group, f"cannot write {path}"))
+        try:
+            yield [tmps[p.parent] / p.name for p in targets]
+        except OutputError:
+            raise
+        except OSError as err:
+            raise OutputError(f"cannot write {targets[0]}: {err.strerror or err}") from err
+        with _signals_deferred(), _locked(targets):
+            _commit_files([(tmps[p.parent] / p.name, p) for p in targets], force=force)
+
+
+def _commit_files(pairs: Sequence[tuple[Path, Path]], *, force: bool) -> None:
+    """Move each staged entry onto its target; if one fails, put back what was replaced."""
+    if not force:
+        for _, path in pairs:
+            if os.path.lexists(path):
+                raise OutputError(
+                    f"{path} was written by another run meanwhile; it is kept: pass --force to overwrite it"
+                )
+    done: list[tuple[Path, Path | None]] = []  # (target, where its old entry is kept)
+    path = pairs[0][1]
     try:
-        for path, text in files.items():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-            written.append((Path(name), path))
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            os.chmod(name, 0o666 & ~_umask())
-        for tmp, path in written:
-            os.replace(tmp, path)
+        for new, path in pairs:
+            old = _keep_old(new, path)
+            os.replace(new, path)
+            done.append((path, old))
     except OSError as err:
+        for path_done, old in reversed(done):
+            with contextlib.suppress(OSError):
+                if old is None:
+                    _remove(path_done)
+                elif old.is_dir() and not old.is_symlink():
+                    _remove(path_done)
+                    os.rename(old, path_done)
+                else:
+                    os.replace(old, path_done)
         raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
-    finally:
-        for tmp, _ in written:
-            if tmp.exists():
-                tmp.unlink()
+
+
+def _keep_old(new: Path, path: Path) -> Path | None:
+    """Keep the old entry at ``path`` in the staging folder of ``new`` until the final step is
+    through: a folder that a folder replaces moves there, a file gets a second link there (where
+    the file system allows it). Returns where it is kept, or None."""
+    if not os.path.lexists(path):
+        return None
+    kept = new.parent / ".replaced" / path.name
+    kept.parent.mkdir(exist_ok=True)
+    if path.is_dir() and not path.is_symlink():
+        if not new.is_dir():
+            return None  # a file does not replace a folder: os.replace fails and says so
+        os.rename(path, kept)
+        return kept
+    try:
+        os.link(path, kept, follow_symlinks=False)
+    except OSError:
+        return None
+    return kept
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:
+    """Write text files so that they appear whole and together; refuse to overwrite without
+    ``force`` (see ``staged_files``)."""
+    paths = list(files)
+    with staged_files(paths, force=force) as tmps:
+        for tmp, path in zip(tmps, paths, strict=True):
+            try:
+                tmp.write_text(files[path])
+            except OSError as err:
+                raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
