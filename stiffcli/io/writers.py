@@ -18,9 +18,6 @@ PoseStamped; every other per-axis signal gets its own Float64 topic named ``<top
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -28,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import ConfigError, OutputError
+from stiffcli.io.atomic import staged_files
 
 __all__ = ["TOPICS", "FORMATS", "EPOCH_NS", "write_message_log"]
 
@@ -126,15 +124,6 @@ def _topics(signals: Mapping[str, np.ndarray]) -> list[tuple[str, str]]:
     return out
 
 
-def _tmp_beside(out: Path, folder: bool) -> Path:
-    if folder:
-        return Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent)) / out.name
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    os.close(fd)
-    os.unlink(name)  # the writers create the file themselves
-    return Path(name)
-
-
 def write_message_log(
     out: Path,
     fmt: str,
@@ -145,42 +134,36 @@ def write_message_log(
     metadata_toml: str = "",
     storage: str = "sqlite3",
     force: bool = False,
+    sidecars: Mapping[Path, str] | None = None,
 ) -> None:
     """Write ``signals`` sampled at ``t_ns`` [ns since the epoch] as an MCAP file, a ROS 1 bag or a
-    ROS 2 bag folder, whole or not at all.
+    ROS 2 bag folder, with the text files ``sidecars`` beside it, whole or not at all: all of them
+    appear in one step (``stiffcli.io.atomic.staged_files``).
 
     Raises:
-        OutputError: ``out`` exists and ``force`` is False, or it cannot be written.
+        OutputError: ``out`` or a sidecar exists and ``force`` is False, or it cannot be written.
     """
     if fmt not in ("mcap", "bag", "rosbag2"):
         raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
     if storage not in ("sqlite3", "mcap"):
         raise ConfigError(f"unknown ROS 2 bag storage {storage!r}; choose sqlite3 or mcap")
-    if out.exists() and not force:
-        raise OutputError(f"{out} exists; pass --force to overwrite it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_beside(out, folder=fmt == "rosbag2")
-    try:
-        topics = _topics(signals)
-        if fmt == "mcap":
-            from stiffcli.io.mcap.writer import write_mcap
+    files = dict(sidecars or {})
+    with staged_files([out, *files], force=force) as (tmp, *side_tmps):
+        try:
+            topics = _topics(signals)
+            if fmt == "mcap":
+                from stiffcli.io.mcap.writer import write_mcap
 
-            write_mcap(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), metadata_toml)
-        elif fmt == "bag":
-            from stiffcli.io.rosbag1.writer import write_rosbag1
+                write_mcap(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), metadata_toml)
+            elif fmt == "bag":
+                from stiffcli.io.rosbag1.writer import write_rosbag1
 
-            write_rosbag1(tmp, topics, lambda ts: _messages(ts, True, t_ns, signals, axis))
-        else:
-            from stiffcli.io.rosbag2.writer import write_rosbag2
+                write_rosbag1(tmp, topics, lambda ts: _messages(ts, True, t_ns, signals, axis))
+            else:
+                from stiffcli.io.rosbag2.writer import write_rosbag2
 
-            write_rosbag2(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), storage)
-        if out.is_dir():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except OSError as err:
-        raise OutputError(f"cannot write {out}: {err.strerror or err}") from err
-    finally:
-        if fmt == "rosbag2":
-            shutil.rmtree(tmp.parent, ignore_errors=True)
-        elif tmp.exists():
-            tmp.unlink()
+                write_rosbag2(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), storage)
+            for side_tmp, text in zip(side_tmps, files.values(), strict=True):
+                side_tmp.write_text(text)
+        except OSError as err:
+            raise OutputError(f"cannot write {out}: {err.strerror or err}") from err

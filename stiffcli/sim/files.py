@@ -114,7 +114,6 @@ def simulate_to_file(
         metadata_toml=toml_text if fmt == "mcap" else "",
         storage=storage,
         force=force,
+        sidecars={} if fmt == "mcap" else {side: toml_text},
     )
-    if fmt != "mcap":
-        write_files_atomically({side: toml_text}, force=True)
     return result
