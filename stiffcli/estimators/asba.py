@@ -15,6 +15,7 @@ next large variation after it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -210,14 +211,17 @@ class CurveBank:
             self._save(self.path)
 
     def _save(self, path: Path) -> None:
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             keys = sorted(self.rows)
-            tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
             np.savez(tmp, k_sn=np.array(keys), curves=np.stack([self.rows[k] for k in keys]))
             os.replace(tmp, path)
         except OSError:
             pass  # a cache that cannot be written only costs time
+        finally:  # also when a stop signal interrupts the write
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
 
 
 MAX_CURVE = 1_000_000  # samples of a step response (t_i / ts): the bank holds one per candidate and K_sn

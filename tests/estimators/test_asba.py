@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -681,3 +682,17 @@ def test_a_change_of_k_sn_ends_the_curves_validity_until_the_next_large_referenc
     assert np.isnan(proposal[k_retune:second]).all()
     assert np.isfinite(proposal[second : second + est.w]).any()
     np.testing.assert_array_equal(replay(est, signals), trace.estimate)
+
+
+def test_a_stop_while_the_cache_is_written_leaves_no_temporary_file(tmp_path, monkeypatch):
+    from stiffcli.io.atomic import Interrupted
+
+    def half_written(file, **arrays):
+        Path(file).write_bytes(b"PK half a zip")
+        raise Interrupted(15)  # SIGTERM, as the command line raises it
+
+    monkeypatch.setattr(np, "savez", half_written)
+    bank = CurveBank(_model(1000), CANDIDATES[:5], 101, cache_dir=tmp_path)
+    with pytest.raises(Interrupted):
+        bank.ensure(np.array([1000.0]))
+    assert list(tmp_path.iterdir()) == []
