@@ -1,10 +1,13 @@
 """The command line: one module per command, each parsing its options, calling one library function
 of ``stiffcli.app`` and a renderer of ``stiffcli.report``. Every error stiffcli raises on purpose
 becomes one ``Error: ...`` line and exit status 1, here and only here; anything else is a bug and
-keeps its traceback."""
+keeps its traceback. SIGINT, SIGTERM and SIGHUP stop a command the same way: its clean-ups run (no
+staging folder, no worker process is left), it says so in one line and exits with 128 + the
+signal's number, as shells expect."""
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import click
@@ -16,11 +19,20 @@ from stiffcli.cli.inspect import inspect
 from stiffcli.cli.simulate import simulate
 from stiffcli.cli.train import train_anne
 from stiffcli.errors import StiffcliError
+from stiffcli.io.atomic import Interrupted, stop_on_signals
 
 __all__ = ["main"]
 
 
 class _Stiffcli(click.Group):
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        with stop_on_signals():
+            try:
+                return super().main(*args, **kwargs)
+            except Interrupted as stop:
+                click.echo(f"Error: stopped by {stop.name}; nothing half-written was left", err=True)
+                sys.exit(128 + stop.signum)
+
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)

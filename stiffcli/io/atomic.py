@@ -242,15 +242,16 @@ def _staging(targets: Sequence[Path], cannot: str) -> Iterator[Path]:
     missing = [p for p in (parent, *parent.parents) if not p.exists()]
     tmp, marker = None, None
     try:
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-            for target in targets:
-                _remove_stale(target)
-            tmp = Path(tempfile.mkdtemp(prefix=f".{targets[0].name}.", dir=parent))
-            marker = _Marker(tmp)
-            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; outputs are ordinary files
-        except OSError as err:
-            raise OutputError(f"{cannot}: {err.strerror or err}") from err
+        with _signals_deferred():  # a folder without its marker would never be removed
+            try:
+                parent.mkdir(parents=True, exist_ok=True)
+                for target in targets:
+                    _remove_stale(target)
+                tmp = Path(tempfile.mkdtemp(prefix=f".{targets[0].name}.", dir=parent))
+                marker = _Marker(tmp)
+                os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; outputs are ordinary files
+            except OSError as err:
+                raise OutputError(f"{cannot}: {err.strerror or err}") from err
         yield tmp
     finally:
         with _signals_deferred():

@@ -18,14 +18,21 @@ from pathlib import Path
 import pytest
 
 from stiffcli.errors import OutputError
-from stiffcli.io.atomic import staged_dir, staged_files, write_files_atomically
+from stiffcli.io.atomic import (
+    STOP_SIGNALS,
+    Interrupted,
+    staged_dir,
+    staged_files,
+    stop_on_signals,
+    write_files_atomically,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 FILES = ("estimates.csv", "summary.json", "stiffness.png")
 
 # enters staged_dir (or staged_files), writes its outputs tagged with RUN, says "staged", waits for
 # the barrier (every ready-* file of the trial present, or "go" on stdin), then commits
-_RUNNER = textwrap.dedent(
+_RUNNER = f"FILES = {FILES!r}\n" + textwrap.dedent(
     """
     import sys, time
     from pathlib import Path
@@ -45,8 +52,8 @@ _RUNNER = textwrap.dedent(
 
     try:
         if mode == "dir":
-            with staged_dir(out, force=force, owned=%(files)r) as tmp:
-                for name in %(files)r:
+            with staged_dir(out, force=force, owned=FILES) as tmp:
+                for name in FILES:
                     (tmp / name).write_text(f"{run} {name}")
                 wait()
         else:
@@ -58,7 +65,6 @@ _RUNNER = textwrap.dedent(
         print(f"Error: {err}", file=sys.stderr)
         sys.exit(1)
     """
-    % {"files": FILES}
 )
 
 
@@ -235,3 +241,28 @@ def test_staged_files_replaces_a_folder_whole(tmp_path):
         (tmp / "run_0.db3").write_text("new")
     assert sorted(p.name for p in bag.iterdir()) == ["run_0.db3"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_a_stop_signal_while_staging_leaves_nothing_and_handlers_come_back(tmp_path):
+    before = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    out = tmp_path / "out"
+    with stop_on_signals():
+        with pytest.raises(Interrupted) as info:
+            with staged_dir(out, force=False) as tmp:
+                (tmp / "estimates.csv").write_text("half")
+                os.kill(os.getpid(), signal.SIGTERM)
+                (tmp / "summary.json").write_text("not reached")  # the handler runs before this line
+        assert info.value.signum == signal.SIGTERM and info.value.name == "SIGTERM"
+        assert not isinstance(info.value, Exception)  # no `except Exception` swallows it
+    assert list(tmp_path.iterdir()) == []
+    assert {s: signal.getsignal(s) for s in STOP_SIGNALS} == before
+
+
+def test_an_ignored_sighup_stays_ignored(tmp_path):
+    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as under nohup
+    try:
+        with stop_on_signals():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGHUP, old)
