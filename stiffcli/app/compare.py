@@ -5,6 +5,13 @@ Nothing is written here: ``stiffcli.report.compare_files`` writes the tables, pi
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
@@ -205,15 +212,69 @@ def compare_logs(
         for task in tasks:
             take(task, lambda task=task: _compare_one(task))  # type: ignore[misc]
     else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            futures = [pool.submit(_compare_one, task) for task in tasks]
-            for task, future in zip(tasks, futures, strict=True):
-                take(task, future.result)
+        _in_workers(tasks, jobs, take)
     order = {str(t.path): i for i, t in enumerate(tasks)}
     results.sort(key=lambda r: order[str(r.path)])
     if not results:
         raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
     return Comparison(logs=results, estimators=list(names), baseline=baseline, skipped=skipped)
+
+
+def _in_workers(
+    tasks: Sequence[_Task], jobs: int, take: Callable[[_Task, Callable[[], list[LogComparison]]], None]
+) -> None:
+    """Compare the logs in ``jobs`` worker processes, taking each result in the order of ``tasks``.
+    On an error or a stop signal (``Interrupted``) the workers are ended at once, not waited for."""
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_start_worker, initargs=(os.getpid(),))
+    try:
+        futures = [pool.submit(_compare_one, task) for task in tasks]
+        for task, future in zip(tasks, futures, strict=True):
+            take(task, future.result)
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    pool.shutdown()
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _start_worker(parent: int) -> None:
+    """In each worker of ``compare --jobs``: die with the parent, even if it is killed outright
+    (Linux: the kernel sends SIGKILL; elsewhere a thread watches the parent), leave SIGINT to the
+    parent (a terminal sends it to the whole group), and let SIGTERM and SIGHUP end the worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    if sys.platform == "linux":
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    else:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    if os.getppid() != parent:  # the parent died before the line above took effect
+        os._exit(1)
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started, end the workers (SIGTERM, then SIGKILL those that linger) and
+    reap them."""
+    processes = list(getattr(pool, "_processes", {}).values())  # the executor has no public list
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError):
+            process.terminate()
+    for process in processes:
+        with contextlib.suppress(OSError, ValueError, AssertionError):
+            process.join(5)
+            if process.is_alive():
+                process.kill()
+                process.join(5)
 
 
 def _check_estimators(names: Sequence[str], user: UserConfig, cli: CommandLine) -> None:
