@@ -126,7 +126,8 @@ class _Marker:
         self.path = staging.with_name(staging.name + _MARKER_SUFFIX)
         self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX)
+            with contextlib.suppress(OSError):  # a file system without locks: the pid must do
+                fcntl.flock(self.fd, fcntl.LOCK_EX)
             os.write(self.fd, f"{_MARK}\npid {os.getpid()}\nhost {socket.gethostname()}\n".encode())
         except BaseException:
             self.release()
@@ -207,14 +208,19 @@ def _locked(targets: Sequence[Path]) -> Iterator[None]:
 def _lock_one(target: Path) -> Iterator[None]:
     path = target.parent / f".{target.name}.lock"
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as err:
+            raise OutputError(f"cannot write into {target.parent}: {err.strerror or err}") from err
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-            if _same_file(fd, path):
-                break
+        except OSError:  # a file system without locks: as before locks, the last one wins
+            break
         except BaseException:
             os.close(fd)
             raise
+        if _same_file(fd, path):
+            break
         os.close(fd)  # its holder removed it while we waited: lock the one that is there now
     try:
         yield
