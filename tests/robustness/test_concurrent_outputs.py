@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-TRIALS = 3
+TRIALS = 2  # each trial is a race of two real processes; the barrier-timed races are in tests/io
 
 
 def _start(*args: object, cwd: Path) -> subprocess.Popen:
