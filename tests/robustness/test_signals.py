@@ -54,12 +54,27 @@ def _run(*args: object, cwd: Path) -> None:
     assert proc.returncode == 0, (args, out, err)
 
 
+def _repeat_to_an_hour(minute: Path, out: Path) -> None:
+    import numpy as np
+    import pandas as pd
+
+    piece = pd.read_csv(minute)
+    step = float(piece["t"].iloc[1] - piece["t"].iloc[0])
+    n = len(piece) * 60
+    hour = pd.concat([piece] * 60, ignore_index=True)
+    hour["t"] = np.arange(n) * step
+    hour.to_csv(out, index=False)
+
+
 @pytest.fixture(scope="session")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A folder with long.csv (one hour at 833 Hz, 3 M samples), its copies a.csv and b.csv for
     compare, and short runs: small.csv (2 s) and r1.csv (10 s, for training)."""
     folder = tmp_path_factory.mktemp("signals")
-    _run("simulate", "long.csv", "--duration", 3600, "--ks", 2000, "--ksn", 1000, cwd=folder)
+    # an hour of a simulated minute repeated: the simulator's own hour takes minutes of CPU
+    _run("simulate", "minute.csv", "--duration", 60, "--ks", 2000, "--ksn", 1000, cwd=folder)
+    _repeat_to_an_hour(folder / "minute.csv", folder / "long.csv")
+    shutil.copy(folder / "minute.toml", folder / "long.toml")
     _run("simulate", "small.csv", "--duration", 2, "--ks", 2000, "--ksn", 1000, cwd=folder)
     _run("simulate", "r1.csv", "--duration", 10, "--ks", 3000, "--ksn", 1000, "--seed", 1, cwd=folder)
     for copy in ("a", "b"):
