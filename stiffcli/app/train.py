@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
@@ -16,6 +14,7 @@ from stiffcli.errors import OutputError, StiffcliError
 from stiffcli.estimators.anne import AnneModel
 from stiffcli.estimators.coba import Coba, CobaParams
 from stiffcli.io import find_logs
+from stiffcli.io.atomic import reserved_file, save_aside
 
 __all__ = ["training_runs", "train_anne"]
 
@@ -57,27 +56,37 @@ def train_anne(
     force: bool = False,
     progress: Callable[[float, int, float], None] | None = None,
 ) -> tuple[AnneModel, TrainReport]:
-    """Build the data sets, train the bank and write the model file (whole or not at all).
+    """Build the data sets, train the bank and write the model file (whole or not at all, mode
+    0666 & ~umask). ``out`` is checked, and a temporary file made beside it, before any run is read.
 
     Raises:
         StiffcliError: see ``training_runs`` and ``build_datasets``, and when PyTorch is not
-            installed; OutputError if ``out`` exists and ``force`` is False.
+            installed. OutputError: ``out`` is one of the runs, a folder or not a regular file; it
+            exists and ``force`` is False; its folder cannot be written (all before training); the
+            file cannot be written after training (the message says where the model was kept).
     """
     require_torch()
     runs = find_logs(paths)
     if out.resolve() in {p.resolve() for p in runs}:
         raise OutputError(f"{out} is one of the training runs; outputs never replace an input: choose another -o")
-    if out.exists() and not force:
-        raise OutputError(f"{out} exists; pass --force to overwrite it")
-    datasets, report = build_datasets(training_runs(runs, options.labels, user or UserConfig()), options)
-    model = train_bank(datasets, options, report, progress)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    os.close(fd)
-    try:
-        model.save(Path(tmp))
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with reserved_file(out, force=force, example="anne.pt") as tmp:  # checked before the runs are read
+        datasets, report = build_datasets(training_runs(runs, options.labels, user or UserConfig()), options)
+        model = train_bank(datasets, options, report, progress)
+        _write_model(model, tmp, out)
     return model, report
+
+
+def _write_model(model: AnneModel, tmp: Path, out: Path) -> None:
+    """Write the model file into ``tmp`` (beside ``out``); if that fails (a full disk), keep the
+    training in the temporary folder and say where.
+
+    Raises:
+        OutputError: naming the cause and where the model was kept, if anywhere.
+    """
+    data = model.to_bytes()
+    try:
+        tmp.write_bytes(data)
+    except OSError as err:
+        kept = save_aside(data, prefix=f"stiffcli-anne-{out.stem}-", suffix=out.suffix or ".pt")
+        where = f"the trained model was saved to {kept} instead" if kept else "the trained model could not be saved"
+        raise OutputError(f"cannot write {out}: {err.strerror or err}; {where}") from err

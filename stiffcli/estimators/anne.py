@@ -91,7 +91,15 @@ class AnneModel:
         )
 
     def save(self, path: Path) -> None:
-        """Write the model: arrays and JSON metadata in one ``torch.save`` file (needs PyTorch; ``load`` does not)."""
+        """Write the model file (see ``to_bytes``) at ``path``."""
+        Path(path).write_bytes(self.to_bytes())
+
+    def to_bytes(self) -> bytes:
+        """The model file: arrays and JSON metadata as one ``torch.save`` archive (needs PyTorch;
+        ``load`` does not). Made in memory, so a full disk is an OSError of the one write that
+        follows, and the bytes do not depend on the file's name."""
+        import io
+
         import torch
 
         meta = {
@@ -120,7 +128,9 @@ class AnneModel:
         for j, n in enumerate(self.networks):
             for key in ("W1", "b1", "W2", "x_mean", "x_std"):
                 tensors[f"{j}.{key}"] = torch.from_numpy(np.ascontiguousarray(getattr(n, key), dtype=np.float64))
-        torch.save({"meta": json.dumps(meta), "tensors": tensors}, path)
+        buffer = io.BytesIO()
+        torch.save({"meta": json.dumps(meta), "tensors": tensors}, buffer)
+        return buffer.getvalue()
 
     @classmethod
     def load(cls, path: Path) -> AnneModel:

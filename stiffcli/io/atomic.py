@@ -11,7 +11,14 @@ from pathlib import Path
 
 from stiffcli.errors import OutputError
 
-__all__ = ["check_output_dir", "staged_dir", "write_files_atomically"]
+__all__ = [
+    "check_output_dir",
+    "check_output_file",
+    "reserved_file",
+    "save_aside",
+    "staged_dir",
+    "write_files_atomically",
+]
 
 
 def _umask() -> int:
@@ -142,3 +149,83 @@ def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:
         for tmp, _ in written:
             if tmp.exists():
                 tmp.unlink()
+
+
+def check_output_file(path: Path, *, force: bool, folder: bool = False, example: str = "") -> None:
+    """Raise OutputError unless ``path`` may be written as a new file (a folder with ``folder``):
+    a folder where a file goes (or a file where a folder goes), a device, pipe or socket, or a
+    parent that is a file are refused even with ``force``; an existing output without ``force``.
+    ``example`` names a file the message suggests inside a folder given by mistake. ``path``
+    itself is not touched."""
+    if path.is_dir() and not folder:
+        hint = f", e.g. {path / example}" if example else ""
+        raise OutputError(f"{path} is a folder; name the file to write{hint}")
+    if path.exists() and not (path.is_file() or path.is_dir()):
+        raise OutputError(f"{path} is not a regular file (a device, pipe or socket); choose another path")
+    if path.is_file() and folder:
+        raise OutputError(f"{path} is a file, and this output is a folder; choose another path")
+    if path.exists() and not force:
+        raise OutputError(f"{path} exists; pass --force to overwrite it")
+    ancestor = next((p for p in path.parents if p.exists()), None)
+    if ancestor is not None and not ancestor.is_dir():
+        raise OutputError(f"cannot write {path}: {ancestor} is a file, not a folder")
+
+
+@contextlib.contextmanager
+def reserved_file(path: Path, *, force: bool, example: str = "") -> Iterator[Path]:
+    """Check that ``path`` can be written and hold an empty temporary file beside it (mode
+    0666 & ~umask, as every output) while the ``with`` block makes the content: long work (a
+    training) starts only once its output is known to be writable. The block writes into the
+    yielded path; when it ends without an exception, that file replaces ``path`` in one step.
+    On any exception the temporary file, and any folder made for it, are removed and ``path`` is
+    left as it was.
+
+    Raises:
+        OutputError: see ``check_output_file``; the folder cannot be made or written into (before
+            the block runs); the file cannot be moved into place.
+    """
+    check_output_file(path, force=force, example=example)
+    missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
+    tmp: Path | None = None
+    done = False
+    try:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+            tmp = Path(name)
+            os.close(fd)
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; outputs are ordinary files
+        except OSError as err:
+            raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+        yield tmp
+        try:
+            os.replace(tmp, path)
+        except OSError as err:
+            raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+        done = True
+    finally:
+        if tmp is not None and not done:
+            tmp.unlink(missing_ok=True)
+        if not done:
+            for p in missing:  # deepest first
+                with contextlib.suppress(OSError):
+                    p.rmdir()
+
+
+def save_aside(data: bytes, *, prefix: str, suffix: str) -> Path | None:
+    """Write ``data`` to a new file in the system's temporary folder (``$TMPDIR``), mode
+    0666 & ~umask: a place to keep work that could not be written where it was asked. Returns its
+    path, or None (leaving nothing behind) if that fails too."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=prefix, suffix=suffix)
+    except OSError:
+        return None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(name, 0o666 & ~_umask())
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        return None
+    return Path(name)
