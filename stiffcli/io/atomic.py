@@ -71,6 +71,8 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
         else:
             _move_entries(tmp, outdir, drop=set(owned) - written)
         done = True
+    except OutputError:
+        raise  # already one line naming what could not be written
     except OSError as err:
         raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
     finally:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sqlite3
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import ConfigError, OutputError
+from stiffcli.io.atomic import check_output_file
 
 __all__ = ["TOPICS", "FORMATS", "EPOCH_NS", "write_message_log"]
 
@@ -135,6 +137,12 @@ def _tmp_beside(out: Path, folder: bool) -> Path:
     return Path(name)
 
 
+def _cause(err: OSError | sqlite3.Error) -> str:
+    """Why a writer failed, in a few words: the OS's reason (``No space left on device``) or
+    SQLite's (``database or disk is full``)."""
+    return (err.strerror if isinstance(err, OSError) else None) or str(err) or type(err).__name__
+
+
 def write_message_log(
     out: Path,
     fmt: str,
@@ -150,16 +158,20 @@ def write_message_log(
     ROS 2 bag folder, whole or not at all.
 
     Raises:
-        OutputError: ``out`` exists and ``force`` is False, or it cannot be written.
+        OutputError: ``out`` exists and ``force`` is False; it is a folder (a file for a ROS 2 bag)
+            or a device; it cannot be written (permissions, a full disk: the OS's or SQLite's
+            reason), leaving nothing behind.
     """
     if fmt not in ("mcap", "bag", "rosbag2"):
         raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
     if storage not in ("sqlite3", "mcap"):
         raise ConfigError(f"unknown ROS 2 bag storage {storage!r}; choose sqlite3 or mcap")
-    if out.exists() and not force:
-        raise OutputError(f"{out} exists; pass --force to overwrite it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_beside(out, folder=fmt == "rosbag2")
+    check_output_file(out, force=force, folder=fmt == "rosbag2")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _tmp_beside(out, folder=fmt == "rosbag2")
+    except OSError as err:
+        raise OutputError(f"cannot write {out}: {err.strerror or err}") from err
     try:
         topics = _topics(signals)
         if fmt == "mcap":
@@ -177,8 +189,8 @@ def write_message_log(
         if out.is_dir():
             shutil.rmtree(out)
         os.replace(tmp, out)
-    except OSError as err:
-        raise OutputError(f"cannot write {out}: {err.strerror or err}") from err
+    except (OSError, sqlite3.Error) as err:  # sqlite3: the ROS 2 bag's storage, e.g. "database or disk is full"
+        raise OutputError(f"cannot write {out}: {_cause(err)}") from err
     finally:
         if fmt == "rosbag2":
             shutil.rmtree(tmp.parent, ignore_errors=True)

@@ -3,6 +3,7 @@ sidecar ``<stem>.toml``) or inside it (an MCAP metadata record)."""
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,7 @@ from stiffcli.config import dump_toml
 from stiffcli.errors import ConfigError, OutputError
 from stiffcli.estimators.base import Estimator
 from stiffcli.io import csv_text, sidecar_path
-from stiffcli.io.atomic import write_files_atomically
+from stiffcli.io.atomic import check_output_file, write_files_atomically
 from stiffcli.sim.simulate import SimConfig, SimResult, simulate
 
 __all__ = ["simulate_to_file", "sim_tables"]
@@ -79,30 +80,24 @@ def simulate_to_file(
     ``config.adapt`` (see ``adapting_estimator``).
 
     Raises:
-        OutputError: if a file exists and ``force`` is False.
+        OutputError: if a file exists and ``force`` is False, or is a folder or a device (checked
+            before simulating), or cannot be written (nothing is left behind: a log whose sidecar
+            cannot be written is removed again).
         ConfigError: for a CSV output not named *.csv, or an unknown format.
     """
-    from stiffcli.io.writers import EPOCH_NS, FORMATS, write_message_log
+    from stiffcli.io.writers import EPOCH_NS, write_message_log
 
-    if fmt not in FORMATS:
-        raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
-    if fmt == "csv" and out.suffix.lower() != ".csv":
-        raise ConfigError(f"{out}: a CSV log is named *.csv (or choose --format mcap, bag or rosbag2)")
-    if fmt == "bag" and out.suffix != ".bag":
-        raise ConfigError(f"{out}: a ROS 1 bag is named *.bag")
-    if fmt == "mcap" and out.suffix.lower() != ".mcap":
-        raise ConfigError(f"{out}: an MCAP file is named *.mcap")
-    if fmt == "rosbag2" and out.suffix.lower() in (".csv", ".mcap", ".bag", ".db3", ".toml"):
-        raise ConfigError(f"{out}: a ROS 2 bag is a folder; give it a name without {out.suffix}")
+    _check_name(out, fmt)
+    side = sidecar_path(out)
+    check_output_file(out, force=force, folder=fmt == "rosbag2")  # before a long run is simulated
+    if fmt != "mcap":
+        check_output_file(side, force=force)
     result = simulate(config, estimator=estimator)
     header = "Written by stiffcli simulate: the model parameters of this log (read by stiffcli estimate)."
     toml_text = dump_toml(sim_tables(config, scenario), header=header)
-    side = sidecar_path(out)
     if fmt == "csv":
         write_files_atomically({out: csv_text(result.t, result.signals), side: toml_text}, force=force)
         return result
-    if fmt != "mcap" and side.exists() and not force:
-        raise OutputError(f"{side} exists; pass --force to overwrite it")
     ts_ns = round(config.model.ts * 1e9)
     t_ns = EPOCH_NS + np.arange(result.t.shape[0], dtype=np.int64) * ts_ns
     write_message_log(
@@ -116,5 +111,32 @@ def simulate_to_file(
         force=force,
     )
     if fmt != "mcap":
-        write_files_atomically({side: toml_text}, force=True)
+        try:
+            write_files_atomically({side: toml_text}, force=True)
+        except OutputError:
+            _remove(out)  # a bag without its sidecar would be read with the wrong model
+            raise
     return result
+
+
+def _check_name(out: Path, fmt: str) -> None:
+    """Raise ConfigError for an unknown format, or a name that does not fit it."""
+    from stiffcli.io.writers import FORMATS
+
+    if fmt not in FORMATS:
+        raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    if fmt == "csv" and out.suffix.lower() != ".csv":
+        raise ConfigError(f"{out}: a CSV log is named *.csv (or choose --format mcap, bag or rosbag2)")
+    if fmt == "bag" and out.suffix != ".bag":
+        raise ConfigError(f"{out}: a ROS 1 bag is named *.bag")
+    if fmt == "mcap" and out.suffix.lower() != ".mcap":
+        raise ConfigError(f"{out}: an MCAP file is named *.mcap")
+    if fmt == "rosbag2" and out.suffix.lower() in (".csv", ".mcap", ".bag", ".db3", ".toml"):
+        raise ConfigError(f"{out}: a ROS 2 bag is a folder; give it a name without {out.suffix}")
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)

@@ -166,7 +166,7 @@ def write_anne_suite(
     from stiffcli.io.atomic import staged_dir  # the writers load only when a suite is written
 
     with staged_dir(outdir, force=force, owned=(*_SPLITS, SUITE_FILE)) as tmp:
-        runs = _write_runs(tmp, plans, seed, teleop)
+        runs = _write_runs(tmp, plans, seed, teleop, outdir)
         n = plans[0][0][1].n_samples
         manifest = _manifest(
             runs, seed=seed, noise_std=float(noise_std), duration=float(duration), samples=n, teleop=teleop, grids=grids
@@ -211,8 +211,14 @@ def _plan_runs(
     return plans
 
 
-def _write_runs(tmp: Path, plans: list[list[tuple[str, SimConfig]]], seed: int, teleop: TeleopInput) -> list[SuiteRun]:
-    """Simulate every planned run with its seed into ``tmp``/<split>/<name> (log and sidecar)."""
+def _write_runs(
+    tmp: Path, plans: list[list[tuple[str, SimConfig]]], seed: int, teleop: TeleopInput, outdir: Path
+) -> list[SuiteRun]:
+    """Simulate every planned run with its seed into ``tmp``/<split>/<name> (log and sidecar).
+
+    Raises:
+        OutputError: a file cannot be written, naming ``outdir`` (the suite's folder) and the cause.
+    """
     from stiffcli.sim.files import simulate_to_file
 
     runs: list[SuiteRun] = []
@@ -223,7 +229,12 @@ def _write_runs(tmp: Path, plans: list[list[tuple[str, SimConfig]]], seed: int, 
             path = Path(_SPLITS[split]) / name
             run_seed = _pick_seed(config, seed, split, index, used, teleop.start, path.as_posix())
             used.add(run_seed)
-            simulate_to_file(replace(config, seed=run_seed), tmp / path, scenario="teleop")
+            try:
+                simulate_to_file(replace(config, seed=run_seed), tmp / path, scenario="teleop")
+            except OutputError as err:  # it names a file in the temporary folder: say what failed, and where
+                cause = err.__cause__
+                reason = (cause.strerror if isinstance(cause, OSError) else None) or cause or err
+                raise OutputError(f"cannot write into {outdir}: {reason}") from err
             runs.append(
                 SuiteRun(path, _SPLITS[split], config.model.nominal_stiffness, config.stiffness[0][1], run_seed)
             )
