@@ -144,3 +144,21 @@ def test_a_full_disk_everywhere_says_the_training_could_not_be_kept_and_leaves_n
         invoke("train-anne", runs, "-o", out_dir / "m.pt", *SMALL), "No space left on device", "could not be saved"
     )
     assert _listing(out_dir) == [] and _listing(tmp_path) == ["out"]
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--lags", "0", "--lags must be a whole number in [1, 1000], got 0"),
+        ("--lags", "1001", "--lags must be a whole number in [1, 1000], got 1001"),
+        ("--stride", "0", "--stride must be a whole number in [1, 10000], got 0"),
+        ("--hidden", "100000000", "--hidden must be a whole number in [1, 10000], got 100000000"),
+        ("--samples-per-run", "0", "--samples-per-run must be a whole number in [1, 1000000], got 0"),
+        ("--max-epochs", "10000000", "--max-epochs must be a whole number in [1, 100000]"),
+    ],
+)
+def test_training_options_beyond_what_a_model_file_may_hold_are_refused_before_training(
+    runs, tmp_path, no_training, option, value, message
+):
+    one_line_error(invoke("train-anne", runs, "-o", tmp_path / "m.pt", *SMALL, option, value), message)
+    assert _listing(tmp_path) == []

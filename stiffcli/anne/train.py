@@ -20,7 +20,7 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.errors import ConfigError, StiffcliError
-from stiffcli.estimators.anne import AnneModel, AnneNetwork, input_windows
+from stiffcli.estimators.anne import MAX_HIDDEN, MAX_LAGS, MAX_STRIDE, AnneModel, AnneNetwork, input_windows
 from stiffcli.estimators.coba import Coba
 
 __all__ = [
@@ -37,6 +37,19 @@ __all__ = [
 
 TRUTH = "truth"
 LABELS = (TRUTH, Coba.name)  # train on the logged true stiffness, or on COBA's estimate
+
+
+# the largest value of each whole-number option: the model file's own bounds (AnneModel.check),
+# and a training's work and memory
+_BOUNDS = {
+    "hidden": MAX_HIDDEN,
+    "samples_per_run": 10**6,
+    "lags_y": MAX_LAGS,
+    "lags_u": MAX_LAGS,
+    "max_epochs": 10**5,
+    "patience": 10**5,
+    "stride": MAX_STRIDE,
+}
 
 
 @dataclass(frozen=True)
@@ -62,10 +75,11 @@ class TrainOptions:
             raise ConfigError(f"--representation must be diff or thesis, got {self.representation!r}")
         if self.representation == "thesis" and self.stride != 1:
             raise ConfigError("the thesis representation (eq. 5.4) takes consecutive samples: use --stride 1")
-        for name in ("hidden", "samples_per_run", "lags_y", "lags_u", "max_epochs", "patience", "stride"):
+        for name, high in _BOUNDS.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"--{name.replace('_', '-')} must be a whole number >= 1, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= high:
+                option = "lags" if name in ("lags_y", "lags_u") else name.replace("_", "-")  # --lags sets both
+                raise ConfigError(f"--{option} must be a whole number in [1, {high}], got {value!r}")
         if not 0.0 < self.validation < 1.0:
             raise ConfigError(f"the validation share must be between 0 and 1, got {self.validation!r}")
 

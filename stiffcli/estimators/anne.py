@@ -29,12 +29,32 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from stiffcli.errors import ConfigError, ModelFileError, check_range
+from stiffcli.estimators import torchfile
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
+from stiffcli.model.params import MAX_STIFFNESS
 
-__all__ = ["AnneNetwork", "AnneModel", "AnneParams", "Anne", "input_windows", "fuse", "MODEL_FORMAT"]
+__all__ = [
+    "AnneNetwork",
+    "AnneModel",
+    "AnneParams",
+    "Anne",
+    "input_windows",
+    "fuse",
+    "MODEL_FORMAT",
+    "MAX_HIDDEN",
+    "MAX_LAGS",
+    "MAX_STRIDE",
+]
 
 MODEL_FORMAT = "stiffcli-anne"
 MODEL_VERSION = 1
+
+# bounds of a model file (AnneModel.check), and of train-anne's options
+MAX_LAGS = 1000  # force and command terms per window
+MAX_STRIDE = 10_000  # samples per force change (with MAX_LAGS, windows of at most 1e7 samples)
+MAX_NETWORKS = 1000  # as [anne] neighbours
+MAX_HIDDEN = 10_000  # neurons per network
+MAX_OUTPUT = 1e12  # N/m: the largest estimate a network may give (tanh bounds its hidden layer)
 
 
 @dataclass(frozen=True)
@@ -74,6 +94,9 @@ class AnneModel:
     k_s_range: tuple[float, float] = (0.0, 0.0)
     stiffcli_version: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.check()
 
     @property
     def k_t(self) -> np.ndarray:
@@ -140,69 +163,149 @@ class AnneModel:
         Raises:
             ModelFileError: missing, corrupt or not a stiffcli ANNE model.
         """
-        from stiffcli.estimators import torchfile
-
         if not Path(path).is_file():
             raise ModelFileError(f"ANNE model not found: {path}; train one with stiffcli train-anne")
         try:
             data = torchfile.load(path)
             meta = json.loads(data["meta"])
-            if meta.get("format") != MODEL_FORMAT:
-                raise ModelFileError(f"{path} is not a stiffcli ANNE model")
-            if int(meta.get("version", 0)) > MODEL_VERSION:
-                raise ModelFileError(f"{path} was written by a newer stiffcli (model version {meta['version']})")
             tensors = data["tensors"]
-            networks = []
-            for j, n in enumerate(meta["networks"]):
-                arrays = {k: _float_array(tensors[f"{j}.{k}"]) for k in ("W1", "b1", "W2", "x_mean", "x_std")}
-                networks.append(
-                    AnneNetwork(
-                        k_t=float(n["k_t"]),
-                        b2=float(n["b2"]),
-                        y_mean=float(n["y_mean"]),
-                        y_std=float(n["y_std"]),
-                        train_rmse=_num(n.get("train_rmse")),
-                        val_rmse=_num(n.get("val_rmse")),
-                        **arrays,
-                    )
-                )
-            model = cls(
-                networks=tuple(networks),
-                lags_y=int(meta["lags_y"]),
-                lags_u=int(meta["lags_u"]),
-                representation=str(meta["representation"]),
-                stride=int(meta.get("stride", 1)),
-                k_s_range=tuple(meta["k_s_range"]),
-                stiffcli_version=str(meta.get("stiffcli_version", "")),
-                info=dict(meta.get("info", {})),
-            )
-        except ModelFileError:
-            raise
         except Exception as err:  # zipfile, pickle and json raise many kinds on a damaged file
-            raise ModelFileError(f"{path} is not a readable stiffcli ANNE model ({type(err).__name__}: {err})") from err
-        model.check()
+            raise _unreadable(path, err) from err
+        if not (isinstance(meta, dict) and isinstance(tensors, dict)) or meta.get("format") != MODEL_FORMAT:
+            raise ModelFileError(f"{path} is not a stiffcli ANNE model")
+        try:
+            version = _whole("version", meta.get("version", 0), 0, 10**6)
+            model = None if version > MODEL_VERSION else _from_file(cls, meta, tensors)
+        except ModelFileError as err:
+            raise ModelFileError(f"{path}: {err}") from None
+        if model is None:
+            raise ModelFileError(f"{path} was written by a newer stiffcli (model version {version})")
         return model
 
     def check(self) -> None:
-        n_in = input_size(self.lags_y, self.lags_u, self.representation)
+        """Raise ModelFileError naming the first entry that makes the model unusable: its sizes
+        (lags, stride, networks, hidden neurons) out of bounds, inconsistent shapes, a NaN or
+        infinite number, x_std or y_std not positive, two networks for one K_T."""
+        for name, value, high in (("lags_y", self.lags_y, MAX_LAGS), ("lags_u", self.lags_u, MAX_LAGS)):
+            _whole(name, value, 1, high)
+        _whole("stride", self.stride, 1, MAX_STRIDE)
+        if self.representation not in ("diff", "thesis"):
+            raise ModelFileError(f"representation must be 'diff' or 'thesis', got {self.representation!r}")
+        if self.representation == "thesis" and self.stride != 1:
+            raise ModelFileError(f"the thesis representation takes stride 1, got {self.stride}")
+        r = self.k_s_range
+        if not (isinstance(r, tuple) and len(r) == 2 and all(map(_number, r)) and 0 <= r[0] <= r[1] <= MAX_STIFFNESS):
+            raise ModelFileError(f"k_s_range must be two stiffnesses 0 <= low <= high [N/m], got {self.k_s_range!r}")
+        if not isinstance(self.info, dict):
+            raise ModelFileError(f"info must be a table, got {self.info!r:.60}")
         if not self.networks:
-            raise ModelFileError("the ANNE model has no networks")
-        for n in self.networks:
-            if (
-                n.W1.ndim != 2
-                or n.W1.shape[1] != n_in
-                or n.b1.shape != (n.W1.shape[0],)
-                or n.W2.shape != (n.W1.shape[0],)
-            ):
-                raise ModelFileError(f"the network for K_T = {n.k_t:g} has inconsistent shapes")
-        if len(set(self.k_t.tolist())) != len(self.networks):
-            raise ModelFileError("the ANNE model has two networks for one K_T")
+            raise ModelFileError("the model has no networks")
+        if len(self.networks) > MAX_NETWORKS:
+            raise ModelFileError(f"the model has {len(self.networks)} networks, more than the {MAX_NETWORKS} allowed")
+        n_in = input_size(self.lags_y, self.lags_u, self.representation)
+        for j, n in enumerate(self.networks):
+            _check_network(j, n, n_in, f"for lags_y = {self.lags_y} and lags_u = {self.lags_u}")
+        k_t = np.sort(self.k_t)
+        twice = k_t[1:][np.diff(k_t) == 0]
+        if twice.size:
+            raise ModelFileError(f"two networks for K_T = {twice[0]:g} N/m")
 
 
-def _float_array(value: Any) -> np.ndarray:
+_ARRAYS = ("W1", "b1", "W2", "x_mean", "x_std")
+_SCALARS = ("b2", "y_mean", "y_std")
+
+
+def _unreadable(path: Path, err: Exception) -> ModelFileError:
+    return ModelFileError(f"{path} is not a readable stiffcli ANNE model ({type(err).__name__}: {err})")
+
+
+def _from_file(cls: type[AnneModel], meta: dict[str, Any], tensors: dict[str, Any]) -> AnneModel:
+    """The model of a file's metadata and tensors, every value checked (``AnneModel.check``)."""
+    entries = meta.get("networks")
+    if not isinstance(entries, list) or not all(isinstance(n, dict) for n in entries):
+        raise ModelFileError("networks must be a list of tables")
+    if len(entries) > MAX_NETWORKS:
+        raise ModelFileError(f"the model has {len(entries)} networks, more than the {MAX_NETWORKS} allowed")
+    networks = []
+    for j, n in enumerate(entries):
+        k_t = n.get("k_t")
+        if not (_number(k_t) and 0 < k_t <= MAX_STIFFNESS):
+            raise ModelFileError(f"network {j}: K_T must be a stiffness in (0, {MAX_STIFFNESS:g}] N/m, got {k_t!r}")
+        where = f"network {j} (K_T = {k_t:g} N/m)"
+        values: dict[str, Any] = {key: _float_array(tensors.get(f"{j}.{key}"), f"{where}: {key}") for key in _ARRAYS}
+        for key in _SCALARS:
+            if not _number(n.get(key)):
+                kind = "a positive finite number" if key == "y_std" else "a finite number"
+                raise ModelFileError(f"{where}: {key} must be {kind}, got {n.get(key)!r}")
+            values[key] = float(n[key])
+        values.update(train_rmse=_num(n.get("train_rmse")), val_rmse=_num(n.get("val_rmse")))
+        networks.append(AnneNetwork(k_t=float(k_t), **values))
+    k_s_range = meta.get("k_s_range")
+    fields: dict[str, Any] = {  # as the file has them: AnneModel.check judges them
+        "lags_y": meta.get("lags_y"),
+        "lags_u": meta.get("lags_u"),
+        "representation": meta.get("representation"),
+        "stride": meta.get("stride", 1),
+        "k_s_range": tuple(k_s_range) if isinstance(k_s_range, list) else k_s_range,
+        "stiffcli_version": str(meta.get("stiffcli_version", "")),
+        "info": meta.get("info", {}),
+    }
+    return cls(networks=tuple(networks), **fields)
+
+
+def _check_network(j: int, n: AnneNetwork, n_in: int, lags: str) -> None:
+    """Raise ModelFileError unless network ``j`` takes ``n_in`` inputs, its numbers are finite, its
+    scales positive and its output bounded (``MAX_OUTPUT``)."""
+    if not (_number(n.k_t) and 0 < n.k_t <= MAX_STIFFNESS):
+        raise ModelFileError(f"network {j}: K_T must be a stiffness in (0, {MAX_STIFFNESS:g}] N/m, got {n.k_t!r}")
+    where = f"network {j} (K_T = {n.k_t:g} N/m)"
+    hidden = n.W1.shape[0] if n.W1.ndim == 2 else 0
+    if hidden > MAX_HIDDEN:
+        raise ModelFileError(f"{where}: a hidden layer of {hidden} neurons, more than the {MAX_HIDDEN} allowed")
+    if n.W1.ndim != 2 or n.W1.shape[1] != n_in or hidden < 1:
+        raise ModelFileError(f"{where}: W1 has shape {n.W1.shape}; expected (hidden, {n_in}) {lags}")
+    for key, shape in (("b1", (hidden,)), ("W2", (hidden,)), ("x_mean", (n_in,)), ("x_std", (n_in,))):
+        if getattr(n, key).shape != shape:
+            raise ModelFileError(f"{where}: {key} has shape {getattr(n, key).shape}; expected {shape}")
+    for key in _ARRAYS:
+        bad = int(np.count_nonzero(~np.isfinite(getattr(n, key))))
+        if bad:
+            raise ModelFileError(f"{where}: {key} holds {bad} NaN or infinite value(s); the file is damaged")
+    if np.any(n.x_std <= 0):
+        i = int(np.argmax(n.x_std <= 0))
+        raise ModelFileError(f"{where}: x_std must be positive, got {n.x_std[i]:g} at input {i}")
+    for key in ("b2", "y_mean"):
+        if not _number(getattr(n, key)):
+            raise ModelFileError(f"{where}: {key} must be a finite number, got {getattr(n, key)!r}")
+    if not (_number(n.y_std) and n.y_std > 0):
+        raise ModelFileError(f"{where}: y_std must be a positive finite number, got {n.y_std!r}")
+    with np.errstate(all="ignore"):
+        W1s = n.W1 / n.x_std
+        folded = np.isfinite(W1s).all() and np.isfinite(n.b1 - W1s @ n.x_mean).all()
+        reach = abs(n.y_mean) + n.y_std * (abs(n.b2) + float(np.abs(n.W2).sum()))
+    if not folded:
+        raise ModelFileError(f"{where}: W1 / x_std overflows; the file is damaged")
+    if not reach <= MAX_OUTPUT:  # |tanh| <= 1 bounds what the output layer can give
+        raise ModelFileError(f"{where} can output up to {reach:.3g} N/m, beyond {MAX_OUTPUT:g}: the file is damaged")
+
+
+def _whole(name: str, value: Any, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise ModelFileError(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+def _number(value: Any) -> bool:
+    """A finite int or float (not a bool, not a string)."""
+    return isinstance(value, (int, float, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _float_array(value: Any, what: str) -> np.ndarray:
     """A tensor of the model file as float64 (the file holds float64 tensors; anything else is damage)."""
+    if value is None:
+        raise ModelFileError(f"{what} is missing")
     if not (isinstance(value, np.ndarray) and value.dtype == np.float64):
-        raise ValueError(f"a network array is {type(value).__name__}, not a float64 tensor")
+        raise ModelFileError(f"{what} is not a float64 tensor ({getattr(value, 'dtype', type(value).__name__)})")
     return value
 
 

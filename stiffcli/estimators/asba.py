@@ -15,6 +15,7 @@ next large variation after it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -192,6 +193,18 @@ class CurveBank:
                         self.rows[float(k_sn)] = row
             except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
                 self.rows = {}  # a damaged cache (also truncated, empty or failing its CRC) is recomputed
+            if not all(self._fits(k_sn, row) for k_sn, row in self.rows.items()):
+                self.rows = {}  # a cache with numbers no computation gives is recomputed too
+
+    def _fits(self, k_sn: float, row: np.ndarray) -> bool:
+        """A cached row is a finite float curve per candidate and sample, for a positive K_sn."""
+        return (
+            math.isfinite(k_sn)
+            and k_sn > 0
+            and row.dtype == np.float64
+            and row.shape == (self.candidates.shape[0], self.n)
+            and bool(np.isfinite(row).all())
+        )
 
     def row(self, K_sn: float) -> np.ndarray:
         """Curves for nominal stiffness K_sn, shape (len(candidates), n)."""
@@ -210,14 +223,15 @@ class CurveBank:
             self._save(self.path)
 
     def _save(self, path: Path) -> None:
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             keys = sorted(self.rows)
-            tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
             np.savez(tmp, k_sn=np.array(keys), curves=np.stack([self.rows[k] for k in keys]))
             os.replace(tmp, path)
         except OSError:
-            pass  # a cache that cannot be written only costs time
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)  # a cache that cannot be written only costs time; no partial file
 
 
 MAX_CURVE = 1_000_000  # samples of a step response (t_i / ts): the bank holds one per candidate and K_sn

@@ -681,3 +681,51 @@ def test_a_change_of_k_sn_ends_the_curves_validity_until_the_next_large_referenc
     assert np.isnan(proposal[k_retune:second]).all()
     assert np.isfinite(proposal[second : second + est.w]).any()
     np.testing.assert_array_equal(replay(est, signals), trace.estimate)
+
+
+def _well_formed_but_wrong(row: np.ndarray, how: str) -> dict[str, np.ndarray]:
+    bad = row.copy()
+    if how == "nan curve":
+        bad[2, 40] = np.nan
+        return {"k_sn": np.array([1000.0]), "curves": bad[None]}
+    if how == "infinite curve":
+        bad[0, 0] = np.inf
+        return {"k_sn": np.array([1000.0]), "curves": bad[None]}
+    if how == "shorter curves":
+        return {"k_sn": np.array([1000.0]), "curves": row[None, :, :50]}
+    if how == "fewer candidates":
+        return {"k_sn": np.array([1000.0]), "curves": row[None, :3]}
+    if how == "nan K_sn":
+        return {"k_sn": np.array([np.nan]), "curves": row[None]}
+    if how == "K_sn 0":
+        return {"k_sn": np.array([0.0, 1000.0]), "curves": np.stack([row, row])}
+    return {"k_sn": np.array([1000.0]), "curves": np.ones((1, 5, 101), dtype=np.int8)}  # "integer curves"
+
+
+@pytest.mark.parametrize(
+    "how",
+    ["nan curve", "infinite curve", "shorter curves", "fewer candidates", "nan K_sn", "K_sn 0", "integer curves"],
+)
+def test_a_cache_file_with_wrong_numbers_is_recomputed(tmp_path, how):
+    cand = CANDIDATES[:5]
+    good = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)
+    good.ensure(np.array([1000.0]))
+    assert good.path is not None
+    np.savez(good.path, **_well_formed_but_wrong(good.row(1000.0), how))
+    bank = CurveBank(_model(1000), cand, 101, cache_dir=tmp_path)
+    assert bank.rows == {}
+    bank.ensure(np.array([1000.0]))
+    assert bank.computed == 1
+    np.testing.assert_array_equal(bank.row(1000.0), good.row(1000.0))
+
+
+def test_a_cache_that_cannot_be_written_leaves_no_partial_file(tmp_path, monkeypatch):
+    def full(file, **arrays):
+        with open(file, "wb") as fh:
+            fh.write(b"PK\x03\x04 half a zip")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", full)
+    bank = CurveBank(_model(1000), CANDIDATES[:5], 101, cache_dir=tmp_path)
+    bank.ensure(np.array([1000.0]))  # only costs time
+    assert bank.computed == 1 and list(tmp_path.iterdir()) == []
