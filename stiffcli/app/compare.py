@@ -196,7 +196,10 @@ def compare_logs(
             results.extend(run())
         except StiffcliError as err:
             if not skip_bad:
-                raise
+                if len(tasks) == 1:
+                    raise
+                named = str(err) if str(task.path) in str(err) else f"{task.path}: {err}"
+                raise type(err)(f"{named}; pass --skip-bad to compare the other logs without it") from err
             skipped[str(task.path)] = str(err)
         if progress:
             progress(task.label)

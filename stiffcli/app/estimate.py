@@ -19,6 +19,7 @@ import numpy as np
 from stiffcli.analysis.summary import Episode, EstimateSummary, contact_episodes, summarize_estimate
 from stiffcli.app.prepare import (
     check_finite,
+    check_nominal_stiffness,
     check_signals,
     finite_truth,
     on_time_base,
@@ -166,6 +167,7 @@ def _prepare_axis(log: Log, base: Config, names: Sequence[str]) -> tuple[Log, Co
     """The axis's config (estimates start from the log's own K_sn), its estimators, and the log
     with what they need (a replayed active state)."""
     config = base
+    check_nominal_stiffness(log)
     if "nominal_stiffness" in log.signals:
         k0 = float(log.signals["nominal_stiffness"][log.first_valid.get("nominal_stiffness", 0)])
         if math.isfinite(k0) and k0 > 0:

@@ -16,9 +16,11 @@ from stiffcli.estimators.base import Estimator, require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase
 from stiffcli.io.timebase import resample_uniform
 from stiffcli.model.aob import replay_active_state
+from stiffcli.model.params import MAX_STIFFNESS
 
 __all__ = [
     "check_finite",
+    "check_nominal_stiffness",
     "check_signals",
     "finite_truth",
     "on_time_base",
@@ -71,6 +73,27 @@ def check_finite(log: Log, names: Sequence[str]) -> None:
                 f"{int(bad.sum())} NaN or infinite sample(s), the first at {where} (t = {log.t[i]:.6g} s); "
                 "clean or cut the log there"
             )
+
+
+def check_nominal_stiffness(log: Log) -> None:
+    """Raise BadSamplesError naming the first sample of the log's ``nominal_stiffness`` signal that
+    is not a stiffness in (0, MAX_STIFFNESS] N/m, the bound of ``[model] nominal_stiffness`` (NaN
+    is left to the finiteness check of the estimators that need the signal)."""
+    values = log.signals.get("nominal_stiffness")
+    if values is None:
+        return
+    start = log.first_valid.get("nominal_stiffness", 0)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isnan(values[start:]) & ~((values[start:] > 0) & (values[start:] <= MAX_STIFFNESS))
+    if bad.any():
+        i = start + int(np.argmax(bad))
+        where = f"row {i + log.first_row}" if log.kind == "csv" else f"force sample {i}"
+        source = log.sources.get("nominal_stiffness", "nominal_stiffness")
+        raise BadSamplesError(
+            f"{log.path}: signal 'nominal_stiffness' ({'column' if log.kind == 'csv' else 'from'} {source!r}) has "
+            f"a sample of {values[i]:g} N/m at {where} (t = {log.t[i]:.6g} s); the controller's nominal stiffness "
+            f"is within (0, {MAX_STIFFNESS:g}] N/m: check the signal map and the unit"
+        )
 
 
 def with_active_state(log: Log, config: Config) -> Log:

@@ -216,6 +216,15 @@ _SCALARS = ("b2", "y_mean", "y_std")
 
 
 def _unreadable(path: Path, err: Exception) -> ModelFileError:
+    """The error for a file that is not even a torch file of tensors. One whose pickle names a
+    Python object (which torch.load would call, or with weights_only=True refuse in a text that
+    suggests weights_only=False) is said not to be a model, and not to have been loaded."""
+    if isinstance(err, torchfile.UnsafeFileError) and str(err).startswith("refused global "):
+        return ModelFileError(
+            f"{path} is not a stiffcli ANNE model and was not loaded: it refers to the Python object "
+            f"{str(err).removeprefix('refused global ')}, which a model file never does (it holds only tensors and "
+            "text); do not open it with torch.load(weights_only=False)"
+        )
     return ModelFileError(f"{path} is not a readable stiffcli ANNE model ({type(err).__name__}: {err})")
 
 

@@ -19,6 +19,31 @@ _MAGIC = (
 )
 
 
+_BOMS = (  # UTF-32 first: its little-endian mark starts like UTF-16's
+    (b"\xff\xfe\x00\x00", "UTF-32", "little"),
+    (b"\x00\x00\xfe\xff", "UTF-32", "big"),
+    (b"\xff\xfe", "UTF-16", "little"),
+    (b"\xfe\xff", "UTF-16", "big"),
+)
+
+
+def _wide_text(head: bytes) -> str:
+    """``UTF-16 text (little-endian, with a byte-order mark)`` and the like if ``head`` starts a
+    UTF-16 or UTF-32 text (what spreadsheets export as "Unicode text"), else an empty string.
+    Without a mark, UTF-16 is told by its zero bytes: ASCII text has one in every other byte."""
+    for bom, name, order in _BOMS:
+        if head.startswith(bom):
+            return f"{name} text ({order}-endian, with a byte-order mark)"
+    sample = head[: min(len(head), 4096) // 2 * 2]
+    if len(sample) < 8:
+        return ""
+    for order, zeros, chars in (("little", sample[1::2], sample[0::2]), ("big", sample[0::2], sample[1::2])):
+        text = sum(32 <= c < 127 or c in b"\t\r\n" for c in chars)
+        if zeros.count(0) >= 0.95 * len(zeros) and text >= 0.95 * len(chars):
+            return f"UTF-16 text ({order}-endian, without a byte-order mark)"
+    return ""
+
+
 def sniff(path: Path) -> str:
     """Return "csv", "mcap", "rosbag1", "sqlite" or "rosbag2-folder" for the log at ``path``.
 
@@ -44,6 +69,9 @@ def sniff(path: Path) -> str:
             if kind in ("mcap", "rosbag1", "sqlite"):
                 return kind
             raise LogFormatError(f"{path} is {kind}, not a log (expected CSV, MCAP or a ROS bag)")
+    wide = _wide_text(head)
+    if wide:
+        raise LogFormatError(f"{path} is {wide}, not UTF-8; save it as UTF-8 CSV")
     if b"\x00" in head:
         raise LogFormatError(
             f"{path} holds binary data that is not a known log format "

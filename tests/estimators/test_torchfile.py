@@ -137,7 +137,7 @@ def test_a_pickle_naming_any_other_global_is_refused_without_running_it(tmp_path
     path = _torch_zip(tmp_path / "evil.pt", _malicious_pickles(marker)[case])
     with pytest.raises(torchfile.UnsafeFileError, match="refused global"):
         torchfile.load(path)
-    with pytest.raises(ModelFileError, match="is not a readable stiffcli ANNE model .*refused global"):
+    with pytest.raises(ModelFileError, match="is not a stiffcli ANNE model and was not loaded: it refers to"):
         AnneModel.load(path)
     assert not marker.exists()
 
