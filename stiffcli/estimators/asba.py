@@ -177,6 +177,18 @@ class CurveBank:
                         self.rows[float(k_sn)] = row
             except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
                 self.rows = {}  # a damaged cache (also truncated, empty or failing its CRC) is recomputed
+            if not all(self._fits(k_sn, row) for k_sn, row in self.rows.items()):
+                self.rows = {}  # a cache with numbers no computation gives is recomputed too
+
+    def _fits(self, k_sn: float, row: np.ndarray) -> bool:
+        """A cached row is a finite float curve per candidate and sample, for a positive K_sn."""
+        return (
+            math.isfinite(k_sn)
+            and k_sn > 0
+            and row.dtype == np.float64
+            and row.shape == (self.candidates.shape[0], self.n)
+            and bool(np.isfinite(row).all())
+        )
 
     def row(self, K_sn: float) -> np.ndarray:
         """Curves for nominal stiffness K_sn, shape (len(candidates), n)."""

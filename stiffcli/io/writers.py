@@ -18,6 +18,7 @@ PoseStamped; every other per-axis signal gets its own Float64 topic named ``<top
 
 from __future__ import annotations
 
+import sqlite3
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import ConfigError, OutputError
-from stiffcli.io.atomic import staged_files
+from stiffcli.io.atomic import check_output_file, staged_files
 
 __all__ = ["TOPICS", "FORMATS", "EPOCH_NS", "write_message_log"]
 
@@ -124,6 +125,12 @@ def _topics(signals: Mapping[str, np.ndarray]) -> list[tuple[str, str]]:
     return out
 
 
+def _cause(err: OSError | sqlite3.Error) -> str:
+    """Why a writer failed, in a few words: the OS's reason (``No space left on device``) or
+    SQLite's (``database or disk is full``)."""
+    return (err.strerror if isinstance(err, OSError) else None) or str(err) or type(err).__name__
+
+
 def write_message_log(
     out: Path,
     fmt: str,
@@ -141,12 +148,15 @@ def write_message_log(
     appear in one step (``stiffcli.io.atomic.staged_files``).
 
     Raises:
-        OutputError: ``out`` or a sidecar exists and ``force`` is False, or it cannot be written.
+        OutputError: ``out`` or a sidecar exists and ``force`` is False; ``out`` is a folder (a file
+            for a ROS 2 bag) or a device; it cannot be written (permissions, a full disk: the OS's
+            or SQLite's reason), leaving nothing behind.
     """
     if fmt not in ("mcap", "bag", "rosbag2"):
         raise ConfigError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
     if storage not in ("sqlite3", "mcap"):
         raise ConfigError(f"unknown ROS 2 bag storage {storage!r}; choose sqlite3 or mcap")
+    check_output_file(out, force=force, folder=fmt == "rosbag2")
     files = dict(sidecars or {})
     with staged_files([out, *files], force=force) as (tmp, *side_tmps):
         try:
@@ -165,5 +175,5 @@ def write_message_log(
                 write_rosbag2(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), storage)
             for side_tmp, text in zip(side_tmps, files.values(), strict=True):
                 side_tmp.write_text(text)
-        except OSError as err:
-            raise OutputError(f"cannot write {out}: {err.strerror or err}") from err
+        except (OSError, sqlite3.Error) as err:  # sqlite3: the ROS 2 bag's storage, e.g. "database or disk is full"
+            raise OutputError(f"cannot write {out}: {_cause(err)}") from err
