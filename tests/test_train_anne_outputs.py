@@ -72,6 +72,7 @@ def test_a_folder_that_cannot_be_written_is_refused_before_training(runs, tmp_pa
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
 
     monkeypatch.setattr("stiffcli.io.atomic.tempfile.mkstemp", denied)
+    monkeypatch.setattr("stiffcli.io.atomic.tempfile.mkdtemp", denied)
     target = tmp_path / "new" / "deeper" / "m.pt"
     one_line_error(invoke("train-anne", runs, "-o", target, *SMALL), f"cannot write {target}: Permission denied")
     assert _listing(tmp_path) == []  # the folders made for it are gone again
@@ -104,11 +105,11 @@ def test_the_model_file_is_mode_0644_under_umask_022_like_every_output(runs, tmp
 
 
 def _full_disk_in(folder: pathlib.Path, monkeypatch) -> None:
-    """Writing a file into ``folder`` fails as on a full disk."""
+    """Writing a file into ``folder`` (or its staging folders) fails as on a full disk."""
     real = pathlib.Path.write_bytes
 
     def write_bytes(self, data):
-        if self.parent == folder:
+        if folder in self.parents:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self))
         return real(self, data)
 

@@ -173,7 +173,10 @@ def write_message_log(
                 from stiffcli.io.rosbag2.writer import write_rosbag2
 
                 write_rosbag2(tmp, topics, lambda ts: _messages(ts, False, t_ns, signals, axis), storage)
-            for side_tmp, text in zip(side_tmps, files.values(), strict=True):
-                side_tmp.write_text(text)
         except (OSError, sqlite3.Error) as err:  # sqlite3: the ROS 2 bag's storage, e.g. "database or disk is full"
             raise OutputError(f"cannot write {out}: {_cause(err)}") from err
+        for side, side_tmp in zip(files, side_tmps, strict=True):
+            try:
+                side_tmp.write_text(files[side])
+            except OSError as err:
+                raise OutputError(f"cannot write {side}: {_cause(err)}") from err

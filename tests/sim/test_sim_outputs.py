@@ -13,7 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from stiffcli.errors import OutputError
 from tests.cli_helpers import invoke, ok, one_line_error
 
 REPO = Path(__file__).resolve().parents[2]
@@ -86,10 +85,14 @@ def test_a_read_only_folder_is_one_line_naming_the_output(tmp_path, read_only, k
 
 @pytest.mark.parametrize("kind", ["bag", "rosbag2-sqlite3"])
 def test_a_sidecar_that_cannot_be_written_takes_its_new_log_with_it(tmp_path, monkeypatch, kind):
-    def full(files, *, force):
-        raise OutputError(f"cannot write {next(iter(files))}: No space left on device")
+    real = Path.write_text
 
-    monkeypatch.setattr("stiffcli.sim.files.write_files_atomically", full)
+    def full(self, text, *args, **kwargs):
+        if self.suffix == ".toml":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self))
+        return real(self, text, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full)
     one_line_error(invoke(*_args(kind, tmp_path)), ".toml: No space left on device")
     assert sorted(os.listdir(tmp_path)) == []
 
