@@ -38,7 +38,8 @@ class CsvInspection:
 
 @dataclass(frozen=True)
 class TopicInspection:
-    """One topic of a message log (``stamps``: "header" or "log", the stamps its rate is from)."""
+    """One topic of a message log (``stamps``: "header" or "log", the stamps its rate is from;
+    ``problem``: why its messages cannot be decoded, if so)."""
 
     topic: str
     type: str
@@ -48,6 +49,7 @@ class TopicInspection:
     stamps: str
     fast_decoding: bool
     numeric_fields: list[str]
+    problem: str | None = None
 
 
 @dataclass(frozen=True)
@@ -126,10 +128,11 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
     except StiffcliError:
         pass
     src = topic.log_ns if header is None or not (header > 0).all() else header
+    fields, problem = [], None
     try:
         fields = [f"{name}.{f}" for f in numeric_fields(topic.messages()[0])] if topic.payloads else []
-    except StiffcliError:
-        fields = []
+    except StiffcliError as err:
+        problem = str(err)
     return TopicInspection(
         topic=name,
         type=topic.info.msgtype,
@@ -139,6 +142,7 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
         stamps="header" if src is header else "log",
         fast_decoding=topic.fixed is not None,
         numeric_fields=fields,
+        problem=problem,
     )
 
 

@@ -145,6 +145,8 @@ def _topics_text(info: MessageLogInspection) -> Iterator[str]:
     yield "numeric fields (paste into --signal NAME=PATH or [signals]):"
     for t in info.topics:
         yield from (f"  {f}" for f in t.numeric_fields)
+        if t.problem:
+            yield f"  {t.topic}: none listed, {t.problem}"
 
 
 def _csv_text(info: CsvInspection) -> Iterator[str]:

@@ -14,13 +14,12 @@ from pathlib import Path
 from typing import Any
 
 from stiffcli.errors import LogFormatError
+from stiffcli.io.messages.definitions import check_types, parse_definition, store_name
 
 __all__ = ["Decoders", "Definition", "json_decoder", "no_decoder", "one_line", "typestore"]
 
 # (message type, "msg" or "idl", definition text)
 Definition = tuple[str, str, str]
-
-_IDL_SEPARATOR = "=" * 80 + "\n"
 
 
 def one_line(err: BaseException, limit: int = 160) -> str:
@@ -30,50 +29,71 @@ def one_line(err: BaseException, limit: int = 160) -> str:
 
 
 def typestore(definitions: Sequence[Definition], *, ros1: bool) -> Any:
-    """rosbags' type store of ``definitions``, or the distribution's when there are none."""
-    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+    """rosbags' type store of ``definitions``, or the distribution's when there are none.
+
+    Raises:
+        LogFormatError: a definition that does not parse or cannot be decoded with.
+    """
+    store, broken = _store(definitions, ros1=ros1)
+    if broken:
+        msgtype, why = next(iter(broken.items()))
+        raise LogFormatError(f"cannot read the message definition of {msgtype}: {why}")
+    return store
+
+
+def _store(definitions: Sequence[Definition], *, ros1: bool) -> tuple[Any, dict[str, str]]:
+    """The type store of the definitions that parse and pass ``check_types``, one by one; and for
+    each message type whose definition does not, why."""
+    from rosbags.typesys import Stores, get_typestore
 
     if not definitions:
-        return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    types: dict[str, Any] = {}
-    for msgtype, fmt, text in definitions:
-        if fmt == "msg":
-            types.update(get_types_from_msg(text, msgtype))
-        elif text.startswith(f"{_IDL_SEPARATOR}IDL: "):  # several IDL files, each after a header line
-            for part in text.split(_IDL_SEPARATOR)[1:]:
-                types.update(get_types_from_idl(part.split("\n", 1)[1]))
-        else:
-            types.update(get_types_from_idl(text))
+        return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE), {}
     store = get_typestore(Stores.EMPTY)
-    store.register(types)
-    return store
+    broken: dict[str, str] = {}
+    for msgtype, fmt, text in definitions:
+        try:
+            types = parse_definition(msgtype, fmt, text)
+            check_types(types, store.fielddefs)
+            store.register(types)
+        except Exception as err:  # rosbags' parsers and code generator raise many kinds on damaged text
+            if store_name(msgtype) not in store.fielddefs:  # another definition of the type may do
+                broken.setdefault(msgtype, one_line(err))
+            continue
+        broken.pop(msgtype, None)
+    return store, broken
 
 
 class Decoders:
     """Message-by-message decoders of one log's topics (CDR or ROS 1 serialisation), through one type
-    store made from ``definitions`` on first use; a failure to make it is raised for every message."""
+    store made from ``definitions`` on first use. A definition that is damaged makes the messages
+    of its own type undecodable (each attempt raises why), not those of the others."""
 
     def __init__(self, path: Path, definitions: Sequence[Definition], *, ros1: bool) -> None:
         self.path, self.definitions, self.ros1 = path, list(definitions), ros1
         self._store: Any = None
-        self._failed: LogFormatError | None = None
+        self._broken: dict[str, str] = {}
 
     def store(self) -> Any:
-        if self._failed is not None:
-            raise self._failed  # once is enough: damaged definitions stay damaged
         if self._store is None:
-            try:
-                self._store = typestore(self.definitions, ros1=self.ros1)
-            except Exception as err:  # rosbags' parsers raise their own errors on damaged text
-                self._failed = LogFormatError(f"cannot read the message definitions of {self.path}: {one_line(err)}")
-                raise self._failed from err
+            self._store, self._broken = _store(self.definitions, ros1=self.ros1)
         return self._store
 
+    def _check(self, msgtype: str) -> str:
+        """The type store's name of ``msgtype``; raises LogFormatError when its messages cannot be decoded."""
+        store, name = self.store(), store_name(msgtype)
+        if msgtype in self._broken:
+            raise LogFormatError(
+                f"cannot read the message definitions of {self.path} for {msgtype}: {self._broken[msgtype]}"
+            )
+        if name not in store.fielddefs:
+            raise LogFormatError(f"{self.path} holds no message definition of {msgtype}")
+        return name
+
     def decoder(self, msgtype: str) -> Callable[[bytes], Any]:
-        """The decoder of messages of ``msgtype`` (as the type store names it: ``pkg/msg/Type``)."""
+        """The decoder of messages of ``msgtype`` (as the log names it: ``pkg/msg/Type``)."""
         if self.ros1:
-            return lambda data: self.store().deserialize_ros1(data, msgtype)
-        return lambda data: self.store().deserialize_cdr(data, msgtype)
+            return lambda data: self.store().deserialize_ros1(data, self._check(msgtype))
+        return lambda data: self.store().deserialize_cdr(data, self._check(msgtype))
 
 
 def json_decoder(data: bytes) -> Any:
