@@ -1,4 +1,5 @@
-"""MCAP records read directly: whole chunks decompressed at once, message records sliced out with numpy.
+"""MCAP records read directly: chunks decompressed whole (or, above 16 MiB, walked piece by piece as
+they inflate), message records sliced out with numpy.
 
 The ``mcap`` library builds a Python object per message; for a log of a million messages that loop is
 most of the reading time. Here one pass over the record headers (opcode and length) finds the message
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stiffcli.io.messages.compression import Buffer, decompress
+from stiffcli.io.messages.compression import Buffer, ChunkReader
 from stiffcli.io.messages.errors import CorruptContainerError
 from stiffcli.io.messages.payloads import Payloads, ragged_take
 
@@ -29,6 +30,7 @@ _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 
 _METADATA, _DATA_END = 0x0C, 0x0F
 _RECORD = struct.Struct("<BQ")
 _MESSAGE_FIXED = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
+_PIECE = 16 << 20  # chunks larger than this are inflated and walked in pieces of this size
 
 
 @dataclass(frozen=True)
@@ -136,18 +138,22 @@ class _Scanner:
         if self.wanted is None or topic in self.wanted:
             self.want_ids.add(cid)
 
-    def records(self, buf: Buffer, start: int, end: int, *, top: bool) -> int:
+    def records(self, buf: Buffer, start: int, end: int, *, top: bool, partial: bool = False) -> int:
         """Walk the records in buf[start:end]; return where the walk stopped (a Data End or Footer
-        record at top level, else ``end``)."""
+        record at top level, else ``end``; with ``partial``, the start of a record that ``end`` cuts)."""
         pos = start
         messages: list[int] = []
         unpack = _RECORD.unpack_from
         while pos < end:
             if pos + 9 > end:
+                if partial:
+                    break
                 raise CorruptContainerError("it ends inside a record header", truncated=top)
             op, length = unpack(buf, pos)
             body, stop = pos + 9, pos + 9 + length
             if stop > end:
+                if partial:
+                    break
                 if top:
                     raise CorruptContainerError("it ends inside a record", truncated=True)
                 raise CorruptContainerError("a record runs past the end of its chunk")
@@ -174,7 +180,7 @@ class _Scanner:
                 return pos
             pos = stop
         self.messages(buf, messages)
-        return end
+        return min(pos, end)
 
     def chunk(self, f: _Fields) -> None:
         f.u64(), f.u64()  # message start and end time
@@ -182,10 +188,37 @@ class _Scanner:
         compression = f.string()
         n = f.u64()
         at = f._take(n)
-        data = decompress(compression, memoryview(self.buf)[at : at + n], size, codecs=_CODECS, only=_ONLY)
-        if crc and zlib.crc32(data) != crc:
+        reader = ChunkReader(compression, memoryview(self.buf)[at : at + n], size, codecs=_CODECS, only=_ONLY)
+        if reader.size <= _PIECE:  # the usual chunk: in one piece
+            data = reader.read(size)
+            reader.read(1)  # raises if the chunk inflates to more than its header says
+            if crc and zlib.crc32(data) != crc:
+                raise CorruptContainerError("a chunk's CRC does not match its content")
+            self.records(data, 0, len(data), top=False)
+            return
+        self.streamed(reader, crc)
+
+    def streamed(self, reader: ChunkReader, crc: int) -> None:
+        """A large chunk's records, walked as they are inflated: one piece of ``_PIECE`` bytes (or
+        one record, if larger) in memory at a time."""
+        tail: Buffer = b""
+        seen = 0
+        while True:
+            need = _PIECE
+            if len(tail) >= 9:  # a record cut by the last piece: read the rest of it at once
+                need = max(need, 9 + int(_RECORD.unpack_from(tail, 0)[1]) - len(tail))
+            piece = reader.read(min(need, reader.size - reader.done)) if reader.done < reader.size else b""
+            if not piece:
+                reader.read(1)  # raises if the chunk inflates to more than its header says
+                break
+            seen = zlib.crc32(piece, seen)
+            buf = b"".join((tail, piece)) if tail else piece
+            stop = self.records(buf, 0, len(buf), top=False, partial=True)
+            tail = memoryview(buf)[stop:] if stop < len(buf) else b""
+        if tail:
+            raise CorruptContainerError("a record runs past the end of its chunk")
+        if crc and seen != crc:
             raise CorruptContainerError("a chunk's CRC does not match its content")
-        self.records(data, 0, len(data), top=False)
 
     def messages(self, buf: Buffer, positions: list[int]) -> None:
         if not positions:

@@ -1,55 +1,140 @@
-"""The one decompression of the raw readers' chunks (MCAP: zstd, lz4; ROS 1 bags: bz2, lz4)."""
+"""The one decompression of the raw readers' chunks (MCAP: zstd, lz4; ROS 1 bags: bz2, lz4).
+
+Decompression is bounded: a chunk is inflated incrementally to at most the size its header
+declares (and one byte more, to catch a header that understates it), never to what the
+compressed data would give, and a header that declares more than ``MAX_CHUNK_BYTES`` is refused
+before anything is inflated. ``ChunkReader`` reads a chunk in pieces, so a reader that walks the
+records as they come (the MCAP scanner) holds one piece at a time, not the whole chunk.
+"""
 
 from __future__ import annotations
 
 import bz2
 import mmap
 from collections.abc import Mapping
+from typing import Any
 
 from stiffcli.io.messages.errors import CorruptContainerError
 
-__all__ = ["Buffer", "decompress"]
+__all__ = ["MAX_CHUNK_BYTES", "Buffer", "ChunkReader", "decompress"]
 
-Buffer = bytes | memoryview | mmap.mmap
+Buffer = bytes | bytearray | memoryview | mmap.mmap
 
-
-def _zstd(data: memoryview, size: int) -> bytes:
-    import zstandard
-
-    return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+MAX_CHUNK_BYTES = 1 << 30  # 1 GiB: far above any recorder's chunks (1 MiB by default), a bound on memory
+_PIECE = 16 << 20  # what a codec is asked for at a time
 
 
-def _lz4(data: memoryview, size: int) -> bytes:
+class _Zstd:
+    def __init__(self, data: memoryview) -> None:
+        import zstandard
+
+        self._reader = zstandard.ZstdDecompressor().stream_reader(data)
+
+    def read(self, n: int) -> bytes:
+        return bytes(self._reader.read(n))
+
+
+class _Incremental:
+    """lz4.frame's and bz2's decompressor objects, asked for at most ``n`` bytes a time."""
+
+    def __init__(self, data: memoryview, decompressor: Any) -> None:
+        self._data: Any = data
+        self._d = decompressor
+
+    def read(self, n: int) -> bytes:
+        out = b""
+        while len(out) < n and not self._d.eof:
+            piece = self._d.decompress(self._data, max_length=n - len(out))
+            self._data = b""
+            if not piece and self._d.needs_input:  # the stream ends early: the size check says so
+                break
+            out += piece
+        return out
+
+
+def _lz4(data: memoryview) -> _Incremental:
     import lz4.frame
 
-    return lz4.frame.decompress(bytes(data))
+    return _Incremental(data, lz4.frame.LZ4FrameDecompressor())
 
 
-def _bz2(data: memoryview, size: int) -> bytes:
-    return bz2.decompress(data)
+def _plain(data: memoryview) -> Any:
+    class _Plain:
+        at = 0
+
+        def read(self, n: int) -> memoryview:
+            piece = data[self.at : self.at + n]
+            self.at += len(piece)
+            return piece
+
+    return _Plain()
 
 
-_CODECS = {"zstd": _zstd, "lz4": _lz4, "bz2": _bz2}
+_CODECS: dict[str | None, Any] = {
+    "zstd": _Zstd,
+    "lz4": _lz4,
+    "bz2": lambda data: _Incremental(data, bz2.BZ2Decompressor()),
+    None: _plain,
+}
+
+
+class ChunkReader:
+    """The decompressed bytes of one chunk, read in pieces; never more than its declared ``size``.
+
+    Raises (from the constructor and ``read``):
+        CorruptContainerError: an unknown compression, a declared size above ``MAX_CHUNK_BYTES``,
+            a damaged chunk, or one that inflates to another size than declared.
+    """
+
+    def __init__(
+        self, name: str, data: memoryview, size: int, *, codecs: Mapping[str, str | None], only: str = ""
+    ) -> None:
+        if name not in codecs:
+            raise CorruptContainerError(f"chunk compression {name!r} is not supported{only}")
+        if size > MAX_CHUNK_BYTES:
+            raise CorruptContainerError(
+                f"a chunk declares {size} bytes uncompressed, more than the {MAX_CHUNK_BYTES} "
+                f"({MAX_CHUNK_BYTES >> 30} GiB) stiffcli inflates per chunk"
+            )
+        self.name, self.size, self.done = name, size, 0
+        self._source = _CODECS[codecs[name]](data)
+        self._compressed = codecs[name] is not None
+
+    def read(self, n: int) -> Buffer:
+        """Up to ``n`` more bytes (fewer only at the end of the chunk, ``b""`` after it)."""
+        want = min(n, self.size - self.done)
+        try:
+            piece = self._source.read(want + 1 if want < n or want == 0 else want)
+        except Exception as err:  # zstd.ZstdError, OSError/EOFError from bz2, RuntimeError from lz4
+            raise CorruptContainerError(f"a {self.name} chunk does not decompress ({err})") from err
+        self.done += len(piece)
+        if self.done > self.size:
+            raise CorruptContainerError(f"a chunk decompresses to more than the {self.size} bytes its header says")
+        if len(piece) < want:
+            raise CorruptContainerError(f"a chunk decompresses to {self.done} bytes, its header says {self.size}")
+        return piece
 
 
 def decompress(name: str, data: memoryview, size: int, *, codecs: Mapping[str, str | None], only: str = "") -> Buffer:
-    """A chunk's ``data`` decompressed to its ``size`` bytes.
+    """A chunk's ``data`` decompressed to its ``size`` bytes, in one buffer (see ``ChunkReader``).
 
     ``codecs`` maps the container's names for its compressions to "zstd", "lz4", "bz2" or None (not
     compressed); ``only`` is added to the message for a name it lacks.
 
     Raises:
-        CorruptContainerError: an unknown compression, a damaged chunk, or one of another size.
+        CorruptContainerError: an unknown compression, a size above ``MAX_CHUNK_BYTES``, a damaged
+            chunk, or one of another size.
     """
-    if name not in codecs:
-        raise CorruptContainerError(f"chunk compression {name!r} is not supported{only}")
-    codec = codecs[name]
-    out: Buffer = data
-    if codec is not None:
-        try:
-            out = _CODECS[codec](data, size)
-        except Exception as err:  # zstd.ZstdError, OSError/ValueError from bz2, RuntimeError from lz4
-            raise CorruptContainerError(f"a {name} chunk does not decompress ({err})") from err
-    if len(out) != size:
-        raise CorruptContainerError(f"a chunk decompresses to {len(out)} bytes, its header says {size}")
+    reader = ChunkReader(name, data, size, codecs=codecs, only=only)
+    if codecs[name] is None:
+        if len(data) != size:
+            raise CorruptContainerError(f"a chunk decompresses to {len(data)} bytes, its header says {size}")
+        return data
+    out = bytearray(size)  # filled piece by piece: the codecs' own buffers never hold the whole chunk
+    view = memoryview(out)
+    while reader.done < size:
+        at = reader.done
+        piece = reader.read(min(_PIECE, size - at))
+        view[at : at + len(piece)] = piece
+    reader.read(1)  # b"" at the end; raises when the data gives more than the header says
     return out
