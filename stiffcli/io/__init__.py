@@ -13,14 +13,15 @@ from pathlib import Path
 
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
-from stiffcli.io.detect import sniff
+from stiffcli.io.detect import sniff, source
 from stiffcli.io.discover import find_logs
 from stiffcli.io.log import Log
 from stiffcli.io.mcap import read_mcap
-from stiffcli.io.messages import MessageLog, assemble_axes
+from stiffcli.io.messages import MessageLog, TopicData, assemble_axes
 from stiffcli.io.options import AXES, CANONICAL_SIGNALS, LogOptions
 from stiffcli.io.rosbag1 import read_rosbag1
 from stiffcli.io.rosbag2 import read_rosbag2
+from stiffcli.io.streams import named
 from stiffcli.io.timebase import TimeInfo, check_timebase
 
 __all__ = [
@@ -54,12 +55,28 @@ def sidecar_path(path: Path) -> Path:
 
 
 def open_message_log(path: Path, kind: str | None = None) -> MessageLog:
-    """Open an MCAP file or a ROS bag (``kind`` as ``sniff`` returns it).
+    """Open an MCAP file or a ROS bag (``kind`` as ``sniff`` returns it); a stream (FIFO, pipe,
+    ``-``) is read from its copy, under its own name.
 
     Raises:
         LogFormatError: for CSV logs and damaged files.
     """
     kind = kind or sniff(path)
+    real = source(path)
+    with named(real, path):
+        mlog = _open_message_log(real, kind)
+    if real == path:
+        return mlog
+    load = mlog.loader
+
+    def loader(names: set[str]) -> dict[str, TopicData]:
+        with named(real, path):
+            return load(names)
+
+    return replace(mlog, path=path, loader=loader)
+
+
+def _open_message_log(path: Path, kind: str) -> MessageLog:
     if kind == "mcap":
         return read_mcap(path)
     if kind == "rosbag1":
@@ -95,7 +112,9 @@ def read_log_axes(
     options = options or LogOptions()
     kind = sniff(path)
     if kind == "csv":
-        return read_csv_axes(path, signal_map, options.axes)
+        real = source(path)
+        with named(real, path):
+            return {a: replace(log, path=path) for a, log in read_csv_axes(real, signal_map, options.axes).items()}
     logs = assemble_axes(open_message_log(path, kind), signal_map or {}, options)
     first = next(iter(logs.values()))
     if not first.meta:

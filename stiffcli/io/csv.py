@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError
+from stiffcli.io.detect import source
 from stiffcli.io.log import Log
 from stiffcli.io.options import AXIS_PLACEHOLDER, CANONICAL_SIGNALS, SHARED_SIGNALS
 
@@ -53,6 +54,7 @@ def csv_columns(path: Path) -> list[str]:
     """The column names of a CSV log's header (after any comment lines), as written."""
     import pandas as pd
 
+    path = source(path)  # a stream: its copy
     comments = _leading_comments(path)
     return [str(c) for c in pd.read_csv(path, nrows=0, skiprows=comments or None).columns]
 

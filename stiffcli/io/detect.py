@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from stiffcli.errors import LogFormatError, LogNotFoundError
+from stiffcli.io.streams import is_stream, local_copy, named
 
-__all__ = ["sniff"]
+__all__ = ["sniff", "sniff_head", "source"]
 
 _MAGIC = (
     (b"\x89MCAP0\r\n", "mcap"),
@@ -20,12 +21,17 @@ _MAGIC = (
 
 
 def sniff(path: Path) -> str:
-    """Return "csv", "mcap", "rosbag1", "sqlite" or "rosbag2-folder" for the log at ``path``.
+    """Return "csv", "mcap", "rosbag1", "sqlite" or "rosbag2-folder" for the log at ``path``; a
+    stream (FIFO, pipe, ``-`` for standard input) is copied first (``stiffcli.io.streams``).
 
     Raises:
         LogNotFoundError: if nothing is at ``path``.
         LogFormatError: for empty files and content that is none of these.
     """
+    if is_stream(path):  # a FIFO, a pipe, standard input: its copy, under the stream's name
+        copy = local_copy(path, sniff_head)
+        with named(copy, path):
+            return sniff(copy)
     if not path.exists():
         raise LogNotFoundError(f"log not found: {path} (check the path)")
     if path.is_dir():
@@ -37,6 +43,15 @@ def sniff(path: Path) -> str:
             head = fh.read(65536)
     except OSError as err:
         raise LogFormatError(f"cannot read {path}: {err.strerror or err}") from err
+    return sniff_head(path, head)
+
+
+def sniff_head(path: Path, head: bytes) -> str:
+    """The format of a log that starts with ``head`` (its first 64 KiB, or all of it if shorter).
+
+    Raises:
+        LogFormatError: for empty content and content that is no log.
+    """
     if not head:
         raise LogFormatError(f"{path} is empty")
     for magic, kind in _MAGIC:
@@ -59,3 +74,8 @@ def sniff(path: Path) -> str:
                 f"(undecodable byte at offset {err.start}); expected CSV, MCAP or a ROS bag"
             ) from err
     return "csv"
+
+
+def source(path: Path) -> Path:
+    """The file to read the log ``path`` from: itself, or a stream's copy (``stiffcli.io.streams``)."""
+    return local_copy(path, sniff_head) if is_stream(path) else path
