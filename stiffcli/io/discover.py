@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from stiffcli.errors import LogNotFoundError
+from stiffcli.io.streams import is_stream
 
 __all__ = ["LOG_SUFFIXES", "find_logs"]
 
@@ -14,14 +15,16 @@ LOG_SUFFIXES = (".csv", ".mcap", ".bag", ".db3")
 
 def find_logs(paths: Sequence[Path]) -> list[Path]:
     """Logs named on the command line; a folder stands for the logs directly inside it (files with a
-    log suffix and ROS 2 bag folders).
+    log suffix and ROS 2 bag folders); a stream (FIFO, pipe, ``-``) for itself.
 
     Raises:
         LogNotFoundError: a path that does not exist, or a folder without logs.
     """
     out: list[Path] = []
     for path in paths:
-        if not path.exists():
+        if is_stream(path):  # a FIFO, a pipe, '-' for standard input: read once by the readers
+            out.append(path)
+        elif not path.exists():
             raise LogNotFoundError(f"log not found: {path} (check the path)")
         if path.is_dir() and not (path / "metadata.yaml").is_file():
             found = sorted(

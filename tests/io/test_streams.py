@@ -143,3 +143,10 @@ def test_a_socket_is_named_as_one(tmp_path):
 
 def test_a_folder_keeps_its_error(tmp_path):
     one_line_error(invoke("inspect", tmp_path), f"{tmp_path} is a folder without metadata.yaml, not a ROS 2 bag")
+
+
+def test_compare_takes_standard_input_and_pipes(tmp_path):
+    proc = _cli(shell=f"cat {CSV} | $STIFFCLI compare - <(cat {MCAP}) -o {tmp_path / 'cmp'}")
+    assert proc.returncode == 0, proc.stderr
+    metrics = pd.read_csv(tmp_path / "cmp" / "metrics.csv")
+    assert len(set(metrics["log"])) == 2, metrics
