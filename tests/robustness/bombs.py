@@ -7,7 +7,7 @@ import bz2
 import struct
 from pathlib import Path
 
-__all__ = ["MB", "compress", "mcap_bomb", "rosbag1_bomb"]
+__all__ = ["MB", "compress", "mcap_bomb", "rosbag1_bomb", "rosbag2_message_bomb"]
 
 MB = 1 << 20
 _PIECE = b"\x00" * MB
@@ -71,4 +71,26 @@ def rosbag1_bomb(path: Path, codec: str, inflated: int, declared: int) -> Path:
     index_pos = len(magic) + head_size + 4096 + len(chunk)
     head = _bag_record(b" " * 4096, op=b"\x03", index_pos=u64(index_pos), conn_count=u32(1), chunk_count=u32(1))
     path.write_bytes(magic + head + chunk + connection)
+    return path
+
+
+def rosbag2_message_bomb(path: Path, inflated: int) -> Path:
+    """A ROS 2 bag compressed per message (zstd, written by rosbags), one of whose messages is
+    replaced by a zstd frame of ``inflated`` zero bytes."""
+    import sqlite3
+
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    Float64 = store.types["std_msgs/msg/Float64"]
+    writer = Writer(path, version=9)
+    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    with writer:
+        conn = writer.add_connection("/force", "std_msgs/msg/Float64", typestore=store)
+        for k in range(10):
+            writer.write(conn, 1_000_000 * (k + 1), bytes(store.serialize_cdr(Float64(data=float(k)), conn.msgtype)))
+    (db3,) = path.glob("*.db3")
+    with sqlite3.connect(db3) as db:
+        db.execute("UPDATE messages SET data = ? WHERE id = 5", (compress("zstd", inflated),))
     return path

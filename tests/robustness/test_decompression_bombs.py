@@ -6,7 +6,9 @@ one ``Error: ...`` line, and its peak resident size, measured in a fresh process
 bound above that of the same command on a small log: ``LYING`` for a header that understates its
 chunk (nothing beyond the declared size is inflated), ``STREAMED`` for an MCAP chunk walked as it
 inflates (also for eight such chunks in one file: one at a time), and the declared size plus
-``LYING`` for a ROS 1 bag chunk, which is inflated whole (at most ``MAX_CHUNK_BYTES``).
+``LYING`` for a ROS 1 bag chunk, which is inflated whole (at most ``MAX_CHUNK_BYTES``). A ROS 2
+bag compressed per message has no declared sizes: each message is inflated to at most
+``MAX_MESSAGE_BYTES`` (64 MiB), so a 300 MiB message is refused within ``LYING``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.robustness.bombs import MB, mcap_bomb, rosbag1_bomb
+from tests.robustness.bombs import MB, mcap_bomb, rosbag1_bomb, rosbag2_message_bomb
 from tests.robustness.fuzzkit import REPO, SAMPLES
 
 LYING = 100 * MB
@@ -93,3 +95,8 @@ def test_a_ros1_chunk_that_understates_its_size(tmp_path, baseline, codec, infla
 
 def test_an_honest_ros1_chunk_is_inflated_once(tmp_path, baseline):
     _check(rosbag1_bomb(tmp_path / "bomb.bag", "lz4", INFLATED, INFLATED), baseline, INFLATED + LYING)
+
+
+def test_a_ros2_message_that_inflates_beyond_its_bound(tmp_path, baseline):
+    lines = _check(rosbag2_message_bomb(tmp_path / "bomb", INFLATED), baseline, LYING)
+    assert "inflates to more than the 67108864 bytes (64 MiB)" in lines[0]

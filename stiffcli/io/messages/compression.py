@@ -16,11 +16,12 @@ from typing import Any
 
 from stiffcli.io.messages.errors import CorruptContainerError
 
-__all__ = ["MAX_CHUNK_BYTES", "Buffer", "ChunkReader", "decompress"]
+__all__ = ["MAX_CHUNK_BYTES", "MAX_MESSAGE_BYTES", "Buffer", "ChunkReader", "decompress", "inflate_message"]
 
 Buffer = bytes | bytearray | memoryview | mmap.mmap
 
 MAX_CHUNK_BYTES = 1 << 30  # 1 GiB: far above any recorder's chunks (1 MiB by default), a bound on memory
+MAX_MESSAGE_BYTES = 64 << 20  # 64 MiB: one message of a compressed ROS 2 bag (a wrench is 64 bytes)
 _PIECE = 16 << 20  # what a codec is asked for at a time
 
 
@@ -138,3 +139,32 @@ def decompress(name: str, data: memoryview, size: int, *, codecs: Mapping[str, s
         view[at : at + len(piece)] = piece
     reader.read(1)  # b"" at the end; raises when the data gives more than the header says
     return out
+
+
+def inflate_message(codec: str, data: memoryview | bytes, *, limit: int = MAX_MESSAGE_BYTES) -> bytes:
+    """One message compressed on its own (a ROS 2 bag's ``compression_mode: message``), inflated to at
+    most ``limit`` bytes: its frame need not declare its size, so the bound is ``limit``.
+
+    Raises:
+        CorruptContainerError: the data does not decompress, or inflates to more than ``limit``.
+    """
+    source = _CODECS[codec](memoryview(data))
+    parts: list[bytes] = []
+    size = 0
+    try:
+        while True:
+            piece = bytes(source.read(min(_PIECE, limit + 1 - size)))
+            if not piece:
+                break
+            parts.append(piece)
+            size += len(piece)
+            if size > limit:
+                raise CorruptContainerError(
+                    f"a {codec} message inflates to more than the {limit} bytes ({limit >> 20} MiB) "
+                    "stiffcli inflates per message"
+                )
+    except CorruptContainerError:
+        raise
+    except Exception as err:  # zstd.ZstdError and the like on damaged data
+        raise CorruptContainerError(f"a {codec} message does not decompress ({err})") from err
+    return b"".join(parts)

@@ -1,8 +1,9 @@
 """ROS 2 bags: a bag folder (metadata.yaml and its storage files) or a bare ``.db3``.
 
 The one way in: a folder's metadata.yaml is read once (a bare ``.db3``'s topics table instead); its
-storage files, when uncompressed and of a kind in ``STORAGES`` (sqlite3, mcap), are read directly,
-without a Python loop per message. Every other bag (compressed, another storage, metadata this
+storage files, when of a kind in ``STORAGES`` (sqlite3, mcap) and not compressed as whole files, are
+read directly, without a Python loop per message (a bag compressed per message has each message
+inflated within ``MAX_MESSAGE_BYTES``). Every other bag (compressed as whole files, another storage, metadata this
 reader does not take as it is) goes through rosbags' own Reader and its message loop, which also
 names what is wrong with a damaged bag.
 """
@@ -19,6 +20,7 @@ import numpy as np
 
 from stiffcli.errors import LogFormatError
 from stiffcli.io.messages.assemble import MessageLog
+from stiffcli.io.messages.compression import inflate_message
 from stiffcli.io.messages.decode import Decoders, Definition, one_line
 from stiffcli.io.messages.errors import CorruptContainerError
 from stiffcli.io.messages.payloads import Payloads
@@ -34,6 +36,7 @@ class _Bag:
 
     topics: dict[str, TopicInfo]
     storages: list[tuple[str, Path]]
+    message_codec: str | None = None  # "zstd" when every message is compressed on its own
 
 
 @functools.lru_cache(maxsize=8)
@@ -50,8 +53,12 @@ def _plain_bag(path: Path) -> _Bag | None:
         if path.is_file():  # a bare .db3
             return _Bag(sqlite_topic_infos(path), [("sqlite3", path)])
         info = _yaml((path / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-        if int(info["version"]) > 9 or info.get("compression_mode") or info.get("compression_format"):
+        if int(info["version"]) > 9:
             return None
+        mode = str(info.get("compression_mode") or "none").lower()
+        codec = str(info.get("compression_format") or "") or None
+        if mode not in ("none", "message") or (mode == "message") != (codec == "zstd"):
+            return None  # a whole-file compression (or another codec): rosbags opens it
         kind = str(info["storage_identifier"])
         if kind not in STORAGES:
             return None
@@ -69,7 +76,7 @@ def _plain_bag(path: Path) -> _Bag | None:
             topics[name] = TopicInfo(name, normalize_msgtype(str(meta["type"])), fmt, count)
     except Exception:  # anything unexpected in the metadata: rosbags opens it and names the problem
         return None
-    return _Bag(topics, storages)
+    return _Bag(topics, storages, codec if mode == "message" else None)
 
 
 def read_rosbag2(path: Path) -> MessageLog:
@@ -84,6 +91,8 @@ def read_rosbag2(path: Path) -> MessageLog:
 
     def load(names: set[str]) -> dict[str, TopicData]:
         raw, definitions = _read_storages(path, bag.storages, names)
+        if bag.message_codec is not None:
+            raw = _inflated(path, raw, bag.message_codec)
         return _topic_data(bag.topics, names, raw, Decoders(path, definitions, ros1=False))
 
     return MessageLog(path=path, kind="rosbag2", topics=bag.topics, meta={}, loader=load)
@@ -108,6 +117,17 @@ def _read_storages(path: Path, storages: list[tuple[str, Path]], names: set[str]
     except Exception as err:  # sqlite3.DatabaseError, OSError on damage
         raise _unreadable_messages(path, err) from err
     return {t: (np.concatenate(times[t]), Payloads.concat(pieces[t])) for t in times}, definitions
+
+
+def _inflated(path: Path, raw: Loaded, codec: str) -> Loaded:
+    """Every message of a bag compressed per message, inflated (each within ``MAX_MESSAGE_BYTES``)."""
+    try:
+        return {
+            t: (time, Payloads.from_list([inflate_message(codec, m) for m in payloads]))
+            for t, (time, payloads) in raw.items()
+        }
+    except CorruptContainerError as err:
+        raise LogFormatError(f"cannot read the messages of {path}: {err}; the bag is damaged: re-record it") from err
 
 
 def _unreadable_messages(path: Path, err: Exception) -> LogFormatError:

@@ -78,13 +78,9 @@ def test_raw_ros2_bag_reading_equals_rosbags(tmp_path, storage):
     agrees_with(open_message_log(path), expected, lambda data, t: ROS2.deserialize_cdr(data, types[t]))
 
 
-@pytest.mark.parametrize("mode", ["MESSAGE", "FILE"])
-def test_compressed_ros2_bag_goes_through_rosbags_and_agrees(tmp_path, mode):
-    """zstd-compressed ROS 2 bags are not read directly: rosbags' loop reads them, to the same result."""
+def _zstd_bag(path, mode, rows):
     from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
 
-    rows = raw_messages(ROS2, np.random.default_rng(14))
-    path = tmp_path / "zstd"
     writer = Writer(path, version=9)
     writer.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
     with writer:
@@ -93,6 +89,19 @@ def test_compressed_ros2_bag_goes_through_rosbags_and_agrees(tmp_path, mode):
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=ROS2)
             writer.write(conns[topic], log_ns, bytes(ROS2.serialize_cdr(msg, msgtype)))
+    return path
+
+
+@pytest.mark.parametrize(("mode", "direct"), [("MESSAGE", True), ("FILE", False)])
+def test_compressed_ros2_bag_agrees_with_rosbags(tmp_path, monkeypatch, mode, direct):
+    """A bag compressed per message is read directly, each message inflated within its bound; one
+    compressed as whole files goes through rosbags' loop; both to rosbags' result."""
+    calls = []
+    real = rosbag2_reader._through_rosbags
+    monkeypatch.setattr(rosbag2_reader, "_through_rosbags", lambda path: calls.append(path) or real(path))
+    rows = raw_messages(ROS2, np.random.default_rng(14))
+    path = _zstd_bag(tmp_path / "zstd", mode, rows)
     types = {topic: msgtype for _, topic, msgtype, _ in rows}
     expected = anyreader_reference(path, False)
     agrees_with(open_message_log(path), expected, lambda data, t: ROS2.deserialize_cdr(data, types[t]))
+    assert (calls == []) == direct
