@@ -80,12 +80,21 @@ def _record_at(buf: Buffer, pos: int, end: int, *, top: bool) -> tuple[int, int]
     return hl, dl
 
 
+def _zeros(buf: Buffer, start: int, end: int) -> bool:
+    """Whether buf[start:end] holds only zero bytes (a record starts with a non-zero header length)."""
+    if buf[start] != 0:
+        return False
+    return not np.frombuffer(buf, dtype=np.uint8, count=end - start, offset=start).any()
+
+
 def _walk(buf: Buffer, start: int, end: int, *, top: bool) -> list[tuple[int, int, int]]:
     """(position, header length, data length) of each record in buf[start:end]."""
     out = []
     pos = start
     unpack = _U32.unpack_from
     while pos < end:
+        if top and _zeros(buf, pos, end):
+            break  # padding before the index (rosbag's writer leaves it), as rosbags skips it
         if pos + 8 > end:
             what = "it ends inside a record" if top else "a record runs past its chunk"
             raise CorruptContainerError(what, truncated=top)

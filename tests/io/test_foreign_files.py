@@ -1,0 +1,85 @@
+"""Logs that stiffcli did not write: public recordings (tests/fixtures/README.md names them) and
+synthetic logs with the same traits."""
+
+from __future__ import annotations
+
+import os
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stiffcli.io import open_message_log
+from tests.cli_helpers import invoke, ok
+from tests.message_logs import ROS1, T0_NS, TS_NS, joint_state, write_rosbag1
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+# a folder holding the full public files (fake_joint_state.bag, ...), when they are at hand
+FOREIGN = Path(os.environ.get("STIFFCLI_FOREIGN_FILES", "")) if os.environ.get("STIFFCLI_FOREIGN_FILES") else None
+
+
+def _foreign(name: str) -> Path:
+    """A full public file from STIFFCLI_FOREIGN_FILES; the test is skipped without it."""
+    path = FOREIGN / name if FOREIGN else None
+    if path is None or not path.is_file():
+        pytest.skip(f"{name} (825 KB, tests/fixtures/README.md) is not at hand; set STIFFCLI_FOREIGN_FILES to its folder")
+    return path
+
+
+def _pad_before_index(path: Path, n: int) -> None:
+    """Insert ``n`` zero bytes before a ROS 1 bag's index and move ``index_pos`` past them, as
+    PlotJuggler's fake_joint_state.bag has them."""
+    buf = bytearray(path.read_bytes())
+    at = buf.index(b"index_pos=") + len(b"index_pos=")
+    (index_pos,) = struct.unpack_from("<Q", buf, at)
+    struct.pack_into("<Q", buf, at, index_pos + n)
+    path.write_bytes(bytes(buf[:index_pos]) + bytes(n) + bytes(buf[index_pos:]))
+
+
+def _joint_bag(path: Path, n: int = 50) -> Path:
+    msgs = [
+        (T0_NS + k * TS_NS, joint_state(ROS1, T0_NS + k * TS_NS, ["j1", "j2"], [k * 0.1, -k * 0.2], [1.0, 2.0]))
+        for k in range(n)
+    ]
+    return write_rosbag1(path, {"/joint_states": ("sensor_msgs/msg/JointState", msgs)})
+
+
+@pytest.mark.parametrize("padding", [1, 8, 49])
+def test_ros1_bag_with_zero_padding_before_its_index_is_read(tmp_path, padding):
+    from rosbags.rosbag1 import Reader
+
+    path = _joint_bag(tmp_path / "padded.bag")
+    _pad_before_index(path, padding)
+    with Reader(path) as reader:  # the library reads it
+        assert reader.message_count == 50
+    data = open_message_log(path).load({"/joint_states"})["/joint_states"]
+    assert len(data.payloads) == 50
+    assert np.array_equal(data.log_ns, T0_NS + np.arange(50) * TS_NS)
+    out = ok(invoke("inspect", path)).output
+    assert "/joint_states.position[j2]" in out
+
+
+def test_ros1_bag_with_nonzero_bytes_before_its_index_is_still_refused(tmp_path):
+    path = _joint_bag(tmp_path / "bad.bag")
+    _pad_before_index(path, 49)
+    buf = bytearray(path.read_bytes())
+    (index_pos,) = struct.unpack_from("<Q", buf, buf.index(b"index_pos=") + 10)
+    buf[index_pos - 3] = 7  # not padding: a damaged record
+    path.write_bytes(bytes(buf))
+    from tests.cli_helpers import one_line_error
+
+    one_line_error(invoke("inspect", path), "cannot read", "as a ROS 1 bag")
+
+
+def test_plotjuggler_fake_joint_state_bag_gives_every_message():
+    path = _foreign("fake_joint_state.bag")
+    from rosbags.rosbag1 import Reader
+
+    with Reader(path) as reader:
+        expected = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+    mlog = open_message_log(path)
+    data = mlog.load(set(mlog.topics))
+    assert len(expected) == 2725
+    got = [(name, int(t), bytes(p)) for name, d in data.items() for t, p in zip(d.log_ns, d.payloads, strict=True)]
+    assert sorted(got) == sorted(expected)
