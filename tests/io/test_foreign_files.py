@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stiffcli.io import open_message_log
+from stiffcli.io import LogOptions, open_message_log
 from tests.cli_helpers import invoke, ok
-from tests.message_logs import ROS1, T0_NS, TS_NS, joint_state, write_rosbag1
+from tests.message_logs import ROS1, ROS2, T0_NS, TS_NS, joint_state, write_rosbag1
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 # a folder holding the full public files (fake_joint_state.bag, ...), when they are at hand
@@ -23,7 +23,7 @@ def _foreign(name: str) -> Path:
     """A full public file from STIFFCLI_FOREIGN_FILES; the test is skipped without it."""
     path = FOREIGN / name if FOREIGN else None
     if path is None or not path.is_file():
-        pytest.skip(f"{name} (825 KB, tests/fixtures/README.md) is not at hand; set STIFFCLI_FOREIGN_FILES to its folder")
+        pytest.skip(f"{name} (tests/fixtures/README.md) is not at hand; set STIFFCLI_FOREIGN_FILES to its folder")
     return path
 
 
@@ -83,3 +83,62 @@ def test_plotjuggler_fake_joint_state_bag_gives_every_message():
     assert len(expected) == 2725
     got = [(name, int(t), bytes(p)) for name, d in data.items() for t, p in zip(d.log_ns, d.payloads, strict=True)]
     assert sorted(got) == sorted(expected)
+
+
+# --- topics without a leading slash (PlotJuggler's out.bag, data_tamer's MCAP samples) ------------
+
+OUT_BAG = FIXTURES / "plotjuggler_out.bag"  # one topic, 'rosout' (rosgraph_msgs/Log)
+
+
+@pytest.mark.parametrize("spelling", ["rosout.level", "/rosout.level"])
+def test_a_topic_without_leading_slash_maps_with_either_spelling(spelling):
+    from stiffcli.io import read_log
+
+    log = read_log(OUT_BAG, {"force": spelling}, LogOptions(resample=True))
+    expected = [m.level for m in _rosbags_messages(OUT_BAG, "rosout")]
+    assert log.sources["force"] == "rosout.level"
+    assert sorted(np.unique(log.signals["force"]).tolist()) == sorted(set(float(v) for v in expected))
+    out = ok(invoke("inspect", OUT_BAG, "--signal", f"force={spelling}")).output
+    assert "force             = rosout.level" in out
+
+
+def test_a_slash_topic_maps_when_written_without_it(tmp_path):
+    from stiffcli.io import read_log
+
+    path = _joint_bag(tmp_path / "js.bag")
+    log = read_log(path, {"force": "joint_states.effort[j2]"})
+    assert log.sources["force"] == "/joint_states.effort[j2]"
+    assert np.array_equal(log.signals["force"], np.full(50, 2.0))
+
+
+def _rosbags_messages(path: Path, topic: str) -> list:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+
+
+def test_slashless_topics_map_automatically_and_name_their_axes(tmp_path):
+    from tests.message_logs import float64, wrench_stamped, write_mcap
+
+    ns = [T0_NS + k * TS_NS for k in range(30)]
+    path = write_mcap(
+        tmp_path / "tamer.mcap",
+        {
+            "wrench": (
+                "geometry_msgs/msg/WrenchStamped",
+                [(t, wrench_stamped(ROS2, t, (0, 0, k))) for k, t in enumerate(ns)],
+            )
+        },
+    )
+    out = ok(invoke("inspect", path)).output
+    assert "force             = wrench.wrench.force.z" in out
+    only_x = write_mcap(
+        tmp_path / "x.mcap", {"arm/force_x": ("std_msgs/msg/Float64", [(t, float64(ROS2, 1.0)) for t in ns])}
+    )
+    assert "axes in the log: x" in ok(invoke("inspect", only_x)).output
+    bare_x = write_mcap(
+        tmp_path / "bx.mcap", {"force_x": ("std_msgs/msg/Float64", [(t, float64(ROS2, 1.0)) for t in ns])}
+    )
+    assert "axes in the log: x" in ok(invoke("inspect", bare_x)).output

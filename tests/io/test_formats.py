@@ -560,7 +560,7 @@ def test_index_out_of_range(robot_bag, tmp_path):
 
 def test_bad_path_syntax(robot_bag, tmp_path):
     fails_cleanly(
-        tmp_path, robot_bag, "--signal", "force=robot/ft/wrench.wrench.force.x", parts=("must start with a topic",)
+        tmp_path, robot_bag, "--signal", "force=.robot/ft/wrench.wrench.force.x", parts=("must start with a topic",)
     )
 
 

@@ -151,10 +151,11 @@ def _mapped_paths(mlog: MessageLog, signal_map: Mapping[str, str], axis: str, se
                 f"[signals] {name} = {text!r} is one path for every axis; with several axes put {{axis}} in it "
                 f'(e.g. {name} = "/topic.wrench.force.{{axis}}" or "/topic/{name}_{{axis}}.data")'
             )
-        path = parse_path(text)
-        if path.topic not in mlog.topics:
+        parsed = parse_path(text)
+        path = parsed.in_log(mlog.topics)
+        if path is None:
             raise MissingSignalError(
-                f"topic {path.topic} (for {name!r}) is not in {mlog.path}; topics: {_topic_list(mlog.topics)}"
+                f"topic {parsed.topic} (for {name!r}) is not in {mlog.path}; topics: {_topic_list(mlog.topics)}"
             )
         paths[name] = path
     return paths
@@ -162,7 +163,8 @@ def _mapped_paths(mlog: MessageLog, signal_map: Mapping[str, str], axis: str, se
 
 def _no_force(mlog: MessageLog, axis: str) -> MissingSignalError:
     """The error for a log in which no topic gives ``force`` on ``axis``."""
-    have = [a for a in AXES if any(t.name.rstrip("/").endswith(f"/force_{a}") for t in mlog.topics.values())]
+    last = {t.name.rstrip("/").rsplit("/", 1)[-1] for t in mlog.topics.values()}  # slash or none before it
+    have = [a for a in AXES if f"force_{a}" in last]
     if have and axis not in have:
         return MissingSignalError(
             f"{mlog.path} has no axis {axis!r} (no WrenchStamped topic and no topic force_{axis}); "

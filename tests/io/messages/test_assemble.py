@@ -149,7 +149,7 @@ def test_time_is_not_a_message_log_signal():
 
 def test_bad_path_in_map_is_a_config_error():
     with pytest.raises(ConfigError, match="must start with a topic"):
-        resolve_signal_map(memory_log(*STIFFCLI_TOPICS), {"force": "ft_sensor/wrench.wrench.force.z"}, "z")
+        resolve_signal_map(memory_log(*STIFFCLI_TOPICS), {"force": ".ft_sensor/wrench.wrench.force.z"}, "z")
 
 
 # --- alignment on the force clock ----------------------------------------------------------------

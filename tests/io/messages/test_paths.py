@@ -28,6 +28,13 @@ from stiffcli.io.messages.paths import Field, Index, NameIndex, parse_path
             "layout.dim[0].size",
         ),
         ("  /cmd.data  ", "/cmd", (Field("data"),), "data"),  # surrounding blanks from a config value
+        ("rosout.level", "rosout", (Field("level"),), "level"),  # a topic recorded without the leading slash
+        (
+            "ft_sensor/wrench.wrench.force.z",
+            "ft_sensor/wrench",
+            (Field("wrench"), Field("force"), Field("z")),
+            "wrench.force.z",
+        ),
     ],
 )
 def test_parse_examples(text, topic, steps, field_path):
@@ -67,8 +74,7 @@ def test_digits_are_an_index_and_a_name_is_a_name():
 @pytest.mark.parametrize(
     ("text", "says"),
     [
-        ("ft_sensor/wrench.wrench.force.z", "must start with a topic"),  # no leading slash
-        ("wrench.force.z", "must start with a topic"),
+        (".wrench.force.z", "must start with a topic"),
         ("", "must start with a topic"),
         ("/ft_sensor/wrench", "no field"),  # a topic but no field
         ("/cmd[2]", "index must follow a field"),  # index first
