@@ -7,7 +7,7 @@ from pathlib import Path
 from stiffcli.errors import LogFormatError, LogNotFoundError
 from stiffcli.io.streams import is_stream, local_copy, named
 
-__all__ = ["sniff", "sniff_head", "source"]
+__all__ = ["refuse_lfs_pointer", "sniff", "sniff_head", "source"]
 
 _MAGIC = (
     (b"\x89MCAP0\r\n", "mcap"),
@@ -18,6 +18,32 @@ _MAGIC = (
     (b"PK\x03\x04", "a ZIP archive"),
     (b"\x1f\x8b", "a gzip archive"),
 )
+
+
+_LFS_POINTER = b"version https://git-lfs.github.com/spec/v1\n"
+
+
+def _lfs_pointer(path: Path, head: bytes) -> None:
+    """Raise if ``head`` is a Git LFS pointer file: a clone without ``git lfs pull`` has these small
+    text files (version, oid, size) where the logs should be."""
+    if not head.startswith(_LFS_POINTER):
+        return
+    size = next(
+        (line[5:].strip() for line in head.decode("utf-8", "replace").splitlines() if line.startswith("size ")), ""
+    )
+    held = f" (the log, {size} bytes, is in Git LFS)" if size.isdigit() else ""
+    raise LogFormatError(f"{path} is a Git LFS pointer, not the log{held}: run 'git lfs pull' in its repository")
+
+
+def refuse_lfs_pointer(path: Path) -> None:
+    """Raise LogFormatError if the file at ``path`` is a Git LFS pointer (a ROS 2 bag's storage file)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(_LFS_POINTER))
+            if head == _LFS_POINTER:
+                _lfs_pointer(path, head + fh.read(1024))
+    except OSError:
+        return  # the reader that opens it says why
 
 
 _BOMS = (  # UTF-32 first: its little-endian mark starts like UTF-16's
@@ -84,6 +110,7 @@ def sniff_head(path: Path, head: bytes) -> str:
             if kind in ("mcap", "rosbag1", "sqlite"):
                 return kind
             raise LogFormatError(f"{path} is {kind}, not a log (expected CSV, MCAP or a ROS bag)")
+    _lfs_pointer(path, head)
     wide = _wide_text(head)
     if wide:
         raise LogFormatError(f"{path} is {wide}, not UTF-8; save it as UTF-8 CSV")

@@ -142,3 +142,34 @@ def test_slashless_topics_map_automatically_and_name_their_axes(tmp_path):
         tmp_path / "bx.mcap", {"force_x": ("std_msgs/msg/Float64", [(t, float64(ROS2, 1.0)) for t in ns])}
     )
     assert "axes in the log: x" in ok(invoke("inspect", bare_x)).output
+
+
+# --- Git LFS pointers (a clone without 'git lfs pull', as of foxglove/mcap's testdata/) -------------
+
+LFS_POINTER = (
+    "version https://git-lfs.github.com/spec/v1\n"
+    "oid sha256:4d7a214614ab2935c943f9e0ff69d22eadbb8f32b1258daaa5e2ca24d17e2393\n"
+    "size 26430\n"
+)
+
+
+@pytest.mark.parametrize("name", ["run.mcap", "run.csv", "run.bag", "run.db3"])
+@pytest.mark.parametrize("command", ["estimate", "inspect"])
+def test_a_git_lfs_pointer_is_named(tmp_path, name, command):
+    from tests.cli_helpers import one_line_error
+
+    path = tmp_path / name
+    path.write_text(LFS_POINTER)
+    extra = ("-o", tmp_path / "out") if command == "estimate" else ()
+    one_line_error(invoke(command, path, *extra), f"{path} is a Git LFS pointer", "26430 bytes", "git lfs pull")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_ros2_bag_whose_storage_file_is_a_git_lfs_pointer_is_named(tmp_path):
+    from tests.cli_helpers import one_line_error
+
+    bag = tmp_path / "sim_bag"
+    ok(invoke("simulate", bag, "--format", "rosbag2", "--storage", "mcap", "--duration", "0.3"))
+    storage = next(bag.glob("*.mcap"))
+    storage.write_text(LFS_POINTER)
+    one_line_error(invoke("inspect", bag), "Git LFS pointer", "git lfs pull")

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import LogFormatError
+from stiffcli.io.detect import refuse_lfs_pointer
 from stiffcli.io.messages.assemble import MessageLog
 from stiffcli.io.messages.decode import Decoders, Definition, one_line
 from stiffcli.io.messages.errors import CorruptContainerError
@@ -78,6 +79,8 @@ def read_rosbag2(path: Path) -> MessageLog:
     Raises:
         LogFormatError: an unreadable or damaged bag.
     """
+    for file in [path] if path.is_file() else sorted(path.iterdir()):
+        refuse_lfs_pointer(file)  # metadata.yaml or a storage file left by a clone without 'git lfs pull'
     bag = _plain_bag(path)
     if bag is None:
         return _through_rosbags(path)
