@@ -12,7 +12,7 @@ import pytest
 
 from stiffcli.io import LogOptions, open_message_log
 from tests.cli_helpers import invoke, ok
-from tests.message_logs import ROS1, ROS2, T0_NS, TS_NS, joint_state, write_rosbag1
+from tests.message_logs import ROS1, ROS2, T0_NS, TS_NS, header, joint_state, write_rosbag1
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 # a folder holding the full public files (fake_joint_state.bag, ...), when they are at hand
@@ -173,3 +173,43 @@ def test_a_ros2_bag_whose_storage_file_is_a_git_lfs_pointer_is_named(tmp_path):
     storage = next(bag.glob("*.mcap"))
     storage.write_text(LFS_POINTER)
     one_line_error(invoke("inspect", bag), "Git LFS pointer", "git lfs pull")
+
+
+# --- message constants are not fields ------------------------------------------------------------
+
+
+def _fix_bag(path: Path, n: int = 20) -> Path:
+    T = ROS1.types
+    msgs = []
+    for k in range(n):
+        t = T0_NS + k * TS_NS
+        status = T["sensor_msgs/msg/NavSatStatus"](status=1, service=1)
+        fix = T["sensor_msgs/msg/NavSatFix"](
+            header=header(ROS1, t, "gps"),
+            status=status,
+            latitude=48.0 + k * 1e-6,
+            longitude=11.0,
+            altitude=500.0,
+            position_covariance=np.zeros(9),
+            position_covariance_type=0,
+        )
+        msgs.append((t, fix))
+    return write_rosbag1(path, {"/fix": ("sensor_msgs/msg/NavSatFix", msgs)})
+
+
+@pytest.mark.parametrize(
+    ("log", "constant", "field"),
+    [("out", "rosout.DEBUG", "rosout.level"), ("fix", "/fix.status.STATUS_FIX", "/fix.status.status")],
+)
+def test_message_constants_are_neither_listed_nor_mapped(tmp_path, log, constant, field):
+    from tests.cli_helpers import one_line_error
+
+    path = OUT_BAG if log == "out" else _fix_bag(tmp_path / "fix.bag")
+    out = ok(invoke("inspect", path)).output
+    listed = [line.strip() for line in out.splitlines()]
+    assert field in listed
+    assert constant not in listed
+    assert not any(line.split(".")[-1].isupper() for line in listed if line.startswith(("rosout.", "/fix.")))
+    name = constant.rsplit(".", 1)[1]
+    bad = invoke("estimate", path, "--signal", f"force={constant}", "-o", tmp_path / "out")
+    one_line_error(bad, f"has no field {name!r}", field.split(".", 1)[1])

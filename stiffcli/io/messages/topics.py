@@ -82,7 +82,23 @@ class TopicData:
 def _get(obj: Any, name: str) -> Any:
     if isinstance(obj, dict):
         return obj[name]
+    if name in _constants(type(obj)):
+        raise AttributeError(name)  # a message constant (NavSatStatus.STATUS_FIX), not a field
     return getattr(obj, name)
+
+
+def _constants(cls: type) -> frozenset[str]:
+    """Names of the class-level constants of a message class: rosbags declares them as dataclass
+    fields annotated ``ClassVar[...]`` (as text, so dataclasses counts them as fields)."""
+    found = _CONSTANTS.get(cls)
+    if found is None:
+        names = getattr(cls, "__dataclass_fields__", None) or {}
+        found = frozenset(k for k, f in names.items() if str(f.type).startswith(("ClassVar", "typing.ClassVar")))
+        _CONSTANTS[cls] = found
+    return found
+
+
+_CONSTANTS: dict[type, frozenset[str]] = {}
 
 
 def _has_header(msg: Any) -> bool:
@@ -100,7 +116,8 @@ def _fields_of(obj: Any) -> list[tuple[str, Any]]:
     slots = getattr(obj, "__slots__", None)
     names = getattr(obj, "__dataclass_fields__", None)
     if names is not None:
-        keys = [k for k in names if not k.startswith("__")]
+        consts = _constants(type(obj))
+        keys = [k for k in names if not k.startswith("__") and k not in consts]
     elif slots:
         keys = [k for k in slots if not k.startswith("_")]
     else:
