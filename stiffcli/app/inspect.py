@@ -128,9 +128,9 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
     except StiffcliError:
         pass
     src = topic.log_ns if header is None or not (header > 0).all() else header
-    fields, problem = [], None
+    fields, problem = [], None if topic.payloads else "no messages recorded"
     try:
-        fields = [f"{name}.{f}" for f in numeric_fields(topic.messages()[0])] if topic.payloads else []
+        fields = [f"{name}.{f}" for f in _fields(topic)] if topic.payloads else []
     except StiffcliError as err:
         problem = str(err)
     return TopicInspection(
@@ -144,6 +144,17 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
         numeric_fields=fields,
         problem=problem,
     )
+
+
+_FIELD_SAMPLE = 256  # messages whose fields are listed: a topic's messages may differ (service requests, responses)
+
+
+def _fields(topic: TopicData) -> list[str]:
+    """The numeric fields of the first messages of ``topic``, each once, in the order first met."""
+    seen: dict[str, None] = {}
+    for msg in topic.messages()[:_FIELD_SAMPLE]:
+        seen.update(dict.fromkeys(numeric_fields(msg)))
+    return list(seen)
 
 
 def _signal_map(mlog: MessageLog, signals: Mapping[str, str], axis: str) -> tuple[dict[str, str], str | None]:

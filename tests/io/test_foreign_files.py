@@ -213,3 +213,29 @@ def test_message_constants_are_neither_listed_nor_mapped(tmp_path, log, constant
     name = constant.rsplit(".", 1)[1]
     bad = invoke("estimate", path, "--signal", f"force={constant}", "-o", tmp_path / "out")
     one_line_error(bad, f"has no field {name!r}", field.split(".", 1)[1])
+
+
+# --- ros2/rosbag2's topics_and_services.mcap: service events, topics without messages -------------
+
+SERVICES = FIXTURES / "rosbag2_topics_and_services.mcap"
+
+
+def test_every_topic_of_a_service_event_mcap_has_fields_or_a_reason():
+    from stiffcli.app.inspect import inspect_log
+
+    info = inspect_log(SERVICES)
+    assert len(info.topics) == 5
+    for topic in info.topics:
+        assert topic.numeric_fields or topic.problem, topic
+        assert not (topic.numeric_fields and topic.problem), topic
+    by_name = {t.topic: t for t in info.topics}
+    events = by_name["/add_two_ints/_service_event"].numeric_fields
+    # requests and responses are different messages of one topic: both are listed
+    assert "/add_two_ints/_service_event.request[0].a" in events
+    assert "/add_two_ints/_service_event.response[0].sum" in events
+    assert not [f for f in events if f.rsplit(".", 1)[-1].isupper()]  # REQUEST_SENT etc. are constants
+    assert by_name["/rosout"].problem == "no messages recorded"
+    out = ok(invoke("inspect", SERVICES)).output
+    assert "  /rosout: none listed, no messages recorded" in out
+    assert "Traceback" not in out
+    ok(invoke("inspect", SERVICES, "--json"))
