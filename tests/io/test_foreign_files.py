@@ -239,3 +239,43 @@ def test_every_topic_of_a_service_event_mcap_has_fields_or_a_reason():
     assert "  /rosout: none listed, no messages recorded" in out
     assert "Traceback" not in out
     ok(invoke("inspect", SERVICES, "--json"))
+
+
+# --- a ROS 2 bag opened as its folder and as its storage file ------------------------------------
+
+
+@pytest.mark.parametrize(("storage", "suffix"), [("mcap", "mcap"), ("sqlite3", "db3")])
+@pytest.mark.parametrize("axis", ["z", "x"])
+def test_a_ros2_bag_lists_the_same_topics_and_fields_as_folder_and_as_file(tmp_path, storage, suffix, axis):
+    from stiffcli.app.inspect import inspect_log
+
+    bag = tmp_path / "run"
+    args = ("--format", "rosbag2", "--storage", storage, "--axis", axis, "--duration", "0.3", "--seed", "3")
+    ok(invoke("simulate", bag, *args))
+    folder, file = inspect_log(bag), inspect_log(next(bag.glob(f"*.{suffix}")))
+    assert [t.topic for t in folder.topics] == [t.topic for t in file.topics]
+    assert len(folder.topics) >= 5
+    for a, b in zip(folder.topics, file.topics, strict=True):
+        assert a == b
+    assert (folder.messages, folder.duration_s, folder.start_ns) == (file.messages, file.duration_s, file.start_ns)
+    assert folder.signal_map == file.signal_map
+
+
+def test_rosbag2s_own_mcap_lists_the_same_fields_as_its_bag_folder(tmp_path):
+    """The bag folder is rebuilt from the metadata.yaml that rosbag2 keeps in the file's last
+    'rosbag2' metadata record."""
+    from mcap.reader import make_reader
+
+    from stiffcli.app.inspect import inspect_log
+
+    with open(SERVICES, "rb") as fh:
+        text = [m.metadata["serialized_metadata"] for m in make_reader(fh).iter_metadata() if m.name == "rosbag2"][-1]
+    bag = tmp_path / "services"
+    bag.mkdir()
+    (bag / "abc_0.mcap").write_bytes(SERVICES.read_bytes())
+    body = "".join(f"  {line}\n" for line in text.splitlines())
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n" + body)
+    folder, file = inspect_log(bag), inspect_log(SERVICES)
+    assert folder.format == "rosbag2-folder"
+    assert folder.topics == file.topics
+    assert folder.messages == file.messages == 13
