@@ -279,3 +279,44 @@ def test_rosbag2s_own_mcap_lists_the_same_fields_as_its_bag_folder(tmp_path):
     assert folder.format == "rosbag2-folder"
     assert folder.topics == file.topics
     assert folder.messages == file.messages == 13
+
+
+# --- a ROS 2 bag's .db3 with compressed messages, without its metadata.yaml -----------------------
+
+
+def _compressed_bag(path: Path, mode: str) -> Path:
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+    from tests.message_logs import wrench_stamped
+
+    writer = Writer(path, version=8)
+    writer.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
+    with writer:
+        conn = writer.add_connection("/ft", "geometry_msgs/msg/WrenchStamped", typestore=ROS2)
+        for k in range(50):
+            msg = wrench_stamped(ROS2, T0_NS + k * TS_NS, (0.0, 0.0, -1.0 - k))
+            writer.write(conn, T0_NS + k * TS_NS, bytes(ROS2.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped")))
+    return path
+
+
+@pytest.mark.parametrize("command", ["inspect", "estimate"])
+def test_a_db3_with_compressed_messages_needs_its_metadata(tmp_path, command):
+    from tests.cli_helpers import one_line_error
+
+    bag = _compressed_bag(tmp_path / "bag", "MESSAGE")
+    assert "/ft.wrench.force.z" in ok(invoke("inspect", bag)).output  # the folder reads
+    alone = tmp_path / "alone.db3"
+    alone.write_bytes(next(bag.glob("*.db3")).read_bytes())
+    extra = ("-o", tmp_path / "out", "--resample") if command == "estimate" else ()
+    one_line_error(
+        invoke(command, alone, *extra), str(alone), "zstd", "metadata.yaml is needed to know its compression"
+    )
+
+
+def test_a_file_compressed_storage_is_named_as_an_archive(tmp_path):
+    from tests.cli_helpers import one_line_error
+
+    bag = _compressed_bag(tmp_path / "bag", "FILE")
+    storage = next(bag.glob("*.zstd"))
+    one_line_error(invoke("inspect", storage), f"{storage} is a zstd archive, not a log")

@@ -87,6 +87,8 @@ def read_rosbag2(path: Path) -> MessageLog:
 
     def load(names: set[str]) -> dict[str, TopicData]:
         raw, definitions = _read_storages(path, bag.storages, names)
+        if path.is_file():
+            _refuse_compressed(path, raw)
         return _topic_data(bag.topics, names, raw, Decoders(path, definitions, ros1=False))
 
     return MessageLog(path=path, kind="rosbag2", topics=bag.topics, meta={}, loader=load)
@@ -111,6 +113,21 @@ def _read_storages(path: Path, storages: list[tuple[str, Path]], names: set[str]
     except Exception as err:  # sqlite3.DatabaseError, OSError on damage
         raise _unreadable_messages(path, err) from err
     return {t: (np.concatenate(times[t]), Payloads.concat(pieces[t])) for t in times}, definitions
+
+
+_COMPRESSED = {b"\x28\xb5\x2f\xfd": "zstd", b"\x04\x22\x4d\x18": "lz4"}  # frame magics
+
+
+def _refuse_compressed(path: Path, raw: Loaded) -> None:
+    """Raise when a bare .db3's messages are compressed (rosbag2's compression_mode: message): only
+    the bag's metadata.yaml says so, and with what."""
+    for topic, (_, payloads) in raw.items():
+        codec = _COMPRESSED.get(bytes(payloads[0][:4])) if len(payloads) else None
+        if codec:
+            raise LogFormatError(
+                f"{path} holds compressed messages ({codec}, on {topic}); the bag's metadata.yaml is needed "
+                "to know its compression: open the bag folder that holds both"
+            )
 
 
 def _unreadable_messages(path: Path, err: Exception) -> LogFormatError:
