@@ -14,6 +14,7 @@ from stiffcli.io import open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.messages.topics import TopicData, numeric_fields
+from stiffcli.io.timebase import StampStats, stamp_statistics
 
 __all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_log"]
 
@@ -21,7 +22,7 @@ __all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_
 @dataclass(frozen=True)
 class CsvInspection:
     """A CSV log: its rows, rate, columns and the signal map (``missing``: canonical signals the
-    log does not have)."""
+    log does not have; ``periods``: of its time column)."""
 
     log: str
     format: str
@@ -34,12 +35,13 @@ class CsvInspection:
     comment_lines: int
     signal_map: dict[str, str]
     missing: list[str]
+    periods: StampStats | None = None
 
 
 @dataclass(frozen=True)
 class TopicInspection:
     """One topic of a message log (``stamps``: "header" or "log", the stamps its rate is from;
-    ``problem``: why its messages cannot be decoded, if so)."""
+    ``problem``: why its messages cannot be decoded, if so; ``periods``: of those stamps)."""
 
     topic: str
     type: str
@@ -50,6 +52,7 @@ class TopicInspection:
     fast_decoding: bool
     numeric_fields: list[str]
     problem: str | None = None
+    periods: StampStats | None = None
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,7 @@ def inspect_log(
             comment_lines=log.first_row - 2,
             signal_map=dict(log.sources),
             missing=[s for s in CANONICAL_SIGNALS[1:] if s not in log.signals],
+            periods=stamp_statistics(log.t),
         )
     mlog = open_message_log(path, kind)
     data = mlog.load(set(mlog.topics))
@@ -143,6 +147,7 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
         fast_decoding=topic.fixed is not None,
         numeric_fields=fields,
         problem=problem,
+        periods=stamp_statistics(src, unit=1e-9),
     )
 
 

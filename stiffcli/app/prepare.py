@@ -14,7 +14,7 @@ from stiffcli.config import Config, Resolver
 from stiffcli.errors import BadSamplesError, TimeStampError, UnavailableSignalError
 from stiffcli.estimators.base import Estimator, require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase
-from stiffcli.io.timebase import resample_uniform
+from stiffcli.io.timebase import resample_uniform, stamp_statistics
 from stiffcli.model.aob import replay_active_state
 from stiffcli.model.params import MAX_STIFFNESS
 
@@ -147,6 +147,7 @@ def on_time_base(path: Path, log: Log, config: Config) -> tuple[Log, TimeInfo]:
     Raises:
         TimeStampError: stamps that are not uniform at ``config.model.ts``.
     """
+    stamps = stamp_statistics(log.t)  # summary.json keeps the recorded stamps' irregularity
     if config.log.resample:
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
         log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
@@ -154,7 +155,7 @@ def on_time_base(path: Path, log: Log, config: Config) -> tuple[Log, TimeInfo]:
         time = check_timebase(log.t, config.model.ts, rows=log.kind == "csv", first_row=log.first_row)
     except TimeStampError as err:
         raise TimeStampError(f"{path}: {err}") from None
-    return log, time
+    return log, replace(time, stamps=stamps)
 
 
 def with_extrapolation_notes(log: Log, extras: Mapping[str, Mapping[str, Any]]) -> Log:

@@ -9,7 +9,9 @@ import numpy as np
 from stiffcli.errors import TimeStampError
 
 __all__ = [
+    "StampStats",
     "TimeInfo",
+    "stamp_statistics",
     "check_timebase",
     "resample_uniform",
     "JITTER_TOLERANCE",
@@ -28,6 +30,50 @@ RESAMPLE_FLOOR = 1_000_000
 RESAMPLE_MAX = 100_000_000
 
 
+GAP_FACTOR = 1.5  # a period longer than this many median periods is a gap
+
+
+@dataclass(frozen=True)
+class StampStats:
+    """The periods of a log's own stamps, as recorded (before any resampling).
+
+    Attributes:
+        samples: number of finite stamps.
+        period_min_s, period_median_s, period_max_s: of the periods between them [s] (None with
+            fewer than two stamps); a negative minimum is a stamp going backwards.
+        gaps: periods longer than ``GAP_FACTOR`` times the median.
+        largest_gap_s: the longest of them [s], None without gaps.
+    """
+
+    samples: int
+    period_min_s: float | None
+    period_median_s: float | None
+    period_max_s: float | None
+    gaps: int
+    largest_gap_s: float | None
+
+
+def stamp_statistics(t: np.ndarray, *, unit: float = 1.0) -> StampStats:
+    """Min, median and max period and the gaps of the stamps ``t``, in the order given, in seconds;
+    ``unit``: seconds per unit of ``t`` (1e-9 for integer nanoseconds, differenced exactly)."""
+    t = np.asarray(t)
+    if t.dtype.kind == "f":
+        t = t[np.isfinite(t)]
+    if t.shape[0] < 2:
+        return StampStats(int(t.shape[0]), None, None, None, 0, None)
+    dt = np.diff(t) * unit
+    median = float(np.median(dt))
+    long = dt[dt > GAP_FACTOR * median] if median > 0 else dt[:0]
+    return StampStats(
+        samples=int(t.shape[0]),
+        period_min_s=float(dt.min()),
+        period_median_s=median,
+        period_max_s=float(dt.max()),
+        gaps=int(long.shape[0]),
+        largest_gap_s=float(long.max()) if long.shape[0] else None,
+    )
+
+
 @dataclass(frozen=True)
 class TimeInfo:
     """What the time stamps look like.
@@ -37,12 +83,14 @@ class TimeInfo:
         median_period: [s].
         max_jitter: largest |period - T_s| [s].
         jittered: number of periods that differ from T_s by more than 1 %.
+        stamps: the log's own stamps before any resampling (set by the caller that resamples).
     """
 
     rate_hz: float
     median_period: float
     max_jitter: float
     jittered: int
+    stamps: StampStats | None = None
 
 
 def _at(t: np.ndarray, i: int, rows: bool, first_row: int = 2) -> str:

@@ -3,6 +3,7 @@ or not at all."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -17,6 +18,7 @@ from stiffcli.app.estimate import AxisEstimate, EstimateResult
 from stiffcli.io import csv_text
 from stiffcli.io.atomic import staged_dir
 from stiffcli.io.csv import write_csv_columns
+from stiffcli.io.timebase import TimeInfo
 
 __all__ = ["OUTPUT_FILES", "estimate_columns", "estimates_table", "summary_json", "write_estimate_outputs"]
 
@@ -54,6 +56,13 @@ def _estimator_json(s: EstimateSummary) -> dict[str, Any]:
     return out
 
 
+def _stamps_json(time: TimeInfo, *, resampled: bool) -> dict[str, Any] | None:
+    """The log's own stamps, before any resampling: how irregular the recording was."""
+    if time.stamps is None:
+        return None
+    return {"resampled": resampled, **dataclasses.asdict(time.stamps)}
+
+
 def _axis_json(a: AxisEstimate) -> dict[str, Any]:
     log, time = a.log, a.time
     return {
@@ -67,6 +76,7 @@ def _axis_json(a: AxisEstimate) -> dict[str, Any]:
             "max_jitter_s": time.max_jitter,
             "jittered_periods": time.jittered,
         },
+        "stamps": _stamps_json(time, resampled=bool(a.config.log.resample)),
         "signals": dict(log.sources),
         "topics": dict(log.timing),
         "notes": list(log.notes),

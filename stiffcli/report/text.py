@@ -16,6 +16,7 @@ if TYPE_CHECKING:  # the results rendered here; each command imports only its ow
     from stiffcli.app.inspect import CsvInspection, MessageLogInspection
     from stiffcli.app.simulate import SimulatedRun
     from stiffcli.estimators.anne import AnneModel
+    from stiffcli.io.timebase import StampStats
     from stiffcli.sim import SuiteResult
 
 __all__ = [
@@ -142,6 +143,10 @@ def _topics_text(info: MessageLogInspection) -> Iterator[str]:
     for t in info.topics:
         rate = f"{t.rate_hz:.4g} Hz" if t.rate_hz else "-"
         yield f"  {t.topic:<{width}}  {t.type:<{twidth}}  {t.count:>7}  {rate:>10}  {t.stamps}"
+    periodic = [t for t in info.topics if t.periods is not None and t.periods.period_median_s is not None]
+    if periodic:
+        yield "periods (min / median / max):"
+        yield from (f"  {t.topic:<{width}}  {_periods(t.periods)}" for t in periodic if t.periods)
     yield "numeric fields (paste into --signal NAME=PATH or [signals]):"
     for t in info.topics:
         yield from (f"  {f}" for f in t.numeric_fields)
@@ -149,10 +154,24 @@ def _topics_text(info: MessageLogInspection) -> Iterator[str]:
             yield f"  {t.topic}: none listed, {t.problem}"
 
 
+def _periods(p: StampStats) -> str:
+    """``14.1 / 17 / 80 ms; 3 gaps over 1.5 x the median, the largest 80 ms``."""
+    ms = f"{_ms(p.period_min_s)} / {_ms(p.period_median_s)} / {_ms(p.period_max_s)} ms"
+    if not p.gaps:
+        return f"{ms}; no gaps"
+    return f"{ms}; {p.gaps} gap{'s' if p.gaps > 1 else ''} over 1.5 x the median, the largest {_ms(p.largest_gap_s)} ms"
+
+
+def _ms(seconds: float | None) -> str:
+    return "-" if seconds is None else f"{seconds * 1e3:.3g}"
+
+
 def _csv_text(info: CsvInspection) -> Iterator[str]:
     rate = f"{info.rate_hz:.4g} Hz" if info.rate_hz else "unknown rate"
     yield f"{info.log}: CSV, {info.samples} samples at {rate}, {info.duration_s:.4g} s"
     yield f"time: {info.time_source}"
+    if info.periods is not None and info.periods.period_median_s is not None:
+        yield f"periods (min / median / max): {_periods(info.periods)}"
     yield "columns: " + ", ".join(info.columns)
     if info.comment_lines:
         yield f"comments: {info.comment_lines} line(s) before the header, skipped"

@@ -320,3 +320,85 @@ def test_a_file_compressed_storage_is_named_as_an_archive(tmp_path):
     bag = _compressed_bag(tmp_path / "bag", "FILE")
     storage = next(bag.glob("*.zstd"))
     one_line_error(invoke("inspect", storage), f"{storage} is a zstd archive, not a log")
+
+
+# --- irregular stamps: inspect shows them; summary.json keeps them after --resample ---------------
+
+
+def _palpation_stamps(n: int = 300, seed: int = 5) -> np.ndarray:
+    """66 Hz-like stamps [s]: periods of 14-20 ms, and three gaps of 80 ms."""
+    dt = np.random.default_rng(seed).uniform(0.014, 0.020, size=n - 1)
+    dt[[40, 150, 260]] = 0.080
+    return 100.0 + np.concatenate([[0.0], np.cumsum(dt)])
+
+
+def _expected_stamps(t: np.ndarray) -> dict:
+    dt = np.diff(t)
+    gaps = dt > 1.5 * np.median(dt)
+    return {
+        "period_min_s": float(dt.min()),
+        "period_median_s": float(np.median(dt)),
+        "period_max_s": float(dt.max()),
+        "gaps": int(gaps.sum()),
+        "largest_gap_s": float(dt[gaps].max()),
+    }
+
+
+def test_stamp_statistics_of_irregular_stamps():
+    from stiffcli.io.timebase import stamp_statistics
+
+    t = _palpation_stamps()
+    got = stamp_statistics(t)
+    want = _expected_stamps(t)
+    assert want["gaps"] == 3 and want["largest_gap_s"] == pytest.approx(0.080)
+    for key, value in want.items():
+        assert getattr(got, key) == pytest.approx(value, rel=1e-12), key
+    assert got.samples == t.shape[0]
+    regular = stamp_statistics(np.arange(100) * 0.0012)
+    assert regular.gaps == 0 and regular.largest_gap_s is None
+
+
+def _irregular_csv(path: Path) -> Path:
+    t = _palpation_stamps()
+    f = -2.0 - np.sin(2 * np.pi * 0.5 * (t - t[0]))
+    rows = ["t,force,command"] + [f"{a:.6f},{b:.6f},{-3.0:.6f}" for a, b in zip(t, f, strict=True)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_inspect_reports_irregular_periods_and_gaps(tmp_path):
+    import json
+
+    from tests.message_logs import wrench_stamped, write_mcap
+
+    t = _palpation_stamps()
+    ns = (t * 1e9).astype(np.int64)
+    mcap = write_mcap(
+        tmp_path / "palp.mcap",
+        {"/ft": ("geometry_msgs/msg/WrenchStamped", [(int(s), wrench_stamped(ROS2, int(s))) for s in ns])},
+    )
+    csv = _irregular_csv(tmp_path / "palp.csv")
+    want = _expected_stamps(np.round(t, 6))
+    for path in (mcap, csv):
+        info = json.loads(ok(invoke("inspect", path, "--json")).output)
+        stamps = info["topics"][0]["periods"] if path == mcap else info["periods"]
+        for key, value in want.items():
+            assert stamps[key] == pytest.approx(value, rel=1e-6, abs=2e-9), (path.suffix, key)
+        text = ok(invoke("inspect", path)).output
+        ms = " / ".join(f"{want[f'period_{k}_s'] * 1e3:.3g}" for k in ("min", "median", "max")) + " ms"
+        assert ms in text, text
+        assert "3 gaps over 1.5 x the median, the largest 80 ms" in text, text
+
+
+def test_summary_json_keeps_the_stamps_from_before_resampling(tmp_path):
+    import json
+
+    csv = _irregular_csv(tmp_path / "palp.csv")
+    ok(invoke("estimate", csv, "--resample", "--no-plots", "-o", tmp_path / "out"))
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    want = _expected_stamps(np.round(_palpation_stamps(), 6))
+    assert summary["stamps"]["resampled"] is True
+    assert summary["stamps"]["samples"] == 300
+    for key, value in want.items():
+        assert summary["stamps"][key] == pytest.approx(value, rel=1e-6), key
+    assert summary["time"]["median_period_s"] == pytest.approx(0.0012)  # the grid the estimators saw
