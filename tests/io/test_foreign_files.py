@@ -402,3 +402,18 @@ def test_summary_json_keeps_the_stamps_from_before_resampling(tmp_path):
     for key, value in want.items():
         assert summary["stamps"][key] == pytest.approx(value, rel=1e-6), key
     assert summary["time"]["median_period_s"] == pytest.approx(0.0012)  # the grid the estimators saw
+
+
+# --- no fixture makes any command print a traceback ----------------------------------------------
+
+
+@pytest.mark.parametrize("fixture", sorted(p.name for p in FIXTURES.iterdir() if p.suffix in (".bag", ".mcap")))
+@pytest.mark.parametrize(
+    "args", [("inspect",), ("inspect", "--json"), ("estimate",), ("estimate", "-e", "rls", "--resample")]
+)
+def test_no_fixture_gives_a_traceback(tmp_path, fixture, args):
+    result = invoke(*args, FIXTURES / fixture, *(("-o", tmp_path / "out") if args[0] == "estimate" else ()))
+    assert "Traceback" not in result.output
+    if result.exit_code:
+        assert result.exit_code == 1 and isinstance(result.exception, SystemExit), result.exception
+        assert len(result.stderr.splitlines()) == 1 and result.stderr.startswith("Error: "), result.stderr
