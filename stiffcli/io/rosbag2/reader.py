@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli.errors import LogFormatError
+from stiffcli.io.detect import refuse_lfs_pointer
 from stiffcli.io.messages.assemble import MessageLog
 from stiffcli.io.messages.compression import inflate_message
 from stiffcli.io.messages.decode import Decoders, Definition, one_line
@@ -85,6 +86,8 @@ def read_rosbag2(path: Path) -> MessageLog:
     Raises:
         LogFormatError: an unreadable or damaged bag.
     """
+    for file in [path] if path.is_file() else sorted(path.iterdir()):
+        refuse_lfs_pointer(file)  # metadata.yaml or a storage file left by a clone without 'git lfs pull'
     bag = _plain_bag(path)
     if bag is None:
         return _through_rosbags(path)
@@ -93,6 +96,8 @@ def read_rosbag2(path: Path) -> MessageLog:
         raw, definitions = _read_storages(path, bag.storages, names)
         if bag.message_codec is not None:
             raw = _inflated(path, raw, bag.message_codec)
+        elif path.is_file():
+            _refuse_compressed(path, raw)
         return _topic_data(bag.topics, names, raw, Decoders(path, definitions, ros1=False))
 
     return MessageLog(path=path, kind="rosbag2", topics=bag.topics, meta={}, loader=load)
@@ -128,6 +133,21 @@ def _inflated(path: Path, raw: Loaded, codec: str) -> Loaded:
         }
     except CorruptContainerError as err:
         raise LogFormatError(f"cannot read the messages of {path}: {err}; the bag is damaged: re-record it") from err
+
+
+_COMPRESSED = {b"\x28\xb5\x2f\xfd": "zstd", b"\x04\x22\x4d\x18": "lz4"}  # frame magics
+
+
+def _refuse_compressed(path: Path, raw: Loaded) -> None:
+    """Raise when a bare .db3's messages are compressed (rosbag2's compression_mode: message): only
+    the bag's metadata.yaml says so, and with what."""
+    for topic, (_, payloads) in raw.items():
+        codec = _COMPRESSED.get(bytes(payloads[0][:4])) if len(payloads) else None
+        if codec:
+            raise LogFormatError(
+                f"{path} holds compressed messages ({codec}, on {topic}); the bag's metadata.yaml is needed "
+                "to know its compression: open the bag folder that holds both"
+            )
 
 
 def _unreadable_messages(path: Path, err: Exception) -> LogFormatError:
