@@ -19,9 +19,9 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-from stiffcli.errors import ConfigError, did_you_mean
+from stiffcli.errors import ConfigError, check_range, did_you_mean
 from stiffcli.estimators import registry
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.estimators.base import Estimator
@@ -36,6 +36,7 @@ __all__ = [
     "CANONICAL_SIGNALS",
     "CommandLine",
     "Config",
+    "ContactParams",
     "LogOptions",
     "Reading",
     "Resolver",
@@ -47,7 +48,41 @@ __all__ = [
 ]
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", *PARAMETER_TABLES, "signals", "log", "simulate")
+_TABLES = ("model", *PARAMETER_TABLES, "contact", "signals", "log", "simulate")
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """How contact is found and how force and position relate, the ``[contact]`` table.
+
+    Attributes:
+        enter: |force - free-space force| [N] above which a contact episode starts (reporting).
+        exit: ... below which it ends, at most ``enter`` (the hysteresis).
+        min_duration: episodes shorter than this [s] are ignored.
+        force_sign: +1 when the force grows as the position goes into the object (F = K (X - X0)),
+            -1 for the reaction on the tool (F = -K (X - X0)); 0 finds it from the log. Only the
+            position-based estimators (rls, rls-joint) depend on it.
+    """
+
+    TABLE: ClassVar[str] = "contact"
+
+    enter: float = 0.5
+    exit: float = 0.25
+    min_duration: float = 0.05
+    force_sign: int = 0
+
+    def __post_init__(self) -> None:
+        check_range("[contact] enter", self.enter, 0.0, 1e6, "N", open_low=True)
+        check_range("[contact] exit", self.exit, 0.0, 1e6, "N")
+        if self.exit > self.enter:
+            raise ConfigError(f"[contact] exit must not exceed enter ({self.enter!r} N), got {self.exit!r}")
+        check_range("[contact] min_duration", self.min_duration, 0.0, 3600.0, "s")
+        if self.force_sign not in (-1, 0, 1) or isinstance(self.force_sign, bool):
+            raise ConfigError(
+                f"[contact] force_sign must be -1, 0 or 1 (0: found from the log), got {self.force_sign!r}"
+            )
+        for key in ("enter", "exit", "min_duration"):
+            object.__setattr__(self, key, float(getattr(self, key)))
 
 
 @dataclass(frozen=True)
@@ -60,6 +95,8 @@ class Config:
             parameters; a table not given has its defaults.
         signals: the signal map ([signals]); log: how the log is read ([log]).
         sources: the files the values came from, lowest precedence first.
+        contact: how contact is found, and the sign of force against position ([contact]).
+        model_given: whether any layer gave a [model] value (else the model is all built-in defaults).
     """
 
     model: ModelParams = field(default_factory=ModelParams)
@@ -67,6 +104,8 @@ class Config:
     signals: Mapping[str, str] = field(default_factory=dict)
     log: LogOptions = field(default_factory=LogOptions)
     sources: tuple[str, ...] = ()
+    contact: ContactParams = field(default_factory=ContactParams)
+    model_given: bool = field(default=False, compare=False)
 
     def __post_init__(self) -> None:
         for table in self.params:
@@ -107,6 +146,7 @@ class Config:
         """The configuration as TOML tables (what ``dump_toml`` writes)."""
         out: dict[str, dict[str, Any]] = {"model": _as_table(self.model)}
         out.update({table: _as_table(p) for table, p in self.params.items()})
+        out["contact"] = _as_table(self.contact)
         if self.signals:
             out["signals"] = dict(self.signals)
         axis = self.log.axis if isinstance(self.log.axis, str) else list(self.log.axis)
@@ -263,7 +303,16 @@ def config_from_tables(tables: Mapping[str, Mapping[str, Any]], sources: tuple[s
     params = {table: _build(cls, table, tables.get(table, {})) for table, cls in PARAMETER_TABLES.items()}
     signals = _signal_map(tables.get("signals", {}))
     log = _build(LogOptions, "log", tables.get("log", {}))
-    return Config(model=model, params=params, signals=signals, log=log, sources=sources)
+    contact = _build(ContactParams, "contact", tables.get("contact", {}))
+    return Config(
+        model=model,
+        params=params,
+        signals=signals,
+        log=log,
+        sources=sources,
+        contact=contact,
+        model_given=bool(tables.get("model")),
+    )
 
 
 @dataclass(frozen=True)
@@ -313,7 +362,7 @@ class Reading:
 
 
 # the tables of the layers below the command line that configure the estimators (not the reading)
-_ESTIMATION_TABLES = ("model", *PARAMETER_TABLES)
+_ESTIMATION_TABLES = ("model", *PARAMETER_TABLES, "contact")
 
 
 class Resolver:

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stiffcli.analysis.contact import CONTACT_ENTER, CONTACT_EXIT, MIN_EPISODE, Episode, detect_contact
+
 __all__ = [
     "Episode",
     "EpisodeMedian",
@@ -17,18 +19,7 @@ __all__ = [
     "summarize_estimate",
 ]
 
-CONTACT_ENTER = 0.5  # |force| [N] above which a contact episode starts (reporting only)
-CONTACT_EXIT = 0.25  # |force| [N] below which it ends
-MIN_EPISODE = 0.05  # [s]; shorter episodes are ignored
 SETTLING_BAND = 0.05  # +-5 %
-
-
-@dataclass(frozen=True)
-class Episode:
-    """Samples start..stop-1 of a contact episode."""
-
-    start: int
-    stop: int
 
 
 def contact_episodes(
@@ -39,28 +30,10 @@ def contact_episodes(
     exit: float = CONTACT_EXIT,
     min_duration: float = MIN_EPISODE,
 ) -> list[Episode]:
-    """Contact episodes from the measured force with hysteresis (for reporting only).
-
-    The force baseline is the median of the first 50 ms, so a constant sensor bias does not
-    count as contact.
-    """
-    if force.shape[0] == 0:
-        return []
-    head = force[t <= t[0] + 0.05]
-    f = np.abs(force - np.median(head))
-    n = f.shape[0]
-    above = f > enter
-    # hysteresis: the state is the last threshold crossed; only the samples past a threshold matter
-    marks = np.flatnonzero(above | (f < exit))
-    if marks.size == 0:
-        return []
-    entering = above[marks]
-    runs = np.concatenate([[0], np.flatnonzero(entering[1:] != entering[:-1]) + 1])
-    inside = entering[runs]
-    starts = marks[runs][inside]
-    stops = np.append(marks[runs[1:]], n)[inside]  # an episode ends at the first sample below exit
-    episodes = [Episode(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
-    return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
+    """Contact episodes from the measured force with hysteresis (for reporting only), around the
+    log's own free-space level (``stiffcli.analysis.contact.detect_contact``, which also gives
+    the rule)."""
+    return detect_contact(t, force, enter=enter, exit=exit, min_duration=min_duration).episodes
 
 
 def settling_time(

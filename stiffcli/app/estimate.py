@@ -11,12 +11,14 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from stiffcli.analysis.summary import Episode, EstimateSummary, contact_episodes, summarize_estimate
+from stiffcli.analysis.contact import Contact, detect_contact
+from stiffcli.analysis.summary import Episode, EstimateSummary, summarize_estimate
+from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning
 from stiffcli.app.prepare import (
     check_finite,
     check_nominal_stiffness,
@@ -65,6 +67,8 @@ class AxisEstimate:
         episodes: contact episodes (from the force).
         summaries: per estimator name, what it gave.
         online: per estimator name, its sample-by-sample replay (``--online`` only).
+        contact: the rule that found the episodes (None without a finite force).
+        warnings: what makes a number of this axis untrustworthy, one sentence each (summary.json's).
     """
 
     axis: str
@@ -75,6 +79,8 @@ class AxisEstimate:
     episodes: list[Episode]
     summaries: dict[str, EstimateSummary]
     online: dict[str, OnlineReplay] = field(default_factory=dict)
+    contact: Contact | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def truth(self) -> np.ndarray | None:
@@ -184,18 +190,76 @@ def _estimate_axis(
 ) -> AxisEstimate:
     log, time = on_time_base(path, log, config)
     check_finite(log, needed)
-    traces = [est.run(log.signals) for est in built]
-    log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
     force = log.signals.get("force")
-    episodes = contact_episodes(log.t, force) if force is not None and np.isfinite(force).all() else []
+    contact = None
+    if force is not None and np.isfinite(force).all():
+        c = config.contact
+        contact = detect_contact(log.t, force, enter=c.enter, exit=c.exit, min_duration=c.min_duration)
+    episodes = contact.episodes if contact is not None else []
+    log, signals = _with_force_sign(log, built, contact, config.contact.force_sign)
+    traces = [est.run(signals) for est in built]
+    log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
     truth = finite_truth(log)
     summaries = {tr.name: summarize_estimate(log.t, tr.estimate, episodes, truth) for tr in traces}
     replays = (
-        {est.name: _replay_online(est, log.signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
+        {est.name: _replay_online(est, signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
         if online
         else {}
     )
-    return AxisEstimate(axis, log, config, time, traces, episodes, summaries, online=replays)
+    warnings = _warnings(axis, log, config, built, contact, summaries)
+    return AxisEstimate(
+        axis, log, config, time, traces, episodes, summaries, online=replays, contact=contact, warnings=warnings
+    )
+
+
+def _with_force_sign(
+    log: Log, built: list[Estimator], contact: Contact | None, force_sign: int
+) -> tuple[Log, Mapping[str, np.ndarray]]:
+    """The signals the estimators see: with the reaction sign (``[contact] force_sign = -1``, or
+    found from the log with 0), the position-based ones get the position mirrored, so that they fit
+    F = K (X' - X0') with a positive K; the log gets a note saying so."""
+    users = [est.name for est in built if "position" in est.required_signals]
+    position, force = log.signals.get("position"), log.signals.get("force")
+    if not users or position is None or force is None or contact is None:
+        return log, log.signals
+    found = force_position_sign(force, position, contact)
+    if (force_sign or found) != -1:
+        return log, log.signals
+    why = "[contact] force_sign = -1" if force_sign else "the force falls as the position rises in contact"
+    note = (
+        f"{why} (the reaction on the tool, F = -K (X - X0)): {' and '.join(users)} fitted the force against "
+        "the mirrored position" + ("" if force_sign else "; set [contact] force_sign = 1 to keep the log's sign")
+    )
+    return replace(log, notes=log.notes + (note,)), {**log.signals, "position": -position}
+
+
+def _warnings(
+    axis: str,
+    log: Log,
+    config: Config,
+    built: list[Estimator],
+    contact: Contact | None,
+    summaries: Mapping[str, EstimateSummary],
+) -> tuple[str, ...]:
+    """Every warning of one axis (``stiffcli.analysis.trust``), in a fixed order; not the timing of
+    ``--online``, which would make summary.json differ from run to run (``report.text`` says it)."""
+    out: list[str] = []
+    model_based = [est.name for est in built if "position" not in est.required_signals]
+    if model_based and not config.model_given:
+        out.append(
+            "model parameters are all built-in defaults (no sidecar, metadata record or [model] in -c), the "
+            f"thesis's controller, which {' and '.join(model_based)} rely on: give your controller's [model] with -c"
+        )
+    missing = no_contact_warning(axis, log.signals.get("force"), contact)
+    if missing:
+        out.append(missing)
+    fit_sign = "; the force and position have opposite sign conventions? see [contact] force_sign"
+    for est in built:
+        params = config.of(registry.spec(est.name).table)
+        candidates = getattr(params, "candidates", None)
+        hint = fit_sign if "position" in est.required_signals else "; check the signs of force and command"
+        out.extend(estimate_warnings(est.name, summaries[est.name], candidates=candidates, fit_sign=hint))
+    return tuple(out)
 
 
 def _replay_online(est: Estimator, signals: Mapping[str, np.ndarray], batch: np.ndarray) -> OnlineReplay:

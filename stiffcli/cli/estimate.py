@@ -82,7 +82,7 @@ def estimate(
     from stiffcli.config import UserConfig
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
-    from stiffcli.report.text import estimate_lines, source_lines
+    from stiffcli.report.text import estimate_lines, source_lines, warning_lines
 
     targets = _targets(logs, outdir)
     for target in targets:
@@ -109,3 +109,5 @@ def estimate(
             log.info(line)
         for line in lines:
             click.echo(line)
+        for line in warning_lines(result):  # on stderr; -q returned above (summary.json keeps them)
+            log.warning(f"Warning: {line}")

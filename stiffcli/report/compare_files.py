@@ -103,7 +103,11 @@ _DEFINITIONS = (
         "free space > 50 N/m",
         "share of samples outside contact whose estimate exceeds 50 N/m in magnitude (a held value counts)",
     ),
-    ("episode medians", "median estimate in each contact episode (contact: |force| above 0.5 N, with hysteresis)"),
+    (
+        "episode medians",
+        "median estimate in each contact episode (contact: |force − free-space force| above [contact] enter, "
+        "0.5 N by default, with hysteresis)",
+    ),
 )
 
 

@@ -73,8 +73,23 @@ def _axis_json(a: AxisEstimate) -> dict[str, Any]:
         "config_sources": list(a.config.sources),
         "config": a.config.tables(),
         "truth_known": a.truth is not None,
+        "contact": _contact_json(a),
         "contact_episodes": [{"start_s": float(log.t[e.start]), "end_s": float(log.t[e.stop - 1])} for e in a.episodes],
         "estimators": {name: _estimator_json(s) for name, s in a.summaries.items()},
+        "warnings": list(a.warnings),
+    }
+
+
+def _contact_json(a: AxisEstimate) -> dict[str, Any] | None:
+    c = a.contact
+    if c is None:
+        return None
+    return {
+        "rule": c.rule,
+        "free_space_force_N": c.free_space_force,
+        "enter_N": c.enter,
+        "exit_N": c.exit,
+        "min_duration_s": c.min_duration,
     }
 
 
@@ -112,5 +127,14 @@ def draw_stiffness(axes: Sequence[AxisEstimate], path: Path, *, title: str) -> N
     """stiffness.png: force and estimates per axis (see ``stiffcli.report.plot``)."""
     from stiffcli.report.plot import AxisPanel, draw_figure, prepare_figure
 
-    panels = [AxisPanel(a.axis, a.log.signals, {tr.name: tr.estimate for tr in a.traces}, a.episodes) for a in axes]
+    panels = [
+        AxisPanel(
+            a.axis,
+            a.log.signals,
+            {tr.name: tr.estimate for tr in a.traces},
+            a.episodes,
+            contact_rule=a.contact.legend if a.contact is not None else "",
+        )
+        for a in axes
+    ]
     draw_figure(prepare_figure(title=title, t=axes[0].log.t, panels=panels), path)

@@ -81,6 +81,7 @@ class AxisPanel:
     signals: Mapping[str, np.ndarray]
     estimates: Mapping[str, np.ndarray]
     episodes: list[Episode] = field(default_factory=list)
+    contact_rule: str = ""  # how the episodes were found, for the legend
 
 
 def plot_axes(path: Path, *, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) -> None:
@@ -105,6 +106,7 @@ class _Column:
     force: list[_Line]
     stiffness: list[_Line]
     limits: tuple[float, float]
+    contact_rule: str = ""
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,7 @@ def prepare_figure(*, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) ->
         if "nominal_stiffness" in signals:
             stiffness.append(line(signals["nominal_stiffness"], color="0.5", lw=1.0, ls=":", label="nominal $K_{sn}$"))
         spans = [(float(t[e.start]), float(t[e.stop - 1] - t[e.start])) for e in episodes]
-        out.append(_Column(panel.label, spans, force, stiffness, _robust_limits(shown)))
+        out.append(_Column(panel.label, spans, force, stiffness, _robust_limits(shown), panel.contact_rule))
     return FigureSpec(title=title, columns=out)
 
 
@@ -197,7 +199,7 @@ def _draw_axis(ax_f, ax_k, column: _Column) -> None:  # type: ignore[no-untyped-
         ax_k.text(
             0.995,
             0.02,
-            "shaded: contact (|force| above 0.5 N)",
+            f"shaded: contact ({column.contact_rule})" if column.contact_rule else "shaded: contact",
             transform=ax_k.transAxes,
             ha="right",
             va="bottom",

@@ -26,6 +26,7 @@ __all__ = [
     "source_lines",
     "suite_line",
     "training_lines",
+    "warning_lines",
 ]
 
 
@@ -71,6 +72,22 @@ def estimate_lines(result: EstimateResult, target: Path) -> Iterator[str]:
                 f"{same} the batch path (largest difference {rep.max_difference:.2g} relative)"
             )
     yield f"  wrote {target}/"
+
+
+def warning_lines(result: EstimateResult) -> Iterator[str]:
+    """The warnings of a result, each once (with several axes those of one axis name it), then
+    those of ``--online`` timings (on the terminal only: summary.json does not depend on them)."""
+    from stiffcli.analysis.trust import online_warning
+
+    lines = [
+        f"{a.axis}: {w}" if result.several and f"axis {a.axis}" not in w else w for a in result.axes for w in a.warnings
+    ]
+    for a in result.axes:
+        for name, rep in a.online.items():
+            late = online_warning(f"{a.axis} {name}" if result.several else name, rep.max_seconds, a.time.median_period)
+            if late:
+                lines.append(late)
+    yield from (f"{result.path.name}: {w}" for w in dict.fromkeys(lines))
 
 
 def source_lines(result: EstimateResult) -> Iterator[str]:

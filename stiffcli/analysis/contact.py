@@ -1,0 +1,112 @@
+"""Contact episodes from the measured force, with hysteresis around a free-space level taken from
+the log itself (for reporting only: no estimator uses them).
+
+The free-space level is not the start of the log, which may begin pressed: the force is cut into
+stretches of about 50 ms, the quiet ones (spread at most twice the sensor's noise floor, the 10th
+percentile of the stretches' spreads) are kept, and the level is the median force of those whose
+median is within ``tolerance`` of the lowest in magnitude. A constant sensor bias is thus free space,
+a held press is not (its force is larger), and a press that starts the log is contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["CONTACT_ENTER", "CONTACT_EXIT", "MIN_EPISODE", "Contact", "Episode", "detect_contact", "free_space_force"]
+
+CONTACT_ENTER = 0.5  # |force - free-space level| [N] above which a contact episode starts
+CONTACT_EXIT = 0.25  # ... below which it ends
+MIN_EPISODE = 0.05  # [s]; shorter episodes are ignored
+STRETCH = 0.05  # [s], the stretches the free-space level is looked for in
+MIN_STRETCH_SAMPLES = 8
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Samples start..stop-1 of a contact episode."""
+
+    start: int
+    stop: int
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The contact episodes of a log and the rule that found them.
+
+    Attributes:
+        episodes: in time order.
+        free_space_force: the force level [N] taken as no contact.
+        enter, exit: |force - free_space_force| [N] above which an episode starts, below which it ends.
+        min_duration: shorter episodes [s] are dropped.
+    """
+
+    episodes: list[Episode]
+    free_space_force: float
+    enter: float
+    exit: float
+    min_duration: float
+
+    @property
+    def rule(self) -> str:
+        """The rule in words, as summary.json states it."""
+        return (
+            f"contact from |force - {self.free_space_force:.3g} N| above {self.enter:g} N until it falls below "
+            f"{self.exit:g} N, episodes of {self.min_duration:g} s or more; {self.free_space_force:.3g} N is "
+            "the free-space force, the median of the quietest low-force stretches of the log"
+        )
+
+    @property
+    def legend(self) -> str:
+        """The rule in a few words, for a picture."""
+        return f"|force - {self.free_space_force:.2g} N| above {self.enter:g} N, until below {self.exit:g} N"
+
+
+def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float) -> float:
+    """The free-space force level [N] of a log (see the module's docstring); 0 for an empty one."""
+    n = force.shape[0]
+    if n == 0:
+        return 0.0
+    period = float(np.median(np.diff(t))) if n > 1 else 0.0
+    width = max(MIN_STRETCH_SAMPLES, int(round(STRETCH / period)) if period > 0 else 1)
+    width = min(width, n)
+    stretches = force[: n - n % width].reshape(-1, width)
+    spread = stretches.std(axis=1)
+    level = np.median(stretches, axis=1)
+    floor = float(np.percentile(spread, 10))
+    quiet = spread <= 2.0 * floor + 1e-12
+    low = np.abs(level[quiet])
+    chosen = level[quiet][low <= low.min() + tolerance]
+    return float(np.median(chosen))
+
+
+def detect_contact(
+    t: np.ndarray,
+    force: np.ndarray,
+    *,
+    enter: float = CONTACT_ENTER,
+    exit: float = CONTACT_EXIT,
+    min_duration: float = MIN_EPISODE,
+) -> Contact:
+    """Contact episodes with hysteresis: an episode starts where |force - free-space level| rises
+    above ``enter`` [N] and ends at the first sample below ``exit`` [N]; episodes shorter than
+    ``min_duration`` [s] are dropped."""
+    f0 = free_space_force(t, force, tolerance=exit / 2)
+    return Contact(_hysteresis(t, np.abs(force - f0), enter, exit, min_duration), f0, enter, exit, min_duration)
+
+
+def _hysteresis(t: np.ndarray, f: np.ndarray, enter: float, exit: float, min_duration: float) -> list[Episode]:
+    n = f.shape[0]
+    above = f > enter
+    # the state is the last threshold crossed; only the samples past a threshold matter
+    marks = np.flatnonzero(above | (f < exit))
+    if marks.size == 0:
+        return []
+    entering = above[marks]
+    runs = np.concatenate([[0], np.flatnonzero(entering[1:] != entering[:-1]) + 1])
+    inside = entering[runs]
+    starts = marks[runs][inside]
+    stops = np.append(marks[runs[1:]], n)[inside]  # an episode ends at the first sample below exit
+    episodes = [Episode(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+    return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]

@@ -1,0 +1,111 @@
+"""Contact episodes on logs that do not start in free space, with a bias, or with their own
+thresholds; the rule is reported as used."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from stiffcli.analysis.contact import detect_contact, free_space_force
+from stiffcli.analysis.summary import contact_episodes
+from tests.cli_helpers import invoke, ok, one_line_error
+from tests.press_logs import press_log, press_signals
+
+
+def _pressed_share(episodes, force, level=0.0):
+    """Share of the episodes' samples where |force - level| is above 0.25 N."""
+    inside = np.concatenate([force[e.start : e.stop] for e in episodes])
+    return float(np.mean(np.abs(inside - level) > 0.25))
+
+
+def test_a_log_that_starts_pressed_labels_its_presses_not_its_releases():
+    s = press_signals(start_pressed=True)
+    episodes = contact_episodes(s["t"], s["force"])
+    assert len(episodes) == 4  # pressed at the start, then at 2, 4 and from 5.5 s to the end
+    assert episodes[0].start == 0 and episodes[-1].stop == s["force"].size
+    assert _pressed_share(episodes, s["force"]) > 0.97
+    pressed = np.abs(s["force"]) > 0.5
+    covered = np.zeros(s["force"].size, dtype=bool)
+    for e in episodes:
+        covered[e.start : e.stop] = True
+    assert covered[pressed].mean() > 0.99  # every press is in an episode
+
+
+@pytest.mark.parametrize("bias", [0.0, 1.0, -3.0])
+@pytest.mark.parametrize("start_pressed", [True, False])
+def test_the_free_space_level_is_the_quiet_low_force_not_the_first_samples(bias, start_pressed):
+    s = press_signals(start_pressed=start_pressed, bias=bias)
+    assert free_space_force(s["t"], s["force"], tolerance=0.125) == pytest.approx(bias, abs=0.02)
+    contact = detect_contact(s["t"], s["force"])
+    assert contact.free_space_force == pytest.approx(bias, abs=0.02)
+    assert len(contact.episodes) == (4 if start_pressed else 3)
+    assert _pressed_share(contact.episodes, s["force"], bias) > 0.97
+
+
+def test_a_constant_press_and_a_quiet_free_space_take_the_lower_as_free_space():
+    # 1 s free at 0.1 N of bias, then held at 5 N (both quiet): the lower is free space
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 4.0, 0.001)
+    force = np.where(t < 1.0, 0.1, 5.1) + rng.normal(0.0, 0.04, t.size)
+    contact = detect_contact(t, force)
+    assert contact.free_space_force == pytest.approx(0.1, abs=0.02)
+    assert [(e.start, e.stop) for e in contact.episodes] == [(1000, 4000)]
+
+
+def test_the_thresholds_are_the_ones_reported():
+    s = press_signals()
+    contact = detect_contact(s["t"], s["force"], enter=2.0, exit=1.0, min_duration=0.1)
+    assert (contact.enter, contact.exit, contact.min_duration) == (2.0, 1.0, 0.1)
+    inside = np.concatenate([s["force"][e.start : e.stop] for e in contact.episodes])
+    assert np.abs(inside).min() > 0.9  # episodes end below the exit threshold of 1 N
+    assert "2 N" in contact.rule and "1 N" in contact.rule
+
+
+def test_estimate_on_a_log_that_starts_pressed(tmp_path):
+    log = press_log(tmp_path / "pressed.csv", start_pressed=True)
+    result = ok(invoke("estimate", log, "-e", "rls", "-e", "rls-joint", "-o", tmp_path / "out"))
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    for name in ("rls", "rls-joint"):
+        median = summary["estimators"][name]["median_in_contact"]
+        assert 400 < median < 700, (name, median)  # 0.0 N/m when releases were taken for contact
+    assert all(e["median"] > 300 for e in summary["estimators"]["rls-joint"]["episodes"])
+    # rls takes X0 at an onset it never saw in the first episode; the later ones are right
+    first, *later = summary["estimators"]["rls"]["episodes"]
+    assert all(e["median"] > 300 for e in later)
+    if first["median"] < 0:
+        assert any(w.startswith("rls: negative stiffness (1 of 4 episode medians") for w in summary["warnings"])
+    contact = summary["contact"]
+    assert contact["free_space_force_N"] == pytest.approx(0.0, abs=0.02)
+    assert (contact["enter_N"], contact["exit_N"], contact["min_duration_s"]) == (0.5, 0.25, 0.05)
+    assert "0.5 N" in contact["rule"] and "median in contact 0.0" not in result.stdout
+
+
+def test_contact_thresholds_come_from_the_config(tmp_path):
+    log = press_log(tmp_path / "pressed.csv")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[contact]\nenter = 3.0\nexit = 1.5\nmin_duration = 0.2\n")
+    ok(invoke("estimate", log, "-e", "rls-joint", "-c", cfg, "-o", tmp_path / "out"))
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert (summary["contact"]["enter_N"], summary["contact"]["exit_N"]) == (3.0, 1.5)
+    assert summary["config"]["contact"]["enter"] == 3.0
+    assert "3 N" in summary["contact"]["rule"]
+
+
+@pytest.mark.parametrize(
+    ("text", "parts"),
+    [
+        ("enter = -1.0", ("[contact] enter", "(0, 1e+06] N")),
+        ("enter = 1e308", ("[contact] enter",)),
+        ("exit = 2.0", ("[contact] exit", "enter")),
+        ("min_duration = 1e9", ("[contact] min_duration",)),
+        ("force_sign = 2", ("[contact] force_sign", "-1, 0 or 1")),
+        ("entre = 1.0", ("unknown key 'entre' in [contact]", "did you mean 'enter'")),
+    ],
+)
+def test_bad_contact_keys_are_one_line_errors(tmp_path, text, parts):
+    log = press_log(tmp_path / "pressed.csv")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[contact]\n{text}\n")
+    one_line_error(invoke("estimate", log, "-e", "rls", "-c", cfg, "-o", tmp_path / "out"), *parts)
