@@ -3,9 +3,10 @@ the log itself (for reporting only: no estimator uses them).
 
 The free-space level is not the start of the log, which may begin pressed: the force is cut into
 stretches of about 50 ms, the quiet ones (spread at most twice the sensor's noise floor, the 10th
-percentile of the stretches' spreads) are kept, and the level is the median force of those whose
-median is within ``tolerance`` of the lowest in magnitude. A constant sensor bias is thus free space,
-a held press is not (its force is larger), and a press that starts the log is contact.
+percentile of the stretches' spreads) and the first 50 ms are the candidates, and the level is the
+median of the candidates' medians that are within ``tolerance`` of the lowest in magnitude. A
+constant sensor bias is thus free space, a held press is not (its force is larger), and a press
+that starts the log is contact.
 """
 
 from __future__ import annotations
@@ -75,10 +76,11 @@ def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float) -> f
     spread = stretches.std(axis=1)
     level = np.median(stretches, axis=1)
     floor = float(np.percentile(spread, 10))
-    quiet = spread <= 2.0 * floor + 1e-12
-    low = np.abs(level[quiet])
-    chosen = level[quiet][low <= low.min() + tolerance]
-    return float(np.median(chosen))
+    # the first 50 ms are a candidate too: a noise-free log may leave free space within a stretch
+    head = np.median(force[t <= t[0] + STRETCH])
+    candidates = np.append(level[spread <= 2.0 * floor + 1e-12], head)
+    low = np.abs(candidates)
+    return float(np.median(candidates[low <= low.min() + tolerance]))
 
 
 def detect_contact(
