@@ -215,7 +215,7 @@ def _value(table: str, key: str, value: Any, kind: str) -> Any:
         return {k: _number(f"{table}.{key}", _toml_key(k), v) for k, v in value.items()}
     if kind == "axes":  # a string, or a list of strings (LogOptions checks the names)
         if not (isinstance(value, str) or (isinstance(value, list) and all(isinstance(v, str) for v in value))):
-            raise ConfigError(f'[{table}] {key} must be x, y or z, or a list such as ["x", "y"], got {value!r}')
+            raise ConfigError(f'[{table}] {key} must be x, y, z or normal, or a list such as ["x", "y"], got {value!r}')
         return value
     if kind == "bool":
         if not isinstance(value, bool):

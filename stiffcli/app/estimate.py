@@ -11,12 +11,14 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from stiffcli.analysis.normal import ContactNormal
 from stiffcli.analysis.summary import Episode, EstimateSummary, contact_episodes, summarize_estimate
+from stiffcli.app.normal import read_along_normal
 from stiffcli.app.prepare import (
     check_finite,
     check_nominal_stiffness,
@@ -57,7 +59,7 @@ class AxisEstimate:
     """What ``stiffcli estimate`` learns about one task axis of a log.
 
     Attributes:
-        axis: "x", "y" or "z".
+        axis: "x", "y", "z" or "normal".
         log: the log of this axis as the estimators saw it (trimmed, resampled, repaired).
         config: its resolved configuration (initial estimates from the log's K_sn).
         time: its time base.
@@ -65,6 +67,7 @@ class AxisEstimate:
         episodes: contact episodes (from the force).
         summaries: per estimator name, what it gave.
         online: per estimator name, its sample-by-sample replay (``--online`` only).
+        normal: the contact normal the signals were projected onto (axis "normal" only).
     """
 
     axis: str
@@ -75,6 +78,7 @@ class AxisEstimate:
     episodes: list[Episode]
     summaries: dict[str, EstimateSummary]
     online: dict[str, OnlineReplay] = field(default_factory=dict)
+    normal: ContactNormal | None = None
 
     @property
     def truth(self) -> np.ndarray | None:
@@ -131,7 +135,12 @@ def estimate_log(
     """
     names = estimator_names(estimators)
     resolver = Resolver(path, user or UserConfig(), cli or CommandLine())
-    logs = with_meta(read_log_axes(path, resolver.reading.signals, resolver.reading.log), resolver)
+    normal = None
+    if resolver.reading.log.normal:
+        along, normal = read_along_normal(path, resolver.reading.signals, resolver.reading.log)
+        logs = with_meta({"normal": along}, resolver)
+    else:
+        logs = with_meta(read_log_axes(path, resolver.reading.signals, resolver.reading.log), resolver)
     first = next(iter(logs.values()))
     base = resolver.config(first.meta, first.meta_sources)
     several = len(logs) > 1
@@ -146,7 +155,8 @@ def estimate_log(
     for ax, (log, config, built) in prepared.items():
         with _on_axis(ax, several):
             trimmed = trim_leading(log, needed[ax], start)
-            results.append(_estimate_axis(path, ax, trimmed, config, built, needed[ax], online=online))
+            on_axis = _estimate_axis(path, ax, trimmed, config, built, needed[ax], online=online)
+            results.append(replace(on_axis, normal=normal))
     if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
     return EstimateResult(path=path, config=base if several else results[0].config, axes=tuple(results))

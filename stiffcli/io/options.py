@@ -10,7 +10,7 @@ from typing import Any
 
 from stiffcli.errors import ConfigError, check_range
 
-__all__ = ["AXES", "AXIS_PLACEHOLDER", "CANONICAL_SIGNALS", "LogOptions", "SHARED_SIGNALS"]
+__all__ = ["AXES", "AXIS_PLACEHOLDER", "CANONICAL_SIGNALS", "LogOptions", "NORMAL", "SHARED_SIGNALS"]
 
 CANONICAL_SIGNALS = (
     "t",
@@ -24,6 +24,7 @@ CANONICAL_SIGNALS = (
 )
 
 AXES = ("x", "y", "z")
+NORMAL = "normal"  # the task axis along the contact normal: read on x, y and z, then projected
 
 # In a run of several axes these may come from one column or topic for every axis; the others are per axis.
 SHARED_SIGNALS = ("nominal_stiffness", "stiffness")
@@ -61,7 +62,9 @@ class LogOptions:
 
     Attributes:
         axis: task axis for automatic force/position mapping ("x", "y" or "z"), or several
-            (("x", "y", "z"), also written "x,y,z"): each is estimated on its own (``axes``).
+            (("x", "y", "z"), also written "x,y,z"): each is estimated on its own (``axes``);
+            or "normal" (alone): the signals of x, y and z projected onto the contact normal,
+            which the caller estimates from the force (``normal``).
         time: "auto" (header stamp when present and non-zero, else log time), "header" or "log".
         offsets: seconds added to the stamps of each named signal ([log.offsets]).
         resample: put logs with gaps, irregular, repeated or out-of-order stamps on a uniform grid
@@ -90,16 +93,27 @@ class LogOptions:
         """The task axes to estimate, in the order given."""
         return (self.axis,) if isinstance(self.axis, str) else tuple(self.axis)
 
+    @property
+    def normal(self) -> bool:
+        """The task axis is the contact normal: the log is read on x, y and z."""
+        return self.axis == NORMAL
+
 
 def _axes(value: Any) -> str | tuple[str, ...]:
     """One axis as a string, several as a tuple; from "z", "x,y,z" or ["x", "y", "z"]."""
     items = value.split(",") if isinstance(value, str) else value
     if not isinstance(items, (list, tuple)) or not items:
-        raise ConfigError(f"[log] axis must be x, y or z, or a list of them, got {value!r}")
+        raise ConfigError(f"[log] axis must be x, y, z or normal, or a list of x, y and z, got {value!r}")
     axes = tuple(a.strip() if isinstance(a, str) else a for a in items)
+    if axes == (NORMAL,):
+        return NORMAL
+    if NORMAL in axes:
+        raise ConfigError(f"[log] axis normal stands alone (it reads x, y and z itself); got {value!r}")
     for a in axes:
         if a not in AXES:
-            raise ConfigError(f"[log] axis must be x, y or z, or a list of them such as x,y,z; got {value!r}")
+            raise ConfigError(
+                f"[log] axis must be x, y, z or normal, or a list of x, y and z such as x,y,z; got {value!r}"
+            )
     if len(set(axes)) != len(axes):
         raise ConfigError(f"[log] axis names an axis twice: {value!r}")
     return axes[0] if len(axes) == 1 else axes

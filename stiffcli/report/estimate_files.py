@@ -56,7 +56,7 @@ def _estimator_json(s: EstimateSummary) -> dict[str, Any]:
 
 def _axis_json(a: AxisEstimate) -> dict[str, Any]:
     log, time = a.log, a.time
-    return {
+    out = {
         "stiffcli_version": __version__,
         "log": str(log.path),
         "samples": len(log),
@@ -76,6 +76,14 @@ def _axis_json(a: AxisEstimate) -> dict[str, Any]:
         "contact_episodes": [{"start_s": float(log.t[e.start]), "end_s": float(log.t[e.stop - 1])} for e in a.episodes],
         "estimators": {name: _estimator_json(s) for name, s in a.summaries.items()},
     }
+    if a.normal is not None:
+        out["normal"] = {
+            "vector": list(a.normal.vector),
+            "angle_from_z_deg": a.normal.angle_from_z_deg,
+            "spread_deg": a.normal.spread_deg,
+            "rule": a.normal.rule,
+        }
+    return out
 
 
 _COMMON = ("stiffcli_version", "log", "samples", "duration_s", "time", "config_sources")
