@@ -10,10 +10,11 @@ import numpy as np
 
 from stiffcli.config import CANONICAL_SIGNALS, CommandLine, Resolver, UserConfig
 from stiffcli.errors import MissingSignalError, StiffcliError
-from stiffcli.io import open_message_log, read_log, sidecar_path, sniff
+from stiffcli.io import AXES, open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.messages.topics import TopicData, numeric_fields
+from stiffcli.io.options import AXIS_PLACEHOLDER, NORMAL
 
 __all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_log"]
 
@@ -147,9 +148,38 @@ def _topic(name: str, topic: TopicData) -> TopicInspection:
 
 
 def _signal_map(mlog: MessageLog, signals: Mapping[str, str], axis: str) -> tuple[dict[str, str], str | None]:
+    if axis == NORMAL:
+        return _normal_signal_map(mlog, signals)
     try:
         mapping = resolve_signal_map(mlog, signals, axis)
     except MissingSignalError as err:
         return {}, str(err)
     ambiguous = [why for why in mapping.unresolved.values() if why.startswith("several topics")]
     return {k: str(v) for k, v in mapping.paths.items()}, "; ".join(ambiguous) or None
+
+
+def _normal_signal_map(mlog: MessageLog, signals: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
+    """The map of ``--axis normal``, which reads x, y and z: a path per signal with ``{axis}`` where
+    the three axes' paths differ only in the axis (the shared signals as they are)."""
+    maps = {}
+    for a in AXES:
+        try:
+            mapping = resolve_signal_map(mlog, signals, a, several=True)
+        except MissingSignalError as err:
+            return {}, f"--axis normal needs the force on x, y and z: {err}"
+        maps[a] = {k: str(v) for k, v in mapping.paths.items()}
+    out = {}
+    for name, path in maps["x"].items():
+        general = _with_placeholder(path, "x")
+        if all(maps[a].get(name) in (path, general.replace(AXIS_PLACEHOLDER, a)) for a in AXES):
+            out[name] = path if all(maps[a].get(name) == path for a in AXES) else general
+    return out, None
+
+
+def _with_placeholder(path: str, axis: str) -> str:
+    """``path`` with its last ``axis`` component (``.force.x``, ``command_x``) written ``{axis}``."""
+    for sep in (".", "_"):
+        head, mark, tail = path.rpartition(f"{sep}{axis}")
+        if mark and (not tail or not (tail[0].isalnum() or tail[0] == "_")):
+            return f"{head}{sep}{AXIS_PLACEHOLDER}{tail}"
+    return path
