@@ -30,6 +30,7 @@ from stiffcli.app.prepare import (
     with_extrapolation_notes,
     with_meta,
 )
+from stiffcli.app.truth import with_recorded_truth
 from stiffcli.config import CommandLine, Config, Resolver, UserConfig
 from stiffcli.errors import StiffcliError, TimeStampError
 from stiffcli.estimators import registry
@@ -141,6 +142,7 @@ def estimate_log(
         logs = with_meta({"normal": along}, resolver)
     else:
         logs = with_meta(read_log_axes(path, resolver.reading.signals, resolver.reading.log), resolver)
+    logs = {ax: with_recorded_truth(log) for ax, log in logs.items()}
     first = next(iter(logs.values()))
     base = resolver.config(first.meta, first.meta_sources)
     several = len(logs) > 1
