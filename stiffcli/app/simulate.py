@@ -16,8 +16,18 @@ from stiffcli.model.params import ModelParams
 from stiffcli.sim import ScenarioOptions, SimConfig, SimResult, SuiteResult, build_scenario, write_anne_suite
 from stiffcli.sim.adapt import AdaptRule
 from stiffcli.sim.files import simulate_to_file
+from stiffcli.sim.palpation import PalpationConfig, PalpationRun, palpation_to_file
+from stiffcli.sim.scenarios import build_palpation
 
-__all__ = ["Adaptation", "SimulatedRun", "adapting_estimator", "simulate_run", "simulate_suite"]
+__all__ = [
+    "Adaptation",
+    "SimulatedPalpation",
+    "SimulatedRun",
+    "adapting_estimator",
+    "simulate_palpation",
+    "simulate_run",
+    "simulate_suite",
+]
 
 
 @dataclass(frozen=True)
@@ -43,6 +53,16 @@ class SimulatedRun:
     fmt: str
     config: SimConfig
     result: SimResult
+
+
+@dataclass(frozen=True)
+class SimulatedPalpation:
+    """What ``simulate_palpation`` wrote: the log and the run."""
+
+    out: Path
+    fmt: str
+    config: PalpationConfig
+    run: PalpationRun
 
 
 def adapting_estimator(
@@ -112,6 +132,21 @@ def simulate_run(
         sim_config, out, scenario=scenario, force=force, fmt=fmt, storage=storage, axis=axis, estimator=estimator
     )
     return SimulatedRun(out=out, fmt=fmt, config=sim_config, result=result)
+
+
+def simulate_palpation(
+    out: Path, *, options: ScenarioOptions, fmt: str = "csv", storage: str = "sqlite3", force: bool = False
+) -> SimulatedPalpation:
+    """``simulate --scenario palpation``: a probe pressing a tilted spring surface while it slides,
+    logged at about 66 Hz on irregular stamps (``stiffcli.sim.palpation``), written as ``out``.
+
+    Raises:
+        ConfigError: options of the loop scenarios, values out of range; OutputError: ``out``
+            exists and ``force`` is False.
+    """
+    config = build_palpation(options)
+    run = palpation_to_file(config, out, fmt=fmt, storage=storage, force=force)
+    return SimulatedPalpation(out=out, fmt=fmt, config=config, run=run)
 
 
 def simulate_suite(

@@ -37,6 +37,8 @@ class _Run:
     bias: float
     bias_after_contact: float | None
     disturbance: str | None
+    normal_tilt: float | None
+    start_in_contact: bool
 
     def options(self) -> Any:
         """The scenario options, pairs and triples parsed."""
@@ -56,6 +58,8 @@ class _Run:
             bias=self.bias,
             bias_after_contact=self.bias_after_contact,
             disturbance=_disturbance(self.disturbance),
+            normal_tilt=self.normal_tilt,
+            start_in_contact=self.start_in_contact,
         )
 
 
@@ -123,6 +127,8 @@ _scenario_options = _collect(
         "bias": "bias",
         "bias_after_contact": "bias_after_contact",
         "disturbance": "disturbance",
+        "normal_tilt": "normal_tilt",
+        "start_in_contact": "start_in_contact",
     },
     [
         click.option("--ks", type=float, help="True stiffness K_s [N/m]."),
@@ -150,6 +156,13 @@ _scenario_options = _collect(
         click.option(
             "--disturbance", metavar="KIND:LEVEL", help="Additional input disturbance: constant:L or two_level:L."
         ),
+        click.option(
+            "--normal-tilt",
+            type=float,
+            metavar="DEG",
+            help="palpation: the surface normal's angle from z [deg] (default 20, at most 60).",
+        ),
+        click.option("--start-in-contact", is_flag=True, help="palpation: start pressed instead of above the surface."),
     ],
 )
 _adaptation_options = _collect(
@@ -198,10 +211,11 @@ _adaptation_options = _collect(
 @click.argument("out", type=click.Path(path_type=Path))
 @click.option(
     "--scenario",
-    type=click.Choice(["step", "sine", "teleop", "contact", "hetero"]),
+    type=click.Choice(["step", "sine", "teleop", "contact", "hetero", "palpation"]),
     default="step",
     show_default=True,
-    help="What to simulate (thesis ch. 6).",
+    help="What to simulate (thesis ch. 6); palpation: a probe pressing a tilted surface while sliding, "
+    "logged on three axes at about 66 Hz on irregular stamps, with no force loop.",
 )
 @click.option(
     "--suite",
@@ -268,6 +282,9 @@ def simulate(
         if not quiet:
             click.echo(suite_line(suite, result, out))
         return
+    if scenario == "palpation":
+        _palpation(out, run, fmt, storage, force=force, quiet=quiet)
+        return
     done = simulate_run(
         out,
         scenario=scenario,
@@ -281,6 +298,33 @@ def simulate(
     )
     if not quiet:
         click.echo(simulated_line(done, adaptation.estimator))
+
+
+_PALPATION_REFUSED = ("config_path", "axis", "adapt", "adapt_period", "adapt_gain", "adapt_deadband", "anne_model")
+
+
+def _palpation(out: Path, run: _Run, fmt: str, storage: str, *, force: bool, quiet: bool) -> None:
+    """simulate --scenario palpation: no force loop, so no model, no adaptation, and all three axes."""
+    from click.core import ParameterSource
+
+    from stiffcli.app.simulate import simulate_palpation
+    from stiffcli.report.text import palpation_line
+
+    ctx = click.get_current_context()
+    given = [
+        max(param.opts, key=len)
+        for param in ctx.command.params
+        if param.name in _PALPATION_REFUSED
+        and ctx.get_parameter_source(param.name or "") not in (None, ParameterSource.DEFAULT)
+    ]
+    if given:
+        raise click.UsageError(
+            f"{', '.join(given)} {'does' if len(given) == 1 else 'do'} not apply to the palpation scenario, "
+            "which runs no force loop and writes all three axes"
+        )
+    done = simulate_palpation(out, options=run.options(), fmt=fmt, storage=storage, force=force)
+    if not quiet:
+        click.echo(palpation_line(done))
 
 
 _SUITE_OPTIONS = ("out", "suite", "noise_std", "seed", "config_path", "force", "quiet", "verbose")  # what --suite takes

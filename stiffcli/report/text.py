@@ -14,7 +14,7 @@ if TYPE_CHECKING:  # the results rendered here; each command imports only its ow
     from stiffcli.app.compare import Comparison
     from stiffcli.app.estimate import EstimateResult
     from stiffcli.app.inspect import CsvInspection, MessageLogInspection
-    from stiffcli.app.simulate import SimulatedRun
+    from stiffcli.app.simulate import SimulatedPalpation, SimulatedRun
     from stiffcli.estimators.anne import AnneModel
     from stiffcli.sim import SuiteResult
 
@@ -96,6 +96,18 @@ def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iter
         yield f"left out {path}: {why}"
     pictures = sum(w.endswith(".png") for w in written)
     yield f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith('.png'))} and {pictures} picture(s))"
+
+
+def palpation_line(done: SimulatedPalpation) -> str:
+    """The line ``simulate --scenario palpation`` prints."""
+    t, config = done.run.t, done.config
+    where = "in its metadata" if done.fmt == "mcap" else f"in {sidecar_path(done.out).name}"
+    rate = (t.shape[0] - 1) / float(t[-1] - t[0]) if t.shape[0] > 1 else 0.0
+    return (
+        f"wrote {done.out} ({t.shape[0]} samples at about {rate:.3g} Hz on irregular stamps, {t[-1]:.3g} s, "
+        f"K = {config.stiffness:g} N/m, normal {config.tilt_deg:g}° from z"
+        f"{', starting in contact' if config.start_in_contact else ''}) and how it was made {where}"
+    )
 
 
 def simulated_line(run: SimulatedRun, adapted_by: str | None) -> str:

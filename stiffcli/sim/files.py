@@ -17,7 +17,7 @@ from stiffcli.io import csv_text, sidecar_path
 from stiffcli.io.atomic import check_output_file, write_files_atomically
 from stiffcli.sim.simulate import SimConfig, SimResult, simulate
 
-__all__ = ["simulate_to_file", "sim_tables"]
+__all__ = ["check_name", "simulate_to_file", "sim_tables"]
 
 
 def sim_tables(config: SimConfig, scenario: str) -> dict[str, dict[str, Any]]:
@@ -86,7 +86,7 @@ def simulate_to_file(
     """
     from stiffcli.io.writers import EPOCH_NS, write_message_log
 
-    _check_name(out, fmt)
+    check_name(out, fmt)
     side = sidecar_path(out)
     check_output_file(out, force=force, folder=fmt == "rosbag2")  # before a long run is simulated
     if fmt != "mcap":
@@ -113,7 +113,7 @@ def simulate_to_file(
     return result
 
 
-def _check_name(out: Path, fmt: str) -> None:
+def check_name(out: Path, fmt: str) -> None:
     """Raise ConfigError for an unknown format, or a name that does not fit it."""
     from stiffcli.io.writers import FORMATS
 

@@ -8,11 +8,13 @@ from typing import Any
 from stiffcli.errors import ConfigError
 from stiffcli.model.params import ModelParams
 from stiffcli.sim.inputs import POSITION_LIMIT, InputForce, SineInput, StepInput, TeleopInput, bounded
+from stiffcli.sim.palpation import PalpationConfig
 from stiffcli.sim.simulate import Disturbance, SimConfig
 
-__all__ = ["SCENARIOS", "ScenarioOptions", "build_scenario"]
+__all__ = ["LOOP_SCENARIOS", "SCENARIOS", "ScenarioOptions", "build_palpation", "build_scenario"]
 
-SCENARIOS = ("step", "sine", "teleop", "contact", "hetero")
+LOOP_SCENARIOS = ("step", "sine", "teleop", "contact", "hetero")  # runs of the force-control loop
+SCENARIOS = (*LOOP_SCENARIOS, "palpation")  # palpation: a position-controlled probe, no loop
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,8 @@ class ScenarioOptions:
     bias: float = 0.0
     bias_after_contact: float | None = None
     disturbance: Disturbance = Disturbance()
+    normal_tilt: float | None = None  # palpation: the normal's angle from z [deg]
+    start_in_contact: bool = False  # palpation: start pressed
 
 
 # Scenario defaults after thesis sec. 6.5.1 (step), 7.3.1 (sine), 6.6 (teleop), 6.5.3 (contact) and
@@ -54,7 +58,9 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     Raises:
         ConfigError: for an unknown scenario or options that do not fit it.
     """
-    if name not in SCENARIOS:
+    if name not in LOOP_SCENARIOS:
+        if name in SCENARIOS:
+            raise ConfigError(f"the {name} scenario runs no force loop; build it with build_palpation")
         raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
     d = _DEFAULTS[name]
     _check_options_fit(name, options)
@@ -90,16 +96,44 @@ def build_scenario(name: str, options: ScenarioOptions, model: ModelParams | Non
     )
 
 
+def build_palpation(options: ScenarioOptions) -> PalpationConfig:
+    """The palpation run of ``options`` (--ks, --duration, --noise-std, --seed, --normal-tilt,
+    --start-in-contact) over the scenario's defaults.
+
+    Raises:
+        ConfigError: for options of the loop scenarios, or values out of range.
+    """
+    _check_options_fit("palpation", options)
+    given = {
+        "stiffness": options.ks,
+        "duration": options.duration,
+        "tilt_deg": options.normal_tilt,
+    }
+    return PalpationConfig(
+        **{k: float(v) for k, v in given.items() if v is not None},
+        start_in_contact=options.start_in_contact,
+        noise_std=options.noise_std,
+        seed=options.seed,
+    )
+
+
 def _check_options_fit(name: str, options: ScenarioOptions) -> None:
     """Refuse the options of another scenario (``--sine`` for ``step``, ...), naming their flags."""
+    loop = name != "palpation"
     misplaced = [
         flag
         for flag, given, fits in (
+            ("--ksn", options.ksn, loop),
             ("--steps", options.steps, name in ("step", "contact", "hetero")),
-            ("--schedule", options.schedule, name != "contact"),
+            ("--schedule", options.schedule, name not in ("contact", "palpation")),
             ("--sine", options.sine, name == "sine"),
             ("--teleop", options.teleop, name == "teleop"),
             ("--surface-gap", options.surface_gap, name == "contact"),
+            ("--bias", options.bias or None, loop),
+            ("--bias-after-contact", options.bias_after_contact, loop),
+            ("--disturbance", None if options.disturbance.kind == "none" else options.disturbance, loop),
+            ("--normal-tilt", options.normal_tilt, not loop),
+            ("--start-in-contact", options.start_in_contact or None, not loop),
         )
         if given is not None and not fits
     ]
