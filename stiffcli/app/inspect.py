@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from stiffcli.app.normal import read_three_axes
 from stiffcli.config import CANONICAL_SIGNALS, CommandLine, Resolver, UserConfig
 from stiffcli.errors import MissingSignalError, StiffcliError
-from stiffcli.io import AXES, open_message_log, read_log, sidecar_path, sniff
+from stiffcli.io import AXES, Log, LogOptions, open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.messages.topics import TopicData, numeric_fields
@@ -87,7 +88,7 @@ def inspect_log(
     side = sidecar_path(path)
     sidecar = str(side) if side.is_file() else None
     if kind == "csv":
-        log = read_log(path, reading.signals)
+        log, signal_map = _csv_signal_map(path, reading.signals, reading.log)
         return CsvInspection(
             log=str(path),
             format=kind,
@@ -98,8 +99,8 @@ def inspect_log(
             time_source=f"column {log.sources['t']!r}",
             columns=csv_columns(path),
             comment_lines=log.first_row - 2,
-            signal_map=dict(log.sources),
-            missing=[s for s in CANONICAL_SIGNALS[1:] if s not in log.signals],
+            signal_map=signal_map,
+            missing=[s for s in CANONICAL_SIGNALS[1:] if s not in signal_map],
         )
     mlog = open_message_log(path, kind)
     data = mlog.load(set(mlog.topics))
@@ -158,9 +159,18 @@ def _signal_map(mlog: MessageLog, signals: Mapping[str, str], axis: str) -> tupl
     return {k: str(v) for k, v in mapping.paths.items()}, "; ".join(ambiguous) or None
 
 
+def _csv_signal_map(path: Path, signals: Mapping[str, str], options: LogOptions) -> tuple[Log, dict[str, str]]:
+    """A CSV log as the first axis of ``options`` reads it, and its map: the columns of that axis;
+    with ``--axis normal`` those of x, y and z, written with ``{axis}``."""
+    if not options.normal:
+        log = read_log(path, signals, options)
+        return log, dict(log.sources)
+    logs = read_three_axes(path, signals, options)
+    return logs["x"], _with_axis({a: dict(log.sources) for a, log in logs.items()})
+
+
 def _normal_signal_map(mlog: MessageLog, signals: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
-    """The map of ``--axis normal``, which reads x, y and z: a path per signal with ``{axis}`` where
-    the three axes' paths differ only in the axis (the shared signals as they are)."""
+    """The map of ``--axis normal``, which reads x, y and z (see ``_with_axis``)."""
     maps = {}
     for a in AXES:
         try:
@@ -168,12 +178,19 @@ def _normal_signal_map(mlog: MessageLog, signals: Mapping[str, str]) -> tuple[di
         except MissingSignalError as err:
             return {}, f"--axis normal needs the force on x, y and z: {err}"
         maps[a] = {k: str(v) for k, v in mapping.paths.items()}
+    return _with_axis(maps), None
+
+
+def _with_axis(maps: Mapping[str, Mapping[str, str]]) -> dict[str, str]:
+    """One map from the maps of x, y and z: a path per signal, with ``{axis}`` where the three axes'
+    paths differ only in the axis, as it is where they are the same; a signal the axes do not all
+    map alike is left out."""
     out = {}
     for name, path in maps["x"].items():
         general = _with_placeholder(path, "x")
         if all(maps[a].get(name) in (path, general.replace(AXIS_PLACEHOLDER, a)) for a in AXES):
             out[name] = path if all(maps[a].get(name) == path for a in AXES) else general
-    return out, None
+    return out
 
 
 def _with_placeholder(path: str, axis: str) -> str:

@@ -14,7 +14,7 @@ from stiffcli.errors import BadSamplesError, MissingSignalError
 from stiffcli.io import AXES, CANONICAL_SIGNALS, Log, LogOptions, read_log_axes
 from stiffcli.io.options import SHARED_SIGNALS
 
-__all__ = ["read_along_normal"]
+__all__ = ["read_along_normal", "read_three_axes"]
 
 PER_AXIS = tuple(s for s in CANONICAL_SIGNALS[1:] if s not in SHARED_SIGNALS)  # projected; the others shared
 
@@ -31,12 +31,7 @@ def read_along_normal(
         BadSamplesError: the force has no contact to take the normal from.
         StiffcliError: see ``read_log_axes``.
     """
-    try:
-        logs = read_log_axes(path, signal_map, replace(options, axis=AXES))
-    except MissingSignalError as err:
-        raise MissingSignalError(
-            f"--axis normal needs the force on x, y and z (force_x, force_y, force_z, or a wrench): {err}"
-        ) from None
+    logs = read_three_axes(path, signal_map, options)
     start = max(logs[a].first_valid.get("force", 0) for a in AXES)
     force = np.column_stack([logs[a].signals["force"][start:] for a in AXES])
     try:
@@ -44,6 +39,21 @@ def read_along_normal(
     except BadSamplesError as err:
         raise BadSamplesError(f"{path}: --axis normal: {err}") from None
     return _projected(logs, normal), normal
+
+
+def read_three_axes(path: Path, signal_map: Mapping[str, str] | None, options: LogOptions) -> dict[str, Log]:
+    """The log at ``path`` read on x, y and z, as ``--axis normal`` reads it.
+
+    Raises:
+        MissingSignalError: the log lacks a force axis, said as what the normal needs.
+        StiffcliError: see ``read_log_axes``.
+    """
+    try:
+        return read_log_axes(path, signal_map, replace(options, axis=AXES))
+    except MissingSignalError as err:
+        raise MissingSignalError(
+            f"--axis normal needs the force on x, y and z (force_x, force_y, force_z, or a wrench): {err}"
+        ) from None
 
 
 def _projected(logs: Mapping[str, Log], normal: ContactNormal) -> Log:

@@ -191,3 +191,19 @@ def test_inspect_shows_the_map_of_the_normal_axis(tmp_path, run):
     )
     auto = estimate_log(path, estimators=("rls-joint",), cli=CommandLine(axis="normal"))
     np.testing.assert_array_equal(mapped.axes[0].traces[0].estimate, auto.axes[0].traces[0].estimate)
+
+
+def test_inspect_of_a_csv_log_shows_the_columns_of_the_axis_asked(tmp_path, run):
+    """A CSV log's map follows --axis like a message log's (it once showed the z columns whatever
+    the axis), and with --axis normal names the three columns with {axis}."""
+    three = _write(tmp_path / "xyz.csv", run.t, _three_axes(run))
+    shown = ok(invoke("inspect", three, "--axis", "normal")).stdout
+    assert 'force = "force_{axis}"' in shown and 'position = "position_{axis}"' in shown
+    assert 'nominal_stiffness = "nominal_stiffness"' in shown
+    shown_y = ok(invoke("inspect", three, "--axis", "y")).stdout
+    assert 'force = "force_y"' in shown_y and "force_z" not in shown_y.split("as a config")[1]
+    mapped = estimate_log(
+        three, estimators=("rls-joint",), cli=CommandLine(axis="normal", signals={"force": "force_{axis}"})
+    )
+    auto = estimate_log(three, estimators=("rls-joint",), cli=CommandLine(axis="normal"))
+    np.testing.assert_array_equal(mapped.axes[0].traces[0].estimate, auto.axes[0].traces[0].estimate)
