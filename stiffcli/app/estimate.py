@@ -17,8 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from stiffcli.analysis.contact import Contact, detect_contact
+from stiffcli.analysis.normal import ContactNormal
 from stiffcli.analysis.summary import Episode, EstimateSummary, summarize_estimate
 from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning
+from stiffcli.app.normal import read_along_normal
 from stiffcli.app.prepare import (
     check_finite,
     check_nominal_stiffness,
@@ -30,6 +32,7 @@ from stiffcli.app.prepare import (
     with_extrapolation_notes,
     with_meta,
 )
+from stiffcli.app.truth import with_recorded_truth
 from stiffcli.config import CommandLine, Config, Resolver, UserConfig
 from stiffcli.errors import StiffcliError, TimeStampError
 from stiffcli.estimators import registry
@@ -59,7 +62,7 @@ class AxisEstimate:
     """What ``stiffcli estimate`` learns about one task axis of a log.
 
     Attributes:
-        axis: "x", "y" or "z".
+        axis: "x", "y", "z" or "normal".
         log: the log of this axis as the estimators saw it (trimmed, resampled, repaired).
         config: its resolved configuration (initial estimates from the log's K_sn).
         time: its time base.
@@ -69,6 +72,7 @@ class AxisEstimate:
         online: per estimator name, its sample-by-sample replay (``--online`` only).
         contact: the rule that found the episodes (None without a finite force).
         warnings: what makes a number of this axis untrustworthy, one sentence each (summary.json's).
+        normal: the contact normal the signals were projected onto (axis "normal" only).
     """
 
     axis: str
@@ -81,6 +85,7 @@ class AxisEstimate:
     online: dict[str, OnlineReplay] = field(default_factory=dict)
     contact: Contact | None = None
     warnings: tuple[str, ...] = ()
+    normal: ContactNormal | None = None
 
     @property
     def truth(self) -> np.ndarray | None:
@@ -137,7 +142,13 @@ def estimate_log(
     """
     names = estimator_names(estimators)
     resolver = Resolver(path, user or UserConfig(), cli or CommandLine())
-    logs = with_meta(read_log_axes(path, resolver.reading.signals, resolver.reading.log), resolver)
+    normal = None
+    if resolver.reading.log.normal:
+        along, normal = read_along_normal(path, resolver.reading.signals, resolver.reading.log)
+        logs = with_meta({"normal": along}, resolver)
+    else:
+        logs = with_meta(read_log_axes(path, resolver.reading.signals, resolver.reading.log), resolver)
+    logs = {ax: with_recorded_truth(log) for ax, log in logs.items()}
     first = next(iter(logs.values()))
     base = resolver.config(first.meta, first.meta_sources)
     several = len(logs) > 1
@@ -152,7 +163,8 @@ def estimate_log(
     for ax, (log, config, built) in prepared.items():
         with _on_axis(ax, several):
             trimmed = trim_leading(log, needed[ax], start)
-            results.append(_estimate_axis(path, ax, trimmed, config, built, needed[ax], online=online))
+            on_axis = _estimate_axis(path, ax, trimmed, config, built, needed[ax], online=online)
+            results.append(replace(on_axis, normal=normal))
     if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
     return EstimateResult(path=path, config=base if several else results[0].config, axes=tuple(results))

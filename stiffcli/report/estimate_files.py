@@ -65,7 +65,7 @@ def _stamps_json(time: TimeInfo, *, resampled: bool) -> dict[str, Any] | None:
 
 def _axis_json(a: AxisEstimate) -> dict[str, Any]:
     log, time = a.log, a.time
-    return {
+    out = {
         "stiffcli_version": __version__,
         "log": str(log.path),
         "samples": len(log),
@@ -88,6 +88,14 @@ def _axis_json(a: AxisEstimate) -> dict[str, Any]:
         "estimators": {name: _estimator_json(s) for name, s in a.summaries.items()},
         "warnings": list(a.warnings),
     }
+    if a.normal is not None:
+        out["normal"] = {
+            "vector": list(a.normal.vector),
+            "angle_from_z_deg": a.normal.angle_from_z_deg,
+            "spread_deg": a.normal.spread_deg,
+            "rule": a.normal.rule,
+        }
+    return out
 
 
 def _contact_json(a: AxisEstimate) -> dict[str, Any] | None:
