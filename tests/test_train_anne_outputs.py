@@ -131,7 +131,7 @@ def test_a_full_disk_after_training_keeps_the_old_model_and_the_training_aside(r
         "the trained model was saved to",
     )
     assert _listing(out_dir) == ["m.pt"] and (out_dir / "m.pt").read_bytes() == b"old model"
-    (kept,) = aside.iterdir()
+    (kept,) = aside.glob("stiffcli-anne-*")  # torch may keep a cache folder in the temporary folder too
     assert str(kept) in line and kept.name.startswith("stiffcli-anne-") and kept.suffix == ".pt"
     assert kept.read_bytes() == reference.read_bytes()  # the training is not lost
 
@@ -139,7 +139,15 @@ def test_a_full_disk_after_training_keeps_the_old_model_and_the_training_aside(r
 def test_a_full_disk_everywhere_says_the_training_could_not_be_kept_and_leaves_nothing(runs, tmp_path, monkeypatch):
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "no-such-folder"))
+    real_mkstemp = tempfile.mkstemp
+
+    def full_tmpdir(*args, dir=None, **kwargs):  # the system's temporary folder is full too
+        if dir is None:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_mkstemp(*args, dir=dir, **kwargs)
+
+    # not tempfile.tempdir = a missing folder: torch's first import makes its cache folder there
+    monkeypatch.setattr(tempfile, "mkstemp", full_tmpdir)
     _full_disk_in(out_dir, monkeypatch)
     one_line_error(
         invoke("train-anne", runs, "-o", out_dir / "m.pt", *SMALL), "No space left on device", "could not be saved"
