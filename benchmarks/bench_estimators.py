@@ -83,6 +83,7 @@ def main() -> None:
     names = ("force", "command", "reference", "position", "active_state", "nominal_stiffness")
     signals = {k: np.tile(base.signals[k], reps)[: args.samples] for k in names}
     n = signals["force"].shape[0]
+    signals["t"] = np.arange(n) * model.ts  # the stamps the RLS memory [s] reads
     m = min(args.step_samples, n)
 
     with tempfile.TemporaryDirectory() as cache:

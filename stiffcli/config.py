@@ -155,11 +155,17 @@ def load_toml(path: Path) -> dict[str, Any]:
 
 
 def merge_tables(*layers: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Merge config tables key by key; later layers win."""
+    """Merge config tables key by key; later layers win. A key that sets what another does (an
+    estimator table's ``ALTERNATIVE_KEYS``: [rls] memory_s and forgetting) replaces the other."""
     out: dict[str, dict[str, Any]] = {}
     for layer in layers:
         for table, values in layer.items():
-            out.setdefault(table, {}).update(values)
+            merged = out.setdefault(table, {})
+            for pair in getattr(PARAMETER_TABLES.get(table), "ALTERNATIVE_KEYS", ()):
+                for key, other in (pair, pair[::-1]):
+                    if key in values and other not in values:
+                        merged.pop(other, None)
+            merged.update(values)
     return out
 
 

@@ -18,9 +18,11 @@ import numpy as np
 
 from stiffcli.analysis.summary import Episode, EstimateSummary, contact_episodes, summarize_estimate
 from stiffcli.app.prepare import (
+    STAMPS,
     check_finite,
     check_nominal_stiffness,
     check_signals,
+    estimator_signals,
     finite_truth,
     on_time_base,
     trim_leading,
@@ -140,7 +142,8 @@ def estimate_log(
         with _on_axis(ax, several):
             prepared[ax] = _prepare_axis(log, base, names)
     # every axis starts where the last of them has all its signals, so that they share one time base
-    needed = {ax: sorted({n for est in built for n in est.required_signals}) for ax, (_, _, built) in prepared.items()}
+    # (the stamps are checked with the time base)
+    needed = {ax: sorted({n for e in b for n in e.required_signals} - {STAMPS}) for ax, (_, _, b) in prepared.items()}
     start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
     results = []
     for ax, (log, config, built) in prepared.items():
@@ -182,16 +185,17 @@ def _prepare_axis(log: Log, base: Config, names: Sequence[str]) -> tuple[Log, Co
 def _estimate_axis(
     path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str], *, online: bool
 ) -> AxisEstimate:
-    log, time = on_time_base(path, log, config)
+    log, time = on_time_base(path, log, config, built)
     check_finite(log, needed)
-    traces = [est.run(log.signals) for est in built]
+    signals = estimator_signals(log)
+    traces = [est.run(signals) for est in built]
     log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
     force = log.signals.get("force")
     episodes = contact_episodes(log.t, force) if force is not None and np.isfinite(force).all() else []
     truth = finite_truth(log)
     summaries = {tr.name: summarize_estimate(log.t, tr.estimate, episodes, truth) for tr in traces}
     replays = (
-        {est.name: _replay_online(est, log.signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
+        {est.name: _replay_online(est, signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
         if online
         else {}
     )

@@ -3,6 +3,7 @@ the log's notes or in the error."""
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -12,6 +13,7 @@ import numpy as np
 
 from stiffcli.config import Config, Resolver
 from stiffcli.errors import BadSamplesError, TimeStampError, UnavailableSignalError
+from stiffcli.estimators import registry
 from stiffcli.estimators.base import Estimator, require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase
 from stiffcli.io.timebase import resample_uniform
@@ -22,8 +24,11 @@ __all__ = [
     "check_finite",
     "check_nominal_stiffness",
     "check_signals",
+    "estimator_signals",
+    "STAMPS",
     "finite_truth",
     "on_time_base",
+    "own_stamps",
     "trim_leading",
     "with_active_state",
     "with_extrapolation_notes",
@@ -43,14 +48,23 @@ def with_meta(logs: Mapping[str, Log], resolver: Resolver) -> dict[str, Log]:
     return {a: replace(log, meta=meta, meta_sources=meta_sources, notes=log.notes + notes) for a, log in logs.items()}
 
 
+STAMPS = "t"  # what the estimators that read the log's own time stamps call them
+
+
+def estimator_signals(log: Log) -> dict[str, np.ndarray]:
+    """What the estimators read: the log's signals and its stamps ``t`` [s]."""
+    return {**log.signals, STAMPS: log.t}
+
+
 def check_signals(log: Log, estimators: Sequence[Estimator]) -> None:
     """Raise UnavailableSignalError for the first signal an estimator needs that the log lacks,
     with the reason a message log could not map it."""
+    signals = estimator_signals(log)
     for est in estimators:
         for name in est.required_signals:
-            if name not in log.signals and name in log.unresolved:
+            if name not in signals and name in log.unresolved:
                 raise UnavailableSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
-        require_signals(log.signals, est.required_signals, est.name)
+        require_signals(signals, est.required_signals, est.name)
 
 
 def finite_truth(log: Log) -> np.ndarray | None:
@@ -140,21 +154,74 @@ def trim_leading(log: Log, names: Sequence[str], start: int | None = None) -> Lo
     )
 
 
-def on_time_base(path: Path, log: Log, config: Config) -> tuple[Log, TimeInfo]:
-    """The log on the model's sampling time: resampled onto a uniform grid with [log] resample,
-    then checked.
+def on_time_base(path: Path, log: Log, config: Config, estimators: Sequence[Estimator]) -> tuple[Log, TimeInfo]:
+    """The log on its time base: resampled onto a uniform grid at ``[model] ts`` with [log]
+    resample; else checked to be uniform at ``[model] ts``; else, when every estimator runs on the
+    log's own stamps (rls, rls-joint), those stamps as they are, with a note.
 
     Raises:
-        TimeStampError: stamps that are not uniform at ``config.model.ts``.
+        TimeStampError: stamps that are not uniform at ``config.model.ts`` where a model-based
+            estimator needs them (naming the estimators that can run on them), or, on the log's
+            own stamps, stamps that are not finite or go backwards.
     """
+    rows = log.kind == "csv"
     if config.log.resample:
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
         log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
+    elif all(not registry.spec(est.name).uniform_period for est in estimators):
+        with contextlib.suppress(TimeStampError):  # uniform at ts: described as for every estimator
+            return log, check_timebase(log.t, config.model.ts, rows=rows, first_row=log.first_row)
+        time = own_stamps(path, log.t, rows=rows, first_row=log.first_row)
+        dt = np.diff(log.t)
+        note = (
+            f"{', '.join(est.name for est in estimators)} ran on the log's own time stamps (periods "
+            f"{float(dt.min()):.3g} to {float(dt.max()):.3g} s, median {time.median_period:.3g} s)"
+        )
+        return replace(log, notes=log.notes + (note,)), time
     try:
-        time = check_timebase(log.t, config.model.ts, rows=log.kind == "csv", first_row=log.first_row)
+        time = check_timebase(log.t, config.model.ts, rows=rows, first_row=log.first_row)
     except TimeStampError as err:
-        raise TimeStampError(f"{path}: {err}") from None
+        model_based = [est.name for est in estimators if registry.spec(est.name).uniform_period]
+        raise TimeStampError(
+            f"{path}: {err}; {', '.join(model_based)} {'runs' if len(model_based) == 1 else 'run'} the controller's "
+            f"model and {'needs' if len(model_based) == 1 else 'need'} a sample every [model] ts; "
+            f"{', '.join(registry.own_stamps_names())} run on the log's own stamps"
+        ) from None
     return log, time
+
+
+def own_stamps(path: Path, t: np.ndarray, *, rows: bool, first_row: int) -> TimeInfo:
+    """The log's own stamps described (rate and spread against their median period), for
+    estimators that run on them as they are.
+
+    Raises:
+        TimeStampError: fewer than two samples, a stamp that is not finite or goes backwards, or
+            a median period of 0 (most stamps repeat).
+    """
+    if t.shape[0] < 2:
+        raise TimeStampError(f"{path}: the log has {t.shape[0]} sample(s); at least 2 are needed")
+    dt = np.diff(t)
+    bad = ~np.isfinite(t)
+    bad[1:] |= ~(dt >= 0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        where = f"row {i + first_row}" if rows else f"force sample {i}"
+        what = "is not finite" if not np.isfinite(t[i]) else f"goes backwards ({t[i - 1]:.6g} s before it)"
+        raise TimeStampError(
+            f"{path}: the time stamp at {where} ({t[i]:.6g} s) {what}; sort the log by time, or pass --resample"
+        )
+    median = float(np.median(dt))
+    if not median > 0:
+        raise TimeStampError(
+            f"{path}: most time stamps repeat (median period 0 s); check the time column, or pass --resample"
+        )
+    spread = np.abs(dt - median)
+    return TimeInfo(
+        rate_hz=1.0 / median,
+        median_period=median,
+        max_jitter=float(spread.max()),
+        jittered=int(np.count_nonzero(spread > 0.01 * median)),
+    )
 
 
 def with_extrapolation_notes(log: Log, extras: Mapping[str, Mapping[str, Any]]) -> Log:

@@ -6,6 +6,9 @@ it, skipped samples hold it), so a numpy formulation needs more passes over the 
 recursion has operations. Compiled, the loop does the same arithmetic in the same order as the
 step path, so ``run()`` equals a loop over ``step()`` to the last bit. Imported only when an RLS
 baseline runs, so the command line does not pay numba's start-up otherwise.
+
+The forgetting of sample k is ``lam`` when ``memory`` is 0 (a per-sample factor), else
+exp(-(t_k - t_{k-1}) / memory) from the log's own stamps (1 at k = 0).
 """
 
 from __future__ import annotations
@@ -19,14 +22,26 @@ __all__ = ["rls_joint_kernel", "rls_kernel"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def rls_kernel(F: np.ndarray, X: np.ndarray, threshold: float, lam: float, P0: float) -> tuple[np.ndarray, np.ndarray]:
+def _forgetting(t: np.ndarray, k: int, lam: float, memory: float) -> float:
+    if memory == 0.0:
+        return lam
+    if k == 0:
+        return 1.0
+    return math.exp(-(t[k] - t[k - 1]) / memory)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def rls_kernel(
+    F: np.ndarray, X: np.ndarray, t: np.ndarray, threshold: float, lam: float, memory: float, P0: float, anchored: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """``Rls.step`` over every sample: (estimate, x0), each of shape (N,). (Contact is |F| > epsilon,
     one vectorised comparison; writing it here too would make the loop memory-bound.)"""
     N = F.shape[0]
     est = np.empty(N)
     x0_out = np.empty(N)
     contact = False
-    x0 = math.nan
+    Xs = math.nan
+    Fs = 0.0
     K = 0.0
     S = 1.0 / P0
     for k in range(N):
@@ -34,28 +49,32 @@ def rls_kernel(F: np.ndarray, X: np.ndarray, threshold: float, lam: float, P0: f
         xk = X[k]
         if not abs(f) > threshold:
             contact = False
-            x0 = math.nan
             K = 0.0
             est[k] = 0.0
             x0_out[k] = math.nan
             continue
         if not contact:
             contact = True
-            x0 = xk
+            Xs = xk
+            Fs = f if anchored else 0.0
             K = 0.0
             S = 1.0 / P0
-        x = xk - x0
-        S = lam * S + x * x
+        x = xk - Xs
+        S = _forgetting(t, k, lam, memory) * S + x * x
         if x != 0.0:
-            K = K + (x / S) * (f - x * K)
+            K = K + (x / S) * ((f - Fs) - x * K)
         est[k] = K
-        x0_out[k] = x0
+        if not anchored:
+            x0_out[k] = Xs
+        else:
+            x0 = Xs - Fs / K if K != 0.0 else math.nan
+            x0_out[k] = x0 if math.isfinite(x0) else math.nan
     return est, x0_out
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def rls_joint_kernel(
-    F: np.ndarray, X: np.ndarray, threshold: float, lam: float, P0: float
+    F: np.ndarray, X: np.ndarray, t: np.ndarray, threshold: float, lam: float, memory: float, P0: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """``RlsJoint.step`` over every sample: (estimate, x0), each of shape (N,)."""
     N = F.shape[0]
@@ -77,13 +96,14 @@ def rls_joint_kernel(
             if not started:
                 started = True
                 X_r = X[k]
+            w = _forgetting(t, k, lam, memory)
             phi0 = X[k] - X_r
-            R00 = lam * R00 + phi0 * phi0
-            R01 = lam * R01 + phi0
-            R10 = lam * R10 + phi0
-            R11 = lam * R11 + 1.0
-            r0 = lam * r0 + phi0 * f
-            r1 = lam * r1 + f
+            R00 = w * R00 + phi0 * phi0
+            R01 = w * R01 + phi0
+            R10 = w * R10 + phi0
+            R11 = w * R11 + 1.0
+            r0 = w * r0 + phi0 * f
+            r1 = w * r1 + f
             det = R00 * R11 - R01 * R10
             if det > 0.0:
                 a = (R11 * r0 - R01 * r1) / det

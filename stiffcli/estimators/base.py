@@ -59,7 +59,7 @@ def require_signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], w
     ``signals`` lacks."""
     for name in names:
         if name not in signals:
-            have = ", ".join(sorted(signals)) or "none"
+            have = ", ".join(sorted(set(signals) - {"t"})) or "none"  # (the stamps are no mapped signal)
             raise UnavailableSignalError(
                 f"{who} needs the signal {name!r}, which the log does not have (it has: {have}); "
                 f'map it with [signals] {name} = "COLUMN" in the config or --signal {name}=COLUMN'

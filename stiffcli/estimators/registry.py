@@ -21,7 +21,16 @@ from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
 from stiffcli.model.params import ModelParams
 
-__all__ = ["DEFAULT_ESTIMATOR", "ESTIMATORS", "EstimatorSpec", "PARAMETER_TABLES", "build", "online_names", "spec"]
+__all__ = [
+    "DEFAULT_ESTIMATOR",
+    "ESTIMATORS",
+    "EstimatorSpec",
+    "PARAMETER_TABLES",
+    "build",
+    "online_names",
+    "own_stamps_names",
+    "spec",
+]
 
 
 class Parameters(Protocol):
@@ -43,6 +52,9 @@ class EstimatorSpec:
         online: True when it needs only what the controller has (force, command, K_sn), so it can
             run inside the loop (``simulate --adapt``); False for the position-based baselines.
         colour: its colour in every picture.
+        uniform_period: True when it runs the controller's model, so it needs a sample every
+            ``[model] ts``; False when it runs on the log's own stamps, however irregular (rls and
+            rls-joint: no model, a memory in seconds).
     """
 
     cls: type[Estimator]
@@ -50,6 +62,7 @@ class EstimatorSpec:
     build: Callable[[Any, ModelParams], Estimator]
     online: bool
     colour: str
+    uniform_period: bool = True
 
     @property
     def name(self) -> str:
@@ -72,8 +85,10 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
         EstimatorSpec(Coba, CobaParams, Coba, online=True, colour="#1f77b4"),
         EstimatorSpec(CobaWindow, CobaWindowParams, CobaWindow, online=True, colour="#17becf"),
         EstimatorSpec(Asba, AsbaParams, Asba, online=True, colour="#d62728"),
-        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd"),
-        EstimatorSpec(RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b"),
+        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd", uniform_period=False),
+        EstimatorSpec(
+            RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b", uniform_period=False
+        ),
         EstimatorSpec(Anne, AnneParams, _anne, online=True, colour="#2ca02c"),
     )
 }
@@ -106,3 +121,8 @@ def build(name: str, params: Any, model: ModelParams) -> Estimator:
 def online_names() -> tuple[str, ...]:
     """The estimators that can run inside the controller (``simulate --adapt``)."""
     return tuple(name for name, s in ESTIMATORS.items() if s.online)
+
+
+def own_stamps_names() -> tuple[str, ...]:
+    """The estimators that run on a log's own stamps, without a uniform period."""
+    return tuple(name for name, s in ESTIMATORS.items() if not s.uniform_period)

@@ -27,10 +27,16 @@ from typing import ClassVar
 
 import numpy as np
 
-from stiffcli.errors import ConfigError, check_range
+from stiffcli.errors import BadSamplesError, ConfigError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
 
 __all__ = ["RlsParams", "Rls", "RlsJoint"]
+
+
+# [s]: 0.995 per sample at the thesis's 1.2 ms, and within 30 % of the least-squares slope on
+# 66 Hz palpation-like logs (docs/baselines.md)
+DEFAULT_MEMORY_S = 0.24
+ONSETS = ("anchored", "thesis")
 
 
 @dataclass(frozen=True)
@@ -41,38 +47,77 @@ class RlsParams:
         threshold: force threshold epsilon [N]: a sample is in contact when |F_k| > epsilon. The
             default, 0.5 N, is 12 standard deviations of the thesis's sensor noise (0.04 N), so
             noise alone does not trigger contacts; the thesis's Fig. 7.10 also shows 0 N.
-        forgetting: forgetting factor lambda, in (0, 1]; the memory is about 1/(1 - lambda)
-            samples (200 samples, 0.24 s at T_s = 1.2 ms, for the default 0.995); 1 never forgets.
+        memory_s: the memory tau [s]: a sample of age a [s] weighs exp(-a / tau), so the forgetting
+            of sample k is lambda_k = exp(-(t_k - t_{k-1}) / tau), from the log's own stamps: one
+            memory at any rate and on irregular stamps. Default ``DEFAULT_MEMORY_S`` unless
+            ``forgetting`` is given.
+        forgetting: a per-sample forgetting factor lambda in (0, 1] instead of ``memory_s`` (the
+            memory is then about 1/(1 - lambda) samples, whatever their period; 1 never forgets).
+            Give one of ``memory_s`` and ``forgetting``, not both.
+        onset: what rls fits from a contact onset s (rls-joint has none): "anchored", the line
+            through the onset sample, F - F_s = K_s (X - X_s), so a late detection does not bias
+            K_s; or "thesis", F = K_s (X - X_s) as in sec. 7.3.4, biased by the onset force F_s.
         initial_covariance: P_0 [1/m^2], positive and finite. The prior 1/P_0 [m^2] acts like one
             pseudo-sample at a displacement of sqrt(1/P_0) with zero force, pulling the estimate
             towards 0: the default 1e12 is a 1 um displacement, negligible against millimetre
             contact displacements while it keeps the first, tiny regressors from dominating.
+
+    Raises:
+        ConfigError: a value out of its range, an unknown ``onset``, or both ``memory_s`` and
+            ``forgetting``.
     """
 
     TABLE: ClassVar[str] = "rls"  # the config table of these parameters
+    # keys that set the same thing: a layer of the configuration that gives one drops the other
+    ALTERNATIVE_KEYS: ClassVar[tuple[tuple[str, str], ...]] = (("memory_s", "forgetting"),)
 
     threshold: float = 0.5
-    forgetting: float = 0.995
+    memory_s: float | None = None
+    forgetting: float | None = None
+    onset: str = "anchored"
     initial_covariance: float = 1e12
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.threshold) and self.threshold >= 0):
             raise ConfigError(f"[rls] threshold must be a non-negative force [N], got {self.threshold!r}")
-        if not (math.isfinite(self.forgetting) and 0 < self.forgetting <= 1):
-            raise ConfigError(f"[rls] forgetting must be in (0, 1], got {self.forgetting!r}")
+        if self.memory_s is not None and self.forgetting is not None:
+            raise ConfigError(
+                f"[rls] memory_s ({self.memory_s!r} s) and forgetting ({self.forgetting!r} per sample) set the same "
+                "memory: give one, memory_s in seconds (any rate) or forgetting per sample"
+            )
+        if self.forgetting is not None:
+            if not (math.isfinite(self.forgetting) and 0 < self.forgetting <= 1):
+                raise ConfigError(f"[rls] forgetting must be in (0, 1], got {self.forgetting!r}")
+            check_range("[rls] forgetting", self.forgetting, 1e-6, 1.0)
+            object.__setattr__(self, "forgetting", float(self.forgetting))
+        else:
+            memory = DEFAULT_MEMORY_S if self.memory_s is None else self.memory_s
+            check_range("[rls] memory_s", memory, 1e-6, 1e6, "s")
+            object.__setattr__(self, "memory_s", float(memory))
+        if self.onset not in ONSETS:
+            raise ConfigError(f"[rls] onset must be {' or '.join(ONSETS)}, got {self.onset!r}")
         if not (math.isfinite(self.initial_covariance) and self.initial_covariance > 0):
             raise ConfigError(
                 f"[rls] initial_covariance must be a positive finite number [1/m^2], got {self.initial_covariance!r}"
             )
         check_range("[rls] threshold", self.threshold, 0.0, 1e6, "N")
-        check_range("[rls] forgetting", self.forgetting, 1e-6, 1.0)
         check_range("[rls] initial_covariance", self.initial_covariance, 1e-12, 1e30, "1/m^2")
         object.__setattr__(self, "threshold", float(self.threshold))
-        object.__setattr__(self, "forgetting", float(self.forgetting))
         object.__setattr__(self, "initial_covariance", float(self.initial_covariance))
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """What the baselines read: force and position, and the stamps ``t`` [s] with ``memory_s``."""
+        return ("force", "position") if self.forgetting is not None else ("force", "position", "t")
+
+    def kernel_forgetting(self) -> tuple[float, float]:
+        """(lambda, tau) as the compiled paths take them: tau = 0 for a per-sample lambda."""
+        return (self.forgetting, 0.0) if self.forgetting is not None else (1.0, float(self.memory_s or 0.0))
 
 
 def _signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str) -> tuple[np.ndarray, ...]:
+    """The arrays ``names`` of ``signals`` (force, position, and t if named), checked: one shape
+    (N,), magnitudes, and stamps that are finite and never go backwards."""
     require_signals(signals, names, who)
     arrays = tuple(np.ascontiguousarray(signals[name], dtype=float) for name in names)
     shape = arrays[0].shape
@@ -81,75 +126,134 @@ def _signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str
             raise ValueError(
                 f"signal {name!r} has shape {values.shape}; signals must share one shape (N,), {names[0]!r} has {shape}"
             )
-    check_magnitudes(dict(zip(names, arrays, strict=True)), names, who)
-    return arrays
+    check_magnitudes(dict(zip(names[:2], arrays, strict=False)), names[:2], who)
+    if len(arrays) > 2:
+        t = arrays[2]
+        bad = ~np.isfinite(t)
+        bad[1:] |= t[1:] < t[:-1]
+        if bad.any():
+            _bad_stamp(who, int(np.argmax(bad)), float(t[int(np.argmax(bad))]))
+    return arrays if len(arrays) > 2 else (*arrays, np.zeros(0))
+
+
+def _bad_stamp(who: str, k: int | None, t: float) -> None:
+    at = f" at sample {k}" if k is not None else ""
+    raise BadSamplesError(
+        f"{who}: time stamp {t!r}{at} is not finite or goes backwards; the memory [rls] memory_s "
+        "is in seconds of the log's own stamps: sort the log by time, or give a per-sample [rls] forgetting"
+    )
+
+
+class _Forgetting:
+    """The forgetting of each step: lambda_k = exp(-(t_k - t_{k-1}) / tau) from the sample's
+    ``t`` [s] (1 for the first sample), or the per-sample lambda of ``[rls] forgetting``."""
+
+    def __init__(self, params: RlsParams, who: str) -> None:
+        self.lam, self.memory = params.kernel_forgetting()
+        self.who = who
+        self.t_prev = math.nan
+
+    def reset(self) -> None:
+        self.t_prev = math.nan
+
+    def __call__(self, sample: Mapping[str, float]) -> float:
+        if self.memory == 0.0:
+            return self.lam
+        t = float(sample["t"])
+        first = math.isnan(self.t_prev)
+        if not (math.isfinite(t) and (first or t >= self.t_prev)):
+            _bad_stamp(self.who, None, t)
+        lam = 1.0 if first else math.exp(-(t - self.t_prev) / self.memory)
+        self.t_prev = t
+        return lam
 
 
 class Rls:
-    """Scalar RLS on F = K_s (X - X_0) with contact detection and resets (thesis sec. 7.3.4).
+    """Scalar RLS on Hooke's law with contact detection and resets (thesis sec. 7.3.4).
 
-    Needs ``force`` F_k [N] and ``position`` X_k [m]. Sample k is in contact when |F_k| > epsilon.
-    A contact episode starts at the first contact sample s after a free-space sample (or at k = 0)
-    and ends at the next free-space sample. At the onset everything learnt is reset::
+    Needs ``force`` F_k [N], ``position`` X_k [m] and, with ``[rls] memory_s``, the stamps ``t``
+    [s]. Sample k is in contact when |F_k| > epsilon. A contact episode starts at the first contact
+    sample s after a free-space sample (or at k = 0) and ends at the next free-space sample. At the
+    onset everything learnt is reset::
 
-        X0_hat = X_s,   K_{s-1} = 0,   P_{s-1} = P_0
+        X_s, F_s (= 0 with onset = "thesis"),   K_{s-1} = 0,   P_{s-1} = P_0
 
-    and for every contact sample k = s, s+1, ... (lambda: forgetting factor)::
+    and for every contact sample k = s, s+1, ... (lambda_k: the forgetting of sample k,
+    exp(-(t_k - t_{k-1}) / tau) or a constant lambda)::
 
-        x_k = X_k - X0_hat                                   regressor [m]
-        g_k = P_{k-1} x_k / (lambda + x_k^2 P_{k-1})         gain [1/m]
-        K_k = K_{k-1} + g_k (F_k - x_k K_{k-1})               estimate [N/m]
-        P_k = (1 - g_k x_k) P_{k-1} / lambda                  covariance [1/m^2]
+        x_k = X_k - X_s                                         regressor [m]
+        y_k = F_k - F_s                                         force since the onset [N]
+        g_k = P_{k-1} x_k / (lambda_k + x_k^2 P_{k-1})          gain [1/m]
+        K_k = K_{k-1} + g_k (y_k - x_k K_{k-1})                 estimate [N/m]
+        P_k = (1 - g_k x_k) P_{k-1} / lambda_k                  covariance [1/m^2]
 
-    (x_k = 0, as at the onset, carries no information: K is kept and P_k = P_{k-1}/lambda.) In
-    free space K_k = 0 N/m. By induction 1/P_k = lambda/P_{k-1} + x_k^2 and
-    K_k/P_k = lambda K_{k-1}/P_{k-1} + x_k F_k, so with n = k - s + 1::
+    (x_k = 0, as at the onset, carries no information: K is kept and P_k = P_{k-1}/lambda_k.) In
+    free space K_k = 0 N/m. By induction 1/P_k = lambda_k/P_{k-1} + x_k^2 and
+    K_k/P_k = lambda_k K_{k-1}/P_{k-1} + x_k y_k, so with w_i = prod_{j=i+1..k} lambda_j
+    (= exp(-(t_k - t_i) / tau) with memory_s)::
 
-        S_xx,k = lambda^n / P_0 + sum_{i=s..k} lambda^(k-i) x_i^2        (= 1/P_k)
-        S_xF,k = sum_{i=s..k} lambda^(k-i) x_i F_i                       (= K_k/P_k)
-        K_k = S_xF,k / S_xx,k
+        S_xx,k = w_{s-1} / P_0 + sum_{i=s..k} w_i x_i^2        (= 1/P_k)
+        S_xy,k = sum_{i=s..k} w_i x_i y_i                      (= K_k/P_k)
+        K_k = S_xy,k / S_xx,k
 
-    the weighted least-squares fit with a ridge prior 1/P_0 towards 0. ``run`` runs the same
-    recursion compiled. After ``step``, ``contact`` (bool) and ``x0`` (X0_hat [m], NaN in free space) describe
-    the last sample.
+    the weighted least-squares fit with a ridge prior 1/P_0 towards 0. With onset = "thesis" the
+    line goes through (X_s, 0): X0_hat = X_s, and a late detection (epsilon > 0, a sensor bias)
+    biases the whole episode, F = K_s x + F_s, so the fit is K_s + F_s sum(w x) / sum(w x^2). The
+    default, "anchored", fits the line through the onset sample (X_s, F_s), which removes that
+    bias: X0_hat = X_s - F_s / K_k. ``run`` runs the same recursion compiled. After ``step``,
+    ``contact`` (bool) and ``x0`` (X0_hat [m], NaN in free space and where K_k = 0 when anchored)
+    describe the last sample.
     """
 
     name = "rls"
-    required_signals: tuple[str, ...] = ("force", "position")
+    required_signals: tuple[str, ...] = ("force", "position", "t")
 
     def __init__(self, params: RlsParams | None = None) -> None:
         self.params = params if params is not None else RlsParams()
+        self.required_signals = self.params.signals
+        self._forgetting = _Forgetting(self.params, self.name)
         self.reset()
 
     def reset(self) -> None:
         self.contact = False
         self.x0 = math.nan
         self._K = 0.0
+        self._X_s = math.nan
+        self._F_s = 0.0
         self._S = 1.0 / self.params.initial_covariance  # information 1/P_k [m^2]
+        self._forgetting.reset()
 
     def step(self, sample: Mapping[str, float]) -> float:
-        """Take one sample (``force`` F_k [N], ``position`` X_k [m]); return K_k [N/m]."""
+        """Take one sample (``force`` F_k [N], ``position`` X_k [m], ``t`` [s]); return K_k [N/m]."""
         F = float(sample["force"])
         X = float(sample["position"])
         if abs(F) > MAX_MAGNITUDE or abs(X) > MAX_MAGNITUDE:
-            check_magnitudes(sample, self.required_signals, self.name)
-        lam = self.params.forgetting
+            check_magnitudes(sample, ("force", "position"), self.name)
+        lam = self._forgetting(sample)
         if not abs(F) > self.params.threshold:  # free space (also a NaN force)
             self.contact = False
             self.x0 = math.nan
             self._K = 0.0
             return 0.0
-        if not self.contact:  # contact onset: forget the past, new X0_hat
+        anchored = self.params.onset == "anchored"
+        if not self.contact:  # contact onset: forget the past, new origin (X_s, F_s)
             self.contact = True
-            self.x0 = X
+            self._X_s = X
+            self._F_s = F if anchored else 0.0
             self._K = 0.0
             self._S = 1.0 / self.params.initial_covariance
-        x = X - self.x0
-        # In information form 1/P_k = lambda/P_{k-1} + x_k^2 (no reciprocal of a reciprocal), and
-        # g_k = P_{k-1} x_k / (lambda + x_k^2 P_{k-1}) = x_k P_k.
+        x = X - self._X_s
+        # In information form 1/P_k = lambda_k/P_{k-1} + x_k^2 (no reciprocal of a reciprocal), and
+        # g_k = P_{k-1} x_k / (lambda_k + x_k^2 P_{k-1}) = x_k P_k.
         self._S = lam * self._S + x * x  # x_k = 0 carries no information: only the forgetting acts
         if x != 0.0:
-            self._K = self._K + (x / self._S) * (F - x * self._K)  # K_k = K_{k-1} + g_k (F_k - x_k K_{k-1})
+            y = F - self._F_s  # y_k = F_k - F_s
+            self._K = self._K + (x / self._S) * (y - x * self._K)  # K_k = K_{k-1} + g_k (y_k - x_k K_{k-1})
+        if not anchored:
+            self.x0 = self._X_s
+        else:
+            x0 = self._X_s - self._F_s / self._K if self._K != 0.0 else math.nan
+            self.x0 = x0 if math.isfinite(x0) else math.nan
         return self._K
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
@@ -159,14 +263,17 @@ class Rls:
         ``x0`` (X0_hat [m] of the current episode, NaN in free space).
 
         Raises:
-            MissingSignalError: if ``force`` or ``position`` is missing.
+            MissingSignalError: if ``force``, ``position`` or (with memory_s) ``t`` is missing.
+            BadSamplesError: stamps that are not finite or go backwards.
             ValueError: if the signals do not all have shape (N,).
         """
         from stiffcli.estimators._rls_kernels import rls_kernel
 
-        F, X = _signals(signals, self.required_signals, self.name)
+        F, X, t = _signals(signals, self.required_signals, self.name)
         p = self.params
-        estimate, x0 = rls_kernel(F, X, p.threshold, p.forgetting, p.initial_covariance)
+        lam, memory = p.kernel_forgetting()
+        anchored = p.onset == "anchored"
+        estimate, x0 = rls_kernel(F, X, t, p.threshold, lam, memory, p.initial_covariance, anchored)
         contact = (np.abs(F) > p.threshold).astype(float)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"contact": contact, "x0": x0})
 
@@ -174,15 +281,17 @@ class Rls:
 class RlsJoint:
     """Two-parameter RLS on F = a X + b, so K_s = a and X_0 = -b/a, without contact detection.
 
-    Needs ``force`` F_k [N] and ``position`` X_k [m]. Only samples with |F_k| > epsilon are fitted;
-    the others are skipped (no update, no forgetting, the estimate is held). The regressor is
+    Needs ``force`` F_k [N], ``position`` X_k [m] and, with ``[rls] memory_s``, the stamps ``t``
+    [s]. Only samples with |F_k| > epsilon are fitted; the others are skipped (no update, no
+    forgetting, the estimate is held): the memory runs over the time in contact. The regressor is
     centred at X_r, the position of the first fitted sample, for conditioning:
     phi_k = (X_k - X_r, 1), theta = (a, c) with F = a (X - X_r) + c, b = c - a X_r. With the prior
-    theta_0 = 0 and P_0 I, the RLS with forgetting lambda over the fitted samples j = 1..n is, in
-    information form (R = P^-1, r = P^-1 theta)::
+    theta_0 = 0 and P_0 I, the RLS over the fitted samples j = 1..n, each with its forgetting
+    lambda_j (exp(-(t_j - t_{j-1}) / tau), t_{j-1} the log's sample before j, or a constant
+    lambda), is, in information form (R = P^-1, r = P^-1 theta)::
 
         R_0 = I / P_0,                    r_0 = 0
-        R_j = lambda R_{j-1} + phi_j phi_j^T,   r_j = lambda r_{j-1} + phi_j F_j
+        R_j = lambda_j R_{j-1} + phi_j phi_j^T,   r_j = lambda_j r_{j-1} + phi_j F_j
         theta_j = solve(R_j, r_j),        K_j = a_j,   X0_j = X_r - c_j / a_j
 
     algebraically the covariance form g = P phi/(lambda + phi^T P phi), theta += g (F - phi^T theta),
@@ -194,10 +303,12 @@ class RlsJoint:
     """
 
     name = "rls-joint"
-    required_signals: tuple[str, ...] = ("force", "position")
+    required_signals: tuple[str, ...] = ("force", "position", "t")
 
     def __init__(self, params: RlsParams | None = None) -> None:
         self.params = params if params is not None else RlsParams()
+        self.required_signals = self.params.signals
+        self._forgetting = _Forgetting(self.params, self.name)
         self.reset()
 
     def reset(self) -> None:
@@ -207,26 +318,27 @@ class RlsJoint:
         prior = 1.0 / self.params.initial_covariance
         self._R = (prior, 0.0, 0.0, prior)  # R_0 = I / P_0, row-major
         self._r = (0.0, 0.0)
+        self._forgetting.reset()
 
     def step(self, sample: Mapping[str, float]) -> float:
-        """Take one sample (``force`` F_k [N], ``position`` X_k [m]); return K_k [N/m]."""
+        """Take one sample (``force`` F_k [N], ``position`` X_k [m], ``t`` [s]); return K_k [N/m]."""
         F = float(sample["force"])
         X = float(sample["position"])
         if abs(F) > MAX_MAGNITUDE or abs(X) > MAX_MAGNITUDE:
-            check_magnitudes(sample, self.required_signals, self.name)
+            check_magnitudes(sample, ("force", "position"), self.name)
+        lam = self._forgetting(sample)
         if not abs(F) > self.params.threshold:
             return self._K  # skipped: estimate held
         if self._X_r is None:
             self._X_r = X
-        lam = self.params.forgetting
         phi0 = X - self._X_r
         R00, R01, R10, R11 = self._R
         r0, r1 = self._r
-        R00 = lam * R00 + phi0 * phi0  # R_j = lambda R_{j-1} + phi_j phi_j^T, phi_j = (x_j, 1)
+        R00 = lam * R00 + phi0 * phi0  # R_j = lambda_j R_{j-1} + phi_j phi_j^T, phi_j = (x_j, 1)
         R01 = lam * R01 + phi0
         R10 = lam * R10 + phi0
         R11 = lam * R11 + 1.0
-        r0 = lam * r0 + phi0 * F  # r_j = lambda r_{j-1} + phi_j F_j
+        r0 = lam * r0 + phi0 * F  # r_j = lambda_j r_{j-1} + phi_j F_j
         r1 = lam * r1 + F
         self._R, self._r = (R00, R01, R10, R11), (r0, r1)
         det = R00 * R11 - R01 * R10
@@ -247,12 +359,14 @@ class RlsJoint:
         where a = 0 and where X_0 is beyond the float range; never infinite).
 
         Raises:
-            MissingSignalError: if ``force`` or ``position`` is missing.
+            MissingSignalError: if ``force``, ``position`` or (with memory_s) ``t`` is missing.
+            BadSamplesError: stamps that are not finite or go backwards.
             ValueError: if the signals do not all have shape (N,).
         """
         from stiffcli.estimators._rls_kernels import rls_joint_kernel
 
-        F, X = _signals(signals, self.required_signals, self.name)
+        F, X, t = _signals(signals, self.required_signals, self.name)
         p = self.params
-        estimate, x0 = rls_joint_kernel(F, X, p.threshold, p.forgetting, p.initial_covariance)
+        lam, memory = p.kernel_forgetting()
+        estimate, x0 = rls_joint_kernel(F, X, t, p.threshold, lam, memory, p.initial_covariance)
         return EstimatorTrace(name=self.name, estimate=estimate, extra={"x0": x0})

@@ -21,7 +21,8 @@ from tests.anne_models import tiny_anne_model
 def contact_log() -> dict[str, np.ndarray]:
     """Free space, impact and contact with noise: every estimator has something to do."""
     cfg = build_scenario("contact", ScenarioOptions(ks=800.0, ksn=600.0, noise_std=0.04, seed=9, duration=0.8))
-    return simulate(cfg).signals
+    result = simulate(cfg)
+    return {**result.signals, "t": result.t}  # rls and rls-joint read the stamps
 
 
 def _estimators(tmp_path_factory):

@@ -20,15 +20,23 @@ TWO_PUSHES = ((0.1, -10.0), (0.7, 3.0), (1.0, -10.0))  # press, pull off into fr
 def _contact_log(**options) -> dict[str, np.ndarray]:
     """The simulator's contact scenario (free space, impact, contact) against K = 800 N/m at X0 = 0."""
     options = {"ks": K_TRUE, "ksn": K_TRUE, **options}
-    return simulate(build_scenario("contact", ScenarioOptions(**options))).signals
+    result = simulate(build_scenario("contact", ScenarioOptions(**options)))
+    return {**result.signals, "t": result.t}
+
+
+def _timed(F, X, ts: float = 1.2e-3) -> dict[str, np.ndarray]:
+    """Force and position with uniform stamps t_k = k ts [s]."""
+    F, X = np.asarray(F, dtype=float), np.asarray(X, dtype=float)
+    return {"force": F, "position": X, "t": np.arange(F.shape[0]) * ts}
 
 
 def _step_trace(est, signals: dict[str, np.ndarray], extras: tuple[str, ...]):
     est.reset()
-    rows = zip(signals["force"].tolist(), signals["position"].tolist(), strict=True)
+    t = signals["t"] if "t" in signals else np.arange(signals["force"].shape[0]) * 1.2e-3
+    rows = zip(signals["force"].tolist(), signals["position"].tolist(), t.tolist(), strict=True)
     out, cols = [], {name: [] for name in extras}
-    for F, X in rows:
-        out.append(est.step({"force": F, "position": X}))
+    for F, X, tk in rows:
+        out.append(est.step({"force": F, "position": X, "t": tk}))
         for name in extras:
             cols[name].append(float(getattr(est, name)))
     return np.array(out), {name: np.array(v) for name, v in cols.items()}
@@ -71,7 +79,8 @@ def test_estimate_is_the_late_onset_bias_formula(clean_contact, threshold, forge
     """X0_hat is the position where |F| first exceeds epsilon, so F = K x + F_s with x = X - X0_hat
     and F_s the force at onset: K_k = K + F_s sum(w x)/sum(w x^2), exactly."""
     F, X = clean_contact["force"], clean_contact["position"]
-    trace = Rls(RlsParams(threshold=threshold, forgetting=forgetting, initial_covariance=NO_PRIOR)).run(clean_contact)
+    p = RlsParams(threshold=threshold, forgetting=forgetting, onset="thesis", initial_covariance=NO_PRIOR)
+    trace = Rls(p).run(clean_contact)
     ((s, stop),) = _episodes(trace.extra["contact"] > 0)
     assert s == int(np.flatnonzero(np.abs(F) > threshold)[0])
     np.testing.assert_array_equal(trace.extra["x0"][s:stop], np.full(stop - s, X[s]))
@@ -90,7 +99,8 @@ def test_bias_grows_with_the_threshold_and_vanishes_as_it_goes_to_zero(clean_con
     """Thesis sec. 7.3.4: higher thresholds give estimation peaks at contact and a poor X0_hat."""
     final, peak = [], []
     for threshold in (2.0, 1.0, 0.5, 0.1, 0.0):
-        est = Rls(RlsParams(threshold=threshold, initial_covariance=NO_PRIOR)).run(clean_contact).estimate
+        p = RlsParams(threshold=threshold, forgetting=0.995, onset="thesis", initial_covariance=NO_PRIOR)
+        est = Rls(p).run(clean_contact).estimate
         final.append(est[-1] / K_TRUE - 1.0)
         peak.append(np.max(est) / K_TRUE - 1.0)
     assert all(a > b > 0 for a, b in zip(final, final[1:], strict=False))
@@ -105,7 +115,7 @@ def test_without_forgetting_equals_batch_least_squares_over_the_contact(P0):
     pseudo-observation sqrt(1/P0) K = 0 (noisy log, seeded)."""
     signals = _contact_log(noise_std=0.04, seed=3)
     F, X = signals["force"], signals["position"]
-    trace = Rls(RlsParams(threshold=0.5, forgetting=1.0, initial_covariance=P0)).run(signals)
+    trace = Rls(RlsParams(threshold=0.5, forgetting=1.0, onset="thesis", initial_covariance=P0)).run(signals)
     episodes = _episodes(trace.extra["contact"] > 0)
     assert len(episodes) >= 1
     s, stop = max(episodes, key=lambda e: e[1] - e[0])
@@ -120,7 +130,7 @@ def test_without_forgetting_equals_batch_least_squares_over_the_contact(P0):
 def test_forgetting_is_exponential_weighting_with_the_prior():
     signals = _contact_log(noise_std=0.04, seed=8)
     F, X = signals["force"], signals["position"]
-    p = RlsParams(threshold=0.5, forgetting=0.99, initial_covariance=1e5)
+    p = RlsParams(threshold=0.5, forgetting=0.99, onset="thesis", initial_covariance=1e5)
     trace = Rls(p).run(signals)
     s, stop = max(_episodes(trace.extra["contact"] > 0), key=lambda e: e[1] - e[0])
     for k in [s + 1, s + 5, s + 300, stop - 1]:
@@ -131,7 +141,7 @@ def test_forgetting_is_exponential_weighting_with_the_prior():
 def test_sign_convention_is_free():
     """Pushing the other way (F and X - X0 both positive) gives the same positive stiffness."""
     signals = _contact_log(noise_std=0.04, seed=4)
-    mirrored = {"force": -signals["force"], "position": -signals["position"]}
+    mirrored = {"force": -signals["force"], "position": -signals["position"], "t": signals["t"]}
     a = Rls().run(signals).estimate
     b = Rls().run(mirrored).estimate
     np.testing.assert_allclose(b, a, rtol=1e-12, atol=0.0)
@@ -139,7 +149,7 @@ def test_sign_convention_is_free():
 
 
 def test_free_space_is_exactly_zero(clean_contact):
-    trace = Rls().run(clean_contact)
+    trace = Rls(RlsParams(onset="thesis")).run(clean_contact)
     free = np.abs(clean_contact["force"]) <= 0.5
     assert free.sum() > 100 and (~free).sum() > 100
     np.testing.assert_array_equal(trace.estimate[free], 0.0)
@@ -151,7 +161,7 @@ def test_a_contact_without_motion_gives_no_estimate():
     """A one-sample contact, and a contact at a standstill, have x = X - X0_hat = 0 throughout."""
     F = np.array([0.0, -3.0, 0.0, -2.0, -2.5, -3.0, 0.0])
     X = np.array([1e-3, 0.0, 1e-3, -1e-3, -1e-3, -1e-3, 0.0])
-    trace = Rls().run({"force": F, "position": X})
+    trace = Rls().run(_timed(F, X))
     np.testing.assert_array_equal(trace.estimate, np.zeros(7))
     np.testing.assert_array_equal(trace.extra["contact"], [0, 1, 0, 1, 1, 1, 0])
 
@@ -162,7 +172,8 @@ def test_each_episode_is_fitted_alone_on_its_own_onset(two_pushes):
     F, X = two_pushes["force"], two_pushes["position"]
     measured = F.copy()
     measured[_episodes(F != 0.0)[0][1] :] += 0.4  # a sensor bias b_2 = 0.4 N after the first contact
-    trace = Rls(RlsParams(forgetting=1.0, initial_covariance=NO_PRIOR)).run({"force": measured, "position": X})
+    p = RlsParams(forgetting=1.0, onset="thesis", initial_covariance=NO_PRIOR)
+    trace = Rls(p).run({"force": measured, "position": X})
     episodes = _episodes(trace.extra["contact"] > 0)
     assert len(episodes) == 2
     for s, stop in episodes:
@@ -185,7 +196,7 @@ def test_thesis_sec_7_3_4_episodes_of_the_same_object_disagree_when_the_bias_cha
     for bias in (0.0, 0.2):
         measured = F.copy()
         measured[b1:] += bias
-        est = Rls(RlsParams(threshold=0.0)).run({"force": measured, "position": X}).estimate
+        est = Rls(RlsParams(threshold=0.0, onset="thesis")).run(_timed(measured, X)).estimate
         medians[bias] = [np.median(est[b - (b - a) // 5 : b]) for a, b in ((a1, b1), (a2, b2))]
     np.testing.assert_allclose(medians[0.0], K_TRUE, rtol=0.01)
     assert medians[0.2][0] == medians[0.0][0]
@@ -208,13 +219,13 @@ def test_joint_fit_recovers_stiffness_and_rest_position_without_noise(clean_cont
 @pytest.mark.parametrize("bias", [0.3, -0.3])
 def test_joint_fit_puts_a_constant_bias_into_the_offset(clean_contact, bias):
     """F + b = K (X - X0) + b = a X + b': K exact, apparent rest position X0 - b/K."""
-    signals = {"force": clean_contact["force"] + bias, "position": clean_contact["position"]}
+    signals = {**clean_contact, "force": clean_contact["force"] + bias}
     trace = RlsJoint(RlsParams(initial_covariance=NO_PRIOR)).run(signals)
     first = int(np.flatnonzero(np.abs(signals["force"]) > 0.5)[0])
     np.testing.assert_allclose(trace.estimate[first + 1 :], K_TRUE, rtol=1e-9)
     np.testing.assert_allclose(trace.extra["x0"][first + 1 :], -bias / K_TRUE, rtol=1e-7)
     # rls, with its contact detection and onset X0_hat, is biased by the same sensor bias
-    rls = Rls(RlsParams(initial_covariance=NO_PRIOR)).run(signals).estimate
+    rls = Rls(RlsParams(onset="thesis", initial_covariance=NO_PRIOR)).run(signals).estimate
     assert abs(rls[-1] / K_TRUE - 1.0) > 0.02
 
 
@@ -238,7 +249,7 @@ def _random_contacts(n: int, seed: int) -> dict[str, np.ndarray]:
     v = np.cumsum(rng.standard_normal(n)) * 2e-6
     v -= np.convolve(v, np.ones(2001) / 2001, mode="same")  # keep the motion bounded
     X = np.cumsum(v) * 0.05 + 1e-4
-    return {"force": K_TRUE * np.minimum(X, 0.0) + rng.standard_normal(n) * 0.04, "position": X}
+    return _timed(K_TRUE * np.minimum(X, 0.0) + rng.standard_normal(n) * 0.04, X)
 
 
 @pytest.fixture(scope="module")
@@ -299,7 +310,7 @@ def test_reset_restarts_the_estimator(cls, varied_logs):
     est = cls()
     first, _ = _step_trace(est, signals, ())
     for k in range(50):  # leave some state behind
-        est.step({"force": -5.0, "position": -1e-3 * k})
+        est.step({"force": -5.0, "position": -1e-3 * k, "t": 1e3 + 1e-3 * k})
     again, _ = _step_trace(est, signals, ())  # _step_trace calls reset()
     np.testing.assert_array_equal(first, again)
 
@@ -317,6 +328,11 @@ def test_reset_restarts_the_estimator(cls, varied_logs):
         ("forgetting", 1.01),
         ("forgetting", -0.5),
         ("forgetting", math.nan),
+        ("memory_s", 0.0),
+        ("memory_s", -1.0),
+        ("memory_s", math.inf),
+        ("memory_s", math.nan),
+        ("onset", "late"),
         ("initial_covariance", 0.0),
         ("initial_covariance", -1.0),
         ("initial_covariance", math.inf),
@@ -329,10 +345,20 @@ def test_params_validation_names_the_key(key, value):
 
 def test_default_params():
     p = RlsParams()
-    assert (p.threshold, p.forgetting, p.initial_covariance) == (0.5, 0.995, 1e12)
+    assert (p.threshold, p.memory_s, p.forgetting, p.onset, p.initial_covariance) == (0.5, 0.24, None, "anchored", 1e12)
     assert RlsParams(forgetting=1, threshold=0).forgetting == 1.0 and isinstance(
         RlsParams(threshold=1).threshold, float
     )
+    # the default memory is the former default 0.995 per sample at the thesis's 1.2 ms, to 0.3 %
+    assert -1.2e-3 / math.log(0.995) == pytest.approx(p.memory_s, rel=3e-3)
+    assert RlsParams(forgetting=0.99).memory_s is None and RlsParams(memory_s=2).memory_s == 2.0
+    assert Rls().required_signals == ("force", "position", "t")
+    assert RlsJoint(RlsParams(forgetting=0.99)).required_signals == ("force", "position")
+
+
+def test_memory_and_forgetting_together_are_refused():
+    with pytest.raises(ConfigError, match=r"^\[rls\] memory_s .* and forgetting .* give one"):
+        RlsParams(memory_s=0.5, forgetting=0.99)
 
 
 @pytest.mark.parametrize("cls", [Rls, RlsJoint])
@@ -344,7 +370,7 @@ def test_missing_position_is_reported(cls):
 @pytest.mark.parametrize("cls", [Rls, RlsJoint])
 def test_mismatched_shapes_are_rejected(cls):
     with pytest.raises(ValueError, match="position"):
-        cls().run({"force": np.zeros(10), "position": np.zeros(9)})
+        cls().run({"force": np.zeros(10), "position": np.zeros(9), "t": np.arange(10.0)})
 
 
 @pytest.mark.parametrize("cls", [Rls, RlsJoint])
@@ -360,8 +386,8 @@ def test_run_does_not_modify_its_inputs(cls, varied_logs):
 
 @pytest.mark.parametrize("cls", [Rls, RlsJoint])
 def test_empty_and_free_space_logs(cls):
-    assert cls().run({"force": np.zeros(0), "position": np.zeros(0)}).estimate.shape == (0,)
-    trace = cls().run({"force": np.full(20, 0.1), "position": np.linspace(0, 1, 20)})
+    assert cls().run(_timed(np.zeros(0), np.zeros(0))).estimate.shape == (0,)
+    trace = cls().run(_timed(np.full(20, 0.1), np.linspace(0, 1, 20)))
     np.testing.assert_array_equal(trace.estimate, np.zeros(20))
     assert np.all(np.isnan(trace.extra["x0"]))
 
@@ -377,7 +403,7 @@ def test_empty_and_free_space_logs(cls):
 )
 def test_joint_fit_x0_is_never_infinite_where_the_slope_is_within_rounding_of_zero(force, position):
     """X_0 = X_r - c/a overflows for a subnormal a: it is NaN (undefined), as for a = 0, in both paths."""
-    signals = {"force": np.array(force), "position": np.array(position)}
+    signals = _timed(force, position)
     est = RlsJoint()
     trace = est.run(signals)
     assert np.isfinite(trace.estimate).all()

@@ -34,7 +34,9 @@ def comparison(tmp_path_factory):
     log = folder / "transitions.csv"
     simulate_to_file(build_scenario("contact", ScenarioOptions(**RUN)), log, scenario="contact")
     config = folder / "compare.toml"
-    config.write_text(dump_toml({"coba": {"gains": [0.01, 0.0]}, "rls": {"threshold": 0.0, "forgetting": 0.9995}}))
+    config.write_text(
+        dump_toml({"coba": {"gains": [0.01, 0.0]}, "rls": {"threshold": 0.0, "forgetting": 0.9995, "onset": "thesis"}})
+    )
     return compare_logs([log], estimators=["coba"], baseline="rls", user=UserConfig.load(config))
 
 

@@ -27,7 +27,7 @@ KEYS = {
     "model": ["ts", "kd", "tau_f", "nominal_stiffness", "r_noise", "q_noise", "delay"],
     "coba": ["candidates", "gains", "g_min", "compensate", "compensation_tau", "initial_state", "initial_estimate"],
     "asba": ["candidates", "t_i", "w", "w2", "t_l", "t_lse", "t_u", "t_o", "initial_estimate", "cache"],
-    "rls": ["threshold", "forgetting", "initial_covariance"],
+    "rls": ["threshold", "memory_s", "forgetting", "onset", "initial_covariance"],
     "anne": ["model", "order", "neighbours", "initial_estimate"],
     "signals": list(CANONICAL_SIGNALS),
     "log": ["axis", "time", "offsets", "resample"],

@@ -55,7 +55,8 @@ SPECIAL = (0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, 1e300, -
 
 @st.composite
 def signal_sets(draw, magnitude=finite, max_len=60, bound=math.inf):
-    """force, command, reference, position, active_state of one length; sometimes constant or zero."""
+    """force, command, reference, position, active_state of one length; sometimes constant or zero;
+    and stamps t that never go backwards: uniform, or irregular periods with repeats and gaps."""
     n = draw(st.sampled_from([0, 1, 2, 3]) | st.integers(4, max_len))
     special = st.sampled_from([v for v in SPECIAL if abs(v) <= bound])
     out = {}
@@ -70,6 +71,11 @@ def signal_sets(draw, magnitude=finite, max_len=60, bound=math.inf):
         else:
             arr = np.array(draw(st.lists(magnitude, min_size=n, max_size=n)), dtype=float)
         out[name] = arr
+    if draw(st.booleans()):
+        out["t"] = np.arange(n) * 1.2e-3
+    else:
+        periods = st.sampled_from([0.0, 1e-9, 0.015, 0.08, 5.0]) | st.floats(0.0, 10.0)
+        out["t"] = 1e3 + np.cumsum(np.array(draw(st.lists(periods, min_size=n, max_size=n)), dtype=float))
     return out
 
 
@@ -128,6 +134,7 @@ SUBNORMAL_SLOPE = {
     "reference": np.zeros(4),
     "position": np.array([0.0, 0.0, 0.0, 5e-324]),
     "active_state": np.zeros(4),
+    "t": np.arange(4) * 1.2e-3,
 }
 
 
@@ -329,10 +336,10 @@ def test_asba_with_any_valid_parameters_works_or_raises_our_error(
 
 def test_rls_step_on_huge_positions_does_not_crash():
     est = Config().estimator("rls")
-    assert math.isfinite(est.step({"force": 1.0, "position": 0.0}))
+    assert math.isfinite(est.step({"force": 1.0, "position": 0.0, "t": 0.0}))
     for X in (1e300, -1e300):
         with pytest.raises(BadSamplesError, match="position"):
-            est.step({"force": 1.0, "position": X})
+            est.step({"force": 1.0, "position": X, "t": 1.0})
 
 
 @ROBUST

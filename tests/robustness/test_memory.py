@@ -46,6 +46,7 @@ def _signals(n: int) -> dict[str, np.ndarray]:
         "position": 1e-3 * np.sin(k * TS),
         "reference": np.where(k % 2000 < 1000, -5.0, -10.0),
         "active_state": 1e-3 * rng.normal(size=n),
+        "t": k * TS,
     }
 
 

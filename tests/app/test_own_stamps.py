@@ -1,0 +1,105 @@
+"""rls and rls-joint on a log's own, irregular stamps from the command line; the model-based
+estimators' refusals, which name what can run instead."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.cli_helpers import invoke, ok, one_line_error
+from tests.palpation_like import least_squares_slope, palpation_log
+
+
+def _csv(path, columns: dict[str, np.ndarray]):
+    np.savetxt(
+        path, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="", fmt="%.10g"
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def palpation(tmp_path_factory):
+    """A 66 Hz palpation-like CSV (periods 14-20 ms, gaps up to 80 ms) with no sidecar: force and
+    position only, as a recording brings them; it starts off the surface."""
+    log = palpation_log(4, mean_depth=1.5e-3, amplitude=2.5e-3, press_hz=2.0)
+    assert abs(log.force[0]) < 0.5
+    path = _csv(
+        tmp_path_factory.mktemp("logs") / "palpation.csv", {"t": log.t, "force": log.force, "position": log.position}
+    )
+    return path, log
+
+
+def test_rls_and_rls_joint_run_on_the_logs_own_stamps(palpation, tmp_path):
+    """Issue: both were refused ("sampled every 0.0151 s ... the model's ts is 0.0012 s") unless
+    --resample or [model] ts was given; now they run on the stamps as they are."""
+    path, log = palpation
+    result = ok(invoke("estimate", path, "-e", "rls", "-e", "rls-joint", "--no-plots", "-o", tmp_path / "out"))
+    assert "ran on the log's own time stamps" in result.stdout
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert 60 < summary["time"]["rate_hz"] < 70
+    assert summary["time"]["max_jitter_s"] > 0.04  # the gaps are recorded, not hidden
+    assert summary["samples"] == log.t.size  # nothing resampled
+    slope = least_squares_slope(log)
+    for name in ("rls", "rls-joint"):
+        assert summary["estimators"][name]["median_in_contact"] == pytest.approx(slope, rel=0.3), name
+    assert summary["config"]["rls"]["memory_s"] == 0.24 and "forgetting" not in summary["config"]["rls"]
+
+
+def test_with_resample_rls_runs_on_the_model_grid_as_before(palpation, tmp_path):
+    path, log = palpation
+    result = ok(invoke("estimate", path, "-e", "rls", "--resample", "--no-plots", "-o", tmp_path / "out"))
+    assert "resampled" in result.stdout and "own time stamps" not in result.stdout
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["time"]["rate_hz"] == pytest.approx(1 / 0.0012)
+
+
+@pytest.mark.parametrize("estimators", [("coba",), ("coba", "rls")])
+def test_model_based_estimators_still_need_a_uniform_period_and_say_what_can_run(palpation, tmp_path, estimators):
+    path, log = palpation
+    with_command = _csv(
+        tmp_path / "cmd.csv", {"t": log.t, "force": log.force, "position": log.position, "command": log.force}
+    )
+    args = [a for name in estimators for a in ("-e", name)]
+    one_line_error(
+        invoke("estimate", with_command, *args, "--no-plots", "-o", tmp_path / "out"),
+        "the model's ts is 0.0012 s",
+        "coba runs the controller's model and needs a sample every [model] ts",
+        "rls, rls-joint run on the log's own stamps",
+    )
+    assert not (tmp_path / "out").exists()
+
+
+def test_stamps_that_go_backwards_are_refused_on_the_logs_own_stamps(palpation, tmp_path):
+    path, log = palpation
+    t = log.t.copy()
+    t[100] = t[98]
+    bad = _csv(tmp_path / "back.csv", {"t": t, "force": log.force, "position": log.position})
+    one_line_error(
+        invoke("estimate", bad, "-e", "rls-joint", "--no-plots", "-o", tmp_path / "out"),
+        "row 102",
+        "goes backwards",
+        "sort the log by time, or pass --resample",
+    )
+
+
+def test_memory_and_forgetting_in_one_file_are_refused_and_a_higher_layer_replaces_the_other(palpation, tmp_path):
+    path, log = palpation
+    both = tmp_path / "both.toml"
+    both.write_text("[rls]\nmemory_s = 0.5\nforgetting = 0.99\n")
+    one_line_error(invoke("estimate", path, "-e", "rls", "-c", both, "-o", tmp_path / "o1"), "memory_s", "give one")
+    # the log's sidecar asks for a per-sample forgetting; -c gives a memory in seconds: -c wins
+    side = tmp_path / "side"
+    side.mkdir()
+    log_path = side / "run.csv"
+    log_path.write_bytes(path.read_bytes())
+    (side / "run.toml").write_text("[rls]\nforgetting = 0.99\n")
+    user = tmp_path / "user.toml"
+    user.write_text("[rls]\nmemory_s = 0.5\n")
+    ok(invoke("estimate", log_path, "-e", "rls", "-c", user, "--no-plots", "-o", tmp_path / "o2"))
+    config = json.loads((tmp_path / "o2" / "summary.json").read_text())["config"]["rls"]
+    assert config["memory_s"] == 0.5 and "forgetting" not in config
+    ok(invoke("estimate", log_path, "-e", "rls", "--no-plots", "-o", tmp_path / "o3"))
+    config = json.loads((tmp_path / "o3" / "summary.json").read_text())["config"]["rls"]
+    assert config["forgetting"] == 0.99 and "memory_s" not in config
