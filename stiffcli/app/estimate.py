@@ -178,7 +178,7 @@ def _prepare_axis(log: Log, base: Config, names: Sequence[str]) -> tuple[Log, Co
     built = [config.estimator(name) for name in names]
     if any("active_state" in est.required_signals for est in built):
         log = with_active_state(log, config)
-    check_signals(log, built)
+    check_signals(log, built, config)
     return log, config, built
 
 

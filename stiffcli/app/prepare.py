@@ -56,15 +56,29 @@ def estimator_signals(log: Log) -> dict[str, np.ndarray]:
     return {**log.signals, STAMPS: log.t}
 
 
-def check_signals(log: Log, estimators: Sequence[Estimator]) -> None:
-    """Raise UnavailableSignalError for the first signal an estimator needs that the log lacks,
-    with the reason a message log could not map it."""
+def check_signals(log: Log, estimators: Sequence[Estimator], config: Config) -> None:
+    """Raise UnavailableSignalError for the first estimator that needs signals the log lacks,
+    naming every one of them at once (with the reason a message log could not map one) and the
+    estimators that can run on the signals the log has."""
     signals = estimator_signals(log)
+    have = set(signals)
+    if {"force", "command"} <= have:
+        have.add("active_state")  # what with_active_state recomputes for the estimators that need it
     for est in estimators:
-        for name in est.required_signals:
-            if name not in signals and name in log.unresolved:
-                raise UnavailableSignalError(f"{est.name} needs {name!r}: {log.unresolved[name]}")
-        require_signals(signals, est.required_signals, est.name)
+        missing = [n for n in est.required_signals if n not in signals]
+        if not missing:
+            continue
+        others = [n for n in registry.runnable(have, config.estimator) if n != est.name]
+        instead = f"; {', '.join(others)} can run on this log" if others else ""
+        if "active_state" in missing:
+            instead = "; 'active_state' is recomputed from force and command when the log has both" + instead
+        if any(n in log.unresolved for n in missing):
+            reasons = "; ".join(
+                f"{n!r}: {log.unresolved[n]}" if n in log.unresolved else f"{n!r}, which the log does not have"
+                for n in missing
+            )
+            raise UnavailableSignalError(f"{est.name} needs {reasons}{instead}")
+        require_signals(signals, tuple(missing), est.name, instead=instead)
 
 
 def finite_truth(log: Log) -> np.ndarray | None:

@@ -54,16 +54,24 @@ class Estimator(Protocol):
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace: ...
 
 
-def require_signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str) -> None:
-    """Raise UnavailableSignalError (a MissingSignalError) naming the first signal of ``names`` that
-    ``signals`` lacks."""
-    for name in names:
-        if name not in signals:
-            have = ", ".join(sorted(set(signals) - {"t"})) or "none"  # (the stamps are no mapped signal)
-            raise UnavailableSignalError(
-                f"{who} needs the signal {name!r}, which the log does not have (it has: {have}); "
-                f'map it with [signals] {name} = "COLUMN" in the config or --signal {name}=COLUMN'
-            )
+def require_signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str, *, instead: str = "") -> None:
+    """Raise UnavailableSignalError (a MissingSignalError) naming every signal of ``names`` that
+    ``signals`` lacks, at once; ``instead`` ends the message (what can run instead)."""
+    missing = [name for name in names if name not in signals]
+    if not missing:
+        return
+    have = ", ".join(sorted(set(signals) - {"t"})) or "none"
+    if len(missing) == 1:
+        (name,) = missing
+        raise UnavailableSignalError(
+            f"{who} needs the signal {name!r}, which the log does not have (it has: {have}); "
+            f'map it with [signals] {name} = "COLUMN" in the config or --signal {name}=COLUMN{instead}'
+        )
+    listed = ", ".join(repr(n) for n in missing[:-1]) + f" and {missing[-1]!r}"
+    raise UnavailableSignalError(
+        f"{who} needs the signals {listed}, which the log does not have (it has: {have}); "
+        f'map each with [signals] NAME = "COLUMN" in the config or --signal NAME=COLUMN{instead}'
+    )
 
 
 # Signals an estimator reads from a sample when they are there (the controller's K_sn).

@@ -7,12 +7,12 @@ one ``EstimatorSpec`` line below.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
-from stiffcli.errors import ConfigError, did_you_mean
+from stiffcli.errors import ConfigError, StiffcliError, did_you_mean
 from stiffcli.estimators.anne import Anne, AnneModel, AnneParams
 from stiffcli.estimators.asba import Asba, AsbaParams
 from stiffcli.estimators.base import Estimator
@@ -29,6 +29,7 @@ __all__ = [
     "build",
     "online_names",
     "own_stamps_names",
+    "runnable",
     "spec",
 ]
 
@@ -126,3 +127,22 @@ def online_names() -> tuple[str, ...]:
 def own_stamps_names() -> tuple[str, ...]:
     """The estimators that run on a log's own stamps, without a uniform period."""
     return tuple(name for name, s in ESTIMATORS.items() if not s.uniform_period)
+
+
+def runnable(available: Collection[str], built: Callable[[str], Estimator]) -> tuple[str, ...]:
+    """The estimators whose required signals are all in ``available``, in the table's order.
+
+    ``built(name)`` makes an estimator as the run would: its parameters decide what it needs (COBA
+    with ``compensate`` needs the active state), and one that cannot be built (ANNE without a
+    model file) cannot run.
+    """
+    have = set(available)
+    names = []
+    for name in ESTIMATORS:
+        try:
+            needs = built(name).required_signals
+        except StiffcliError:
+            continue
+        if set(needs) <= have:
+            names.append(name)
+    return tuple(names)

@@ -201,7 +201,7 @@ def test_compensation_without_active_state_or_command_names_what_is_missing(tmp_
     path.write_text(csv_text(t, {"force": np.zeros(200)}))
     cfg = tmp_path / "c.toml"
     cfg.write_text("[coba]\ncompensate = true\n")
-    with pytest.raises(MissingSignalError, match="coba needs the signal 'command'"):
+    with pytest.raises(MissingSignalError, match="coba needs the signals 'command' and 'active_state'"):
         estimate_log(path, user=UserConfig.load(cfg))
 
 

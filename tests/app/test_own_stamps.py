@@ -4,12 +4,15 @@ estimators' refusals, which name what can run instead."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.cli_helpers import invoke, ok, one_line_error
 from tests.palpation_like import least_squares_slope, palpation_log
+
+SAMPLE_MCAP = Path(__file__).resolve().parents[2] / "sample_logs" / "sponge_contact_ks500.mcap"
 
 
 def _csv(path, columns: dict[str, np.ndarray]):
@@ -103,3 +106,58 @@ def test_memory_and_forgetting_in_one_file_are_refused_and_a_higher_layer_replac
     ok(invoke("estimate", log_path, "-e", "rls", "--no-plots", "-o", tmp_path / "o3"))
     config = json.loads((tmp_path / "o3" / "summary.json").read_text())["config"]["rls"]
     assert config["forgetting"] == 0.99 and "memory_s" not in config
+
+
+# --- refusals that point to what can run ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def force_position(tmp_path_factory):
+    """A uniform 833 Hz log of force and position only (no command, no reference)."""
+    rng = np.random.default_rng(41)
+    t = np.arange(3000) * 0.0012
+    X = 1e-3 - 4e-3 * np.sin(np.pi * t / t[-1])
+    F = np.minimum(800.0 * X, 0.0) + rng.standard_normal(t.size) * 0.04
+    return _csv(tmp_path_factory.mktemp("fp") / "fp.csv", {"t": t, "force": F, "position": X})
+
+
+def test_coba_on_a_force_position_log_names_rls_and_rls_joint(force_position, tmp_path):
+    one_line_error(
+        invoke("estimate", force_position, "-e", "coba", "-o", tmp_path / "out"),
+        "coba needs the signal 'command'",
+        "(it has: force, position)",
+        "; rls, rls-joint can run on this log",
+    )
+
+
+def test_asba_names_every_signal_it_lacks_at_once_and_its_alternatives(force_position, tmp_path):
+    line = one_line_error(
+        invoke("estimate", force_position, "-e", "asba", "-o", tmp_path / "out"),
+        "asba needs the signals 'reference' and 'active_state'",
+        "'active_state' is recomputed from force and command when the log has both",
+        "; rls, rls-joint can run on this log",
+    )
+    assert "coba" not in line and "anne" not in line
+
+
+def test_the_alternatives_follow_the_signals_the_log_has(tmp_path):
+    """force and command, no reference: asba is refused and every estimator on force and command
+    is named (anne only with its model file); rls needs the position it lacks."""
+    t = np.arange(2000) * 0.0012
+    log = _csv(tmp_path / "fc.csv", {"t": t, "force": np.sin(t), "command": np.cos(t)})
+    line = one_line_error(
+        invoke("estimate", log, "-e", "asba", "-o", tmp_path / "out"),
+        "asba needs the signal 'reference'",
+        "; coba, coba-window can run on this log",
+    )
+    assert "rls" not in line and "anne" not in line
+
+
+def test_a_message_log_names_why_a_signal_is_unmapped_and_what_can_run(tmp_path):
+    """The sample MCAP has a position on every axis but a command on z only: on axis x coba-window
+    gets the mapping's reason and the estimators that can run there."""
+    one_line_error(
+        invoke("estimate", SAMPLE_MCAP, "--axis", "x,z", "-e", "coba-window", "-o", tmp_path / "o"),
+        "axis x: coba-window needs 'command': no topic of",
+        "; rls, rls-joint can run on this log",
+    )
