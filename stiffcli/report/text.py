@@ -6,6 +6,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from stiffcli.estimators import registry
 from stiffcli.io import sidecar_path
 
 if TYPE_CHECKING:  # the results rendered here; each command imports only its own application module
@@ -60,8 +61,10 @@ def estimate_lines(result: EstimateResult, target: Path) -> Iterator[str]:
     for a in result.axes:
         for name, s in a.summaries.items():
             yield _estimator_line(f"{a.axis} {name}" if result.several else name, s)
-    period = result.config.model.ts
     for a in result.axes:
+        # the controller's period, or the log's own median period where only rls and rls-joint ran
+        own = not any(registry.spec(name).uniform_period for name in a.summaries)
+        period = a.time.median_period if own else result.config.model.ts
         for name, rep in a.online.items():
             label = f"{a.axis} {name}" if result.several else name
             same = "equals" if rep.max_difference <= 1e-9 else "DIFFERS from"

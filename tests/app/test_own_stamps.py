@@ -50,6 +50,15 @@ def test_rls_and_rls_joint_run_on_the_logs_own_stamps(palpation, tmp_path):
     assert summary["config"]["rls"]["memory_s"] == 0.24 and "forgetting" not in summary["config"]["rls"]
 
 
+def test_online_replay_compares_with_the_logs_own_period(palpation, tmp_path):
+    """On the log's own stamps the period a step must beat is the log's (15.1 ms here), not the
+    model's default 1.2 ms."""
+    path, log = palpation
+    result = ok(invoke("estimate", path, "-e", "rls-joint", "--online", "--no-plots", "-o", tmp_path / "out"))
+    median = float(np.median(np.diff(log.t)))
+    assert f"(the period is {median * 1e6:.4g} µs)" in result.stdout and "1200 µs" not in result.stdout
+
+
 def test_with_resample_rls_runs_on_the_model_grid_as_before(palpation, tmp_path):
     path, log = palpation
     result = ok(invoke("estimate", path, "-e", "rls", "--resample", "--no-plots", "-o", tmp_path / "out"))
