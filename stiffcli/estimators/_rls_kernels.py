@@ -8,7 +8,7 @@ step path, so ``run()`` equals a loop over ``step()`` to the last bit. Imported 
 baseline runs, so the command line does not pay numba's start-up otherwise.
 
 The forgetting of sample k is ``lam`` when ``memory`` is 0 (a per-sample factor), else
-exp(-(t_k - t_{k-1}) / memory) from the log's own stamps (1 at k = 0).
+exp((t_k - t_{k-1}) * (-1 / memory)) from the log's own stamps (1 at k = 0).
 """
 
 from __future__ import annotations
@@ -18,16 +18,31 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["rls_joint_kernel", "rls_kernel"]
+__all__ = ["first_bad_stamp", "rls_joint_kernel", "rls_kernel"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _forgetting(t: np.ndarray, k: int, lam: float, memory: float) -> float:
+def _forgetting(t: np.ndarray, N: int, lam: float, memory: float) -> np.ndarray:
+    """The forgetting of every sample, shape (N,), in one pass (off the recursion's dependency chain)."""
+    w = np.empty(N)
     if memory == 0.0:
-        return lam
-    if k == 0:
-        return 1.0
-    return math.exp(-(t[k] - t[k - 1]) / memory)
+        w[:] = lam
+        return w
+    if N > 0:
+        w[0] = 1.0
+    scale = -1.0 / memory
+    for k in range(1, N):
+        w[k] = math.exp((t[k] - t[k - 1]) * scale)
+    return w
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def first_bad_stamp(t: np.ndarray) -> int:
+    """The first stamp that is not finite or is smaller than the one before it; -1 if none."""
+    for k in range(t.shape[0]):
+        if not math.isfinite(t[k]) or (k > 0 and t[k] < t[k - 1]):
+            return k
+    return -1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -44,6 +59,7 @@ def rls_kernel(
     Fs = 0.0
     K = 0.0
     S = 1.0 / P0
+    lam_k = _forgetting(t, N, lam, memory)
     for k in range(N):
         f = F[k]
         xk = X[k]
@@ -60,7 +76,7 @@ def rls_kernel(
             K = 0.0
             S = 1.0 / P0
         x = xk - Xs
-        S = _forgetting(t, k, lam, memory) * S + x * x
+        S = lam_k[k] * S + x * x
         if x != 0.0:
             K = K + (x / S) * ((f - Fs) - x * K)
         est[k] = K
@@ -90,13 +106,14 @@ def rls_joint_kernel(
     R11 = 1.0 / P0
     r0 = 0.0
     r1 = 0.0
+    lam_k = _forgetting(t, N, lam, memory)
     for k in range(N):
         f = F[k]
         if abs(f) > threshold:
             if not started:
                 started = True
                 X_r = X[k]
-            w = _forgetting(t, k, lam, memory)
+            w = lam_k[k]
             phi0 = X[k] - X_r
             R00 = w * R00 + phi0 * phi0
             R01 = w * R01 + phi0

@@ -128,11 +128,11 @@ def _signals(signals: Mapping[str, np.ndarray], names: tuple[str, ...], who: str
             )
     check_magnitudes(dict(zip(names[:2], arrays, strict=False)), names[:2], who)
     if len(arrays) > 2:
-        t = arrays[2]
-        bad = ~np.isfinite(t)
-        bad[1:] |= t[1:] < t[:-1]
-        if bad.any():
-            _bad_stamp(who, int(np.argmax(bad)), float(t[int(np.argmax(bad))]))
+        from stiffcli.estimators._rls_kernels import first_bad_stamp
+
+        k = int(first_bad_stamp(arrays[2]))
+        if k >= 0:
+            _bad_stamp(who, k, float(arrays[2][k]))
     return arrays if len(arrays) > 2 else (*arrays, np.zeros(0))
 
 
@@ -150,6 +150,7 @@ class _Forgetting:
 
     def __init__(self, params: RlsParams, who: str) -> None:
         self.lam, self.memory = params.kernel_forgetting()
+        self.scale = -1.0 / self.memory if self.memory else 0.0  # as the compiled paths compute it
         self.who = who
         self.t_prev = math.nan
 
@@ -163,7 +164,7 @@ class _Forgetting:
         first = math.isnan(self.t_prev)
         if not (math.isfinite(t) and (first or t >= self.t_prev)):
             _bad_stamp(self.who, None, t)
-        lam = 1.0 if first else math.exp(-(t - self.t_prev) / self.memory)
+        lam = 1.0 if first else math.exp((t - self.t_prev) * self.scale)  # exp(-(t_k - t_{k-1}) / tau)
         self.t_prev = t
         return lam
 
