@@ -22,9 +22,11 @@ from stiffcli.analysis.summary import Episode, EstimateSummary, summarize_estima
 from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning
 from stiffcli.app.normal import read_along_normal
 from stiffcli.app.prepare import (
+    STAMPS,
     check_finite,
     check_nominal_stiffness,
     check_signals,
+    estimator_signals,
     finite_truth,
     on_time_base,
     trim_leading,
@@ -157,7 +159,8 @@ def estimate_log(
         with _on_axis(ax, several):
             prepared[ax] = _prepare_axis(log, base, names)
     # every axis starts where the last of them has all its signals, so that they share one time base
-    needed = {ax: sorted({n for est in built for n in est.required_signals}) for ax, (_, _, built) in prepared.items()}
+    # (the stamps are checked with the time base)
+    needed = {ax: sorted({n for e in b for n in e.required_signals} - {STAMPS}) for ax, (_, _, b) in prepared.items()}
     start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
     results = []
     for ax, (log, config, built) in prepared.items():
@@ -193,14 +196,14 @@ def _prepare_axis(log: Log, base: Config, names: Sequence[str]) -> tuple[Log, Co
     built = [config.estimator(name) for name in names]
     if any("active_state" in est.required_signals for est in built):
         log = with_active_state(log, config)
-    check_signals(log, built)
+    check_signals(log, built, config)
     return log, config, built
 
 
 def _estimate_axis(
     path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str], *, online: bool
 ) -> AxisEstimate:
-    log, time = on_time_base(path, log, config)
+    log, time = on_time_base(path, log, config, built)
     check_finite(log, needed)
     force = log.signals.get("force")
     contact = None
@@ -233,16 +236,16 @@ def _with_force_sign(
     users = [est.name for est in built if "position" in est.required_signals]
     position, force = log.signals.get("position"), log.signals.get("force")
     if not users or position is None or force is None or contact is None:
-        return log, log.signals
+        return log, estimator_signals(log)
     found = force_position_sign(force, position, contact)
     if (force_sign or found) != -1:
-        return log, log.signals
+        return log, estimator_signals(log)
     why = "[contact] force_sign = -1" if force_sign else "the force falls as the position rises in contact"
     note = (
         f"{why} (the reaction on the tool, F = -K (X - X0)): {' and '.join(users)} fitted the force against "
         "the mirrored position" + ("" if force_sign else "; set [contact] force_sign = 1 to keep the log's sign")
     )
-    return replace(log, notes=log.notes + (note,)), {**log.signals, "position": -position}
+    return replace(log, notes=log.notes + (note,)), {**estimator_signals(log), "position": -position}
 
 
 def _warnings(

@@ -7,12 +7,12 @@ one ``EstimatorSpec`` line below.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Protocol
 
-from stiffcli.errors import ConfigError, did_you_mean
+from stiffcli.errors import ConfigError, StiffcliError, did_you_mean
 from stiffcli.estimators.anne import Anne, AnneModel, AnneParams
 from stiffcli.estimators.asba import Asba, AsbaParams
 from stiffcli.estimators.base import Estimator
@@ -21,7 +21,17 @@ from stiffcli.estimators.coba_window import CobaWindow, CobaWindowParams
 from stiffcli.estimators.rls import Rls, RlsJoint, RlsParams
 from stiffcli.model.params import ModelParams
 
-__all__ = ["DEFAULT_ESTIMATOR", "ESTIMATORS", "EstimatorSpec", "PARAMETER_TABLES", "build", "online_names", "spec"]
+__all__ = [
+    "DEFAULT_ESTIMATOR",
+    "ESTIMATORS",
+    "EstimatorSpec",
+    "PARAMETER_TABLES",
+    "build",
+    "online_names",
+    "own_stamps_names",
+    "runnable",
+    "spec",
+]
 
 
 class Parameters(Protocol):
@@ -43,6 +53,9 @@ class EstimatorSpec:
         online: True when it needs only what the controller has (force, command, K_sn), so it can
             run inside the loop (``simulate --adapt``); False for the position-based baselines.
         colour: its colour in every picture.
+        uniform_period: True when it runs the controller's model, so it needs a sample every
+            ``[model] ts``; False when it runs on the log's own stamps, however irregular (rls and
+            rls-joint: no model, a memory in seconds).
     """
 
     cls: type[Estimator]
@@ -50,6 +63,7 @@ class EstimatorSpec:
     build: Callable[[Any, ModelParams], Estimator]
     online: bool
     colour: str
+    uniform_period: bool = True
 
     @property
     def name(self) -> str:
@@ -72,8 +86,10 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
         EstimatorSpec(Coba, CobaParams, Coba, online=True, colour="#1f77b4"),
         EstimatorSpec(CobaWindow, CobaWindowParams, CobaWindow, online=True, colour="#17becf"),
         EstimatorSpec(Asba, AsbaParams, Asba, online=True, colour="#d62728"),
-        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd"),
-        EstimatorSpec(RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b"),
+        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd", uniform_period=False),
+        EstimatorSpec(
+            RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b", uniform_period=False
+        ),
         EstimatorSpec(Anne, AnneParams, _anne, online=True, colour="#2ca02c"),
     )
 }
@@ -106,3 +122,27 @@ def build(name: str, params: Any, model: ModelParams) -> Estimator:
 def online_names() -> tuple[str, ...]:
     """The estimators that can run inside the controller (``simulate --adapt``)."""
     return tuple(name for name, s in ESTIMATORS.items() if s.online)
+
+
+def own_stamps_names() -> tuple[str, ...]:
+    """The estimators that run on a log's own stamps, without a uniform period."""
+    return tuple(name for name, s in ESTIMATORS.items() if not s.uniform_period)
+
+
+def runnable(available: Collection[str], built: Callable[[str], Estimator]) -> tuple[str, ...]:
+    """The estimators whose required signals are all in ``available``, in the table's order.
+
+    ``built(name)`` makes an estimator as the run would: its parameters decide what it needs (COBA
+    with ``compensate`` needs the active state), and one that cannot be built (ANNE without a
+    model file) cannot run.
+    """
+    have = set(available)
+    names = []
+    for name in ESTIMATORS:
+        try:
+            needs = built(name).required_signals
+        except StiffcliError:
+            continue
+        if set(needs) <= have:
+            names.append(name)
+    return tuple(names)
