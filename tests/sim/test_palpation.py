@@ -157,7 +157,6 @@ def test_a_value_out_of_range_is_one_line(tmp_path, option, value, what):
     assert not (tmp_path / "p.csv").exists()
 
 
-@pytest.mark.xfail(strict=False, reason="needs rls on native stamps and sign detection")
 @pytest.mark.parametrize(("estimator", "within"), [("rls-joint", 0.15), ("rls", 0.30)])
 def test_done_when_position_estimators_find_the_truth_with_no_config(tmp_path, palpation, estimator, within):
     """The issue's acceptance: on the palpation-like log (three axes, tilted normal, reaction sign,
