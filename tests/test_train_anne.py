@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import csv
+import tomllib
 
 import pytest
 
+from stiffcli.config import dump_toml
 from stiffcli.estimators.anne import AnneModel
 from stiffcli.sim.suites import write_anne_suite
 from tests.cli_helpers import invoke
@@ -55,7 +57,9 @@ def test_training_refuses_to_overwrite_and_needs_labels(suite, tmp_path):
         writer = csv.DictWriter(fh, keep, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
-    (nolab / "run.toml").write_text((suite / "train" / "kt0400_ks0600.toml").read_text())
+    sidecar = tomllib.loads((suite / "train" / "kt0400_ks0600.toml").read_text())
+    sidecar.pop("simulate")  # its stiffness_schedule would be the truth too
+    (nolab / "run.toml").write_text(dump_toml(sidecar))
     result = invoke("train-anne", nolab, "-o", tmp_path / "m.pt")
     assert result.exit_code == 1 and "no stiffness signal to train on; use --labels coba" in result.output
     result = invoke("train-anne", nolab, "-o", tmp_path / "m.pt", "--labels", "coba", "--samples-per-run", "100")

@@ -10,6 +10,7 @@ import base64
 import csv
 import json
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from stiffcli.analysis.metrics import estimator_metrics
 from stiffcli.analysis.summary import contact_episodes
 from stiffcli.app.compare import Comparison, compare_logs
 from stiffcli.app.estimate import estimate_log
+from stiffcli.config import dump_toml
 from stiffcli.errors import ConfigError, OutputError, StiffcliError
 from stiffcli.estimators.registry import ESTIMATORS
 from stiffcli.io import csv_text
@@ -66,12 +68,16 @@ CONTACT = dict(ks=500.0, ksn=800.0, duration=1.2, steps=((0.1, -5.0),), noise_st
 
 
 def _drop_columns(src: Path, dst: Path, *columns: str) -> Path:
-    """A copy of a simulated CSV log (and its sidecar) without some columns."""
+    """A copy of a simulated CSV log (and its sidecar) without some columns; without the
+    ``stiffness`` column the sidecar loses its [simulate] table too, whose schedule is the truth."""
     frame = pd.read_csv(src)
     t = frame.pop("t").to_numpy()
     kept = {name: frame[name].to_numpy() for name in frame.columns if name not in columns}
     dst.write_text(csv_text(t, kept))
-    dst.with_suffix(".toml").write_bytes(src.with_suffix(".toml").read_bytes())
+    sidecar = tomllib.loads(src.with_suffix(".toml").read_text())
+    if "stiffness" in columns:
+        sidecar.pop("simulate", None)
+    dst.with_suffix(".toml").write_text(dump_toml(sidecar))
     return dst
 
 
