@@ -8,7 +8,8 @@ step path, so ``run()`` equals a loop over ``step()`` to the last bit. Imported 
 baseline runs, so the command line does not pay numba's start-up otherwise.
 
 The forgetting of sample k is ``lam`` when ``memory`` is 0 (a per-sample factor), else
-exp((t_k - t_{k-1}) * (-1 / memory)) from the log's own stamps (1 at k = 0).
+exp((t_k - t_{k-1}) * (-1 / memory)) from the log's own stamps (1 at k = 0), computed as
+``decay.decay`` computes it for the step path: its series compiled, math.exp beyond the series.
 """
 
 from __future__ import annotations
@@ -18,11 +19,15 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["first_bad_stamp", "rls_joint_kernel", "rls_kernel"]
+from stiffcli.estimators.decay import DECAY_SERIES_BOUND, decay_series
+
+_series = njit(inline="always")(decay_series)
+
+__all__ = ["first_bad_stamp", "forgetting", "rls_joint_kernel", "rls_kernel"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _forgetting(t: np.ndarray, N: int, lam: float, memory: float) -> np.ndarray:
+def forgetting(t: np.ndarray, N: int, lam: float, memory: float) -> np.ndarray:
     """The forgetting of every sample, shape (N,), in one pass (off the recursion's dependency chain)."""
     w = np.empty(N)
     if memory == 0.0:
@@ -31,8 +36,12 @@ def _forgetting(t: np.ndarray, N: int, lam: float, memory: float) -> np.ndarray:
     if N > 0:
         w[0] = 1.0
     scale = -1.0 / memory
-    for k in range(1, N):
-        w[k] = math.exp((t[k] - t[k - 1]) * scale)
+    for k in range(1, N):  # branch-free, so it vectorises: the series of ``decay`` for every period
+        w[k] = _series((t[k] - t[k - 1]) * scale)
+    for k in range(1, N):  # then the gaps, the few periods the series does not cover
+        x = (t[k] - t[k - 1]) * scale
+        if x < -DECAY_SERIES_BOUND:
+            w[k] = math.exp(x)
     return w
 
 
@@ -59,7 +68,7 @@ def rls_kernel(
     Fs = 0.0
     K = 0.0
     S = 1.0 / P0
-    lam_k = _forgetting(t, N, lam, memory)
+    lam_k = forgetting(t, N, lam, memory)
     for k in range(N):
         f = F[k]
         xk = X[k]
@@ -106,7 +115,7 @@ def rls_joint_kernel(
     R11 = 1.0 / P0
     r0 = 0.0
     r1 = 0.0
-    lam_k = _forgetting(t, N, lam, memory)
+    lam_k = forgetting(t, N, lam, memory)
     for k in range(N):
         f = F[k]
         if abs(f) > threshold:

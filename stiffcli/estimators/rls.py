@@ -29,6 +29,7 @@ import numpy as np
 
 from stiffcli.errors import BadSamplesError, ConfigError, check_range
 from stiffcli.estimators.base import MAX_MAGNITUDE, EstimatorTrace, check_magnitudes, require_signals
+from stiffcli.estimators.decay import decay
 
 __all__ = ["RlsParams", "Rls", "RlsJoint"]
 
@@ -164,7 +165,7 @@ class _Forgetting:
         first = math.isnan(self.t_prev)
         if not (math.isfinite(t) and (first or t >= self.t_prev)):
             _bad_stamp(self.who, None, t)
-        lam = 1.0 if first else math.exp((t - self.t_prev) * self.scale)  # exp(-(t_k - t_{k-1}) / tau)
+        lam = 1.0 if first else decay((t - self.t_prev) * self.scale)  # exp(-(t_k - t_{k-1}) / tau)
         self.t_prev = t
         return lam
 

@@ -191,3 +191,35 @@ def test_stamps_that_go_backwards_are_refused(cls, bad):
         _step(est, signals)
     # a per-sample forgetting needs no stamps at all
     cls(RlsParams(forgetting=0.99)).run({"force": signals["force"], "position": signals["position"]})
+
+
+def test_decay_is_exp_to_an_ulp_inside_its_series_and_exp_beyond():
+    """The forgetting exp(-dt / tau) by its series: within one ulp of math.exp on [-1/8, 0], and
+    math.exp itself beyond, where a truncated series would be off."""
+    from stiffcli.estimators.decay import DECAY_SERIES_BOUND, decay, decay_series
+
+    x = -np.random.default_rng(35).uniform(0.0, DECAY_SERIES_BOUND, 20000)
+    ulps = [abs(decay(v) - math.exp(v)) / math.ulp(math.exp(v)) for v in x.tolist()]
+    assert max(ulps) <= 1.0
+    assert decay(-0.0) == 1.0
+    for v in (-0.126, -0.5, -3.0, -800.0):
+        assert decay(v) == math.exp(v)
+    assert abs(decay_series(-3.0) - math.exp(-3.0)) > 1e-6  # why the series stops at 1/8
+
+
+def test_compiled_forgetting_is_the_step_forgetting_bit_for_bit():
+    """The batch path's forgetting of every sample equals the step path's ``decay`` exactly, on
+    stamps with periods inside the series and gaps beyond it."""
+    from stiffcli.estimators._rls_kernels import forgetting
+    from stiffcli.estimators.decay import DECAY_SERIES_BOUND, decay
+
+    rng = np.random.default_rng(36)
+    n = 4000
+    t = np.cumsum(np.where(rng.random(n) < 0.05, rng.uniform(0.03, 0.08, n), rng.uniform(0.014, 0.02, n)))
+    memory = 0.24
+    scale = -1.0 / memory
+    x = np.diff(t) * scale
+    assert (x < -DECAY_SERIES_BOUND).sum() > 50 and (x >= -DECAY_SERIES_BOUND).sum() > 3000
+    expected = np.array([1.0] + [decay(v) for v in ((t[1:] - t[:-1]) * scale).tolist()])
+    got = forgetting(t, n, 1.0, memory)
+    assert np.array_equal(got, expected)
