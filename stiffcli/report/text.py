@@ -56,9 +56,12 @@ def estimate_lines(result: EstimateResult, target: Path) -> Iterator[str]:
     yield f"{log.path.name}: {len(log)} samples at {time.rate_hz:.4g} Hz, {float(log.t[-1] - log.t[0]):.3g} s, {what}"
     yield from (f"  note: {note}" for note in log.notes if not note.startswith("model parameters"))
     if time.jittered:
+        # on a log's own stamps (only rls and rls-joint ran) the periods are counted against their median
+        own = not any(registry.spec(name).uniform_period for name in first.summaries)
+        base = "the median period" if own else "the nominal ts"
         yield (
-            f"  note: {time.jittered} period(s) off the nominal ts by more than 1 % "
-            f"(largest {time.max_jitter:.3g} s); tolerated"
+            f"  note: {time.jittered} period(s) off {base} by more than 1 % "
+            f"(largest {time.max_jitter:.3g} s off it); tolerated"
         )
     for a in result.axes:
         for name, s in a.summaries.items():

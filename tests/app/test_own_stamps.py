@@ -50,6 +50,18 @@ def test_rls_and_rls_joint_run_on_the_logs_own_stamps(palpation, tmp_path):
     assert summary["config"]["rls"]["memory_s"] == 0.24 and "forgetting" not in summary["config"]["rls"]
 
 
+def test_the_jitter_note_counts_against_the_median_period_on_the_logs_own_stamps(palpation, tmp_path):
+    """The note said "period(s) off the nominal ts" although no ts was used: on the log's own
+    stamps the periods are counted against their median, and the note says so."""
+    path, log = palpation
+    result = ok(invoke("estimate", path, "-e", "rls-joint", "--no-plots", "-o", tmp_path / "out"))
+    dt = np.diff(log.t)
+    expected = int(np.count_nonzero(np.abs(dt - np.median(dt)) > 0.01 * np.median(dt)))
+    assert expected > 10
+    assert f"note: {expected} period(s) off the median period by more than 1 %" in result.stdout
+    assert "nominal ts" not in result.stdout
+
+
 def test_online_replay_compares_with_the_logs_own_period(palpation, tmp_path):
     """On the log's own stamps the period a step must beat is the log's (15.1 ms here), not the
     model's default 1.2 ms."""
