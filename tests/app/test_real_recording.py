@@ -25,7 +25,9 @@ RAW_HEAD = ROOT / "tests" / "fixtures" / "phantomdb" / "EF10_0T" / "EF10_0T_A1.c
 
 
 def _converter():
-    spec = importlib.util.spec_from_file_location("convert_phantom_compression", SAMPLES.parent / "convert_phantom_compression.py")
+    spec = importlib.util.spec_from_file_location(
+        "convert_phantom_compression", SAMPLES.parent / "convert_phantom_compression.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -106,7 +108,9 @@ def test_model_based_estimators_say_what_can_run_on_it(estimator, tmp_path):
 
 
 def test_compare_runs_over_the_folder_of_repeats(tmp_path):
-    result = ok(invoke("compare", SAMPLES, "-e", "rls-joint", "--baseline", "rls", "--no-plots", "-o", tmp_path / "cmp"))
+    result = ok(
+        invoke("compare", SAMPLES, "-e", "rls-joint", "--baseline", "rls", "--no-plots", "-o", tmp_path / "cmp")
+    )
     summary = json.loads((tmp_path / "cmp" / "summary.json").read_text())
     assert len(summary["logs"]) == 5
     for stem in (p.stem for p in LOGS):
