@@ -2,7 +2,8 @@
 
 A long log has far more samples than the figure has pixel columns. Each line is drawn through the
 minimum and the maximum of the samples in every pixel column (a min/max envelope), which looks the
-same as drawing every sample — a one-sample spike still shows — at a fraction of the cost.
+same as drawing every sample — a one-sample spike still shows — at a fraction of the cost. Contact
+episodes closer than a pixel are shaded as one span, so the shading too is bounded by the width.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ __all__ = [
     "FigureSpec",
     "draw_figure",
     "envelope",
+    "merge_spans",
     "panel_pixels",
     "plot_axes",
     "prepare_figure",
@@ -60,6 +62,20 @@ def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np
     yy = np.empty(2 * columns)
     yy[0::2], yy[1::2] = lo, hi
     return tt, yy
+
+
+def merge_spans(spans: Sequence[tuple[float, float]], resolution: float) -> list[tuple[float, float]]:
+    """Join time spans (start, end) [s] whose gap is shorter than ``resolution`` [s] (a pixel
+    column: the gap would not show), in time order. Every span stays covered; between any two
+    spans left there is at least ``resolution``, so a figure never shades more spans than it has
+    pixel columns."""
+    merged: list[tuple[float, float]] = []
+    for a, b in sorted(spans):
+        if merged and a - merged[-1][1] < resolution:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    return merged
 
 
 def _robust_limits(series: list[np.ndarray]) -> tuple[float, float]:
@@ -143,7 +159,9 @@ def prepare_figure(*, title: str, t: np.ndarray, panels: Sequence[AxisPanel]) ->
             shown.append(signals["stiffness"])
         if "nominal_stiffness" in signals:
             stiffness.append(line(signals["nominal_stiffness"], color="0.5", lw=1.0, ls=":", label="nominal $K_{sn}$"))
-        spans = [(float(t[e.start]), float(t[e.stop - 1] - t[e.start])) for e in episodes]
+        pixel = float(t[-1] - t[0]) / columns if t.shape[0] else 0.0
+        merged = merge_spans([(float(t[e.start]), float(t[e.stop - 1])) for e in episodes], pixel)
+        spans = [(a, b - a) for a, b in merged]
         out.append(_Column(panel.label, spans, force, stiffness, _robust_limits(shown), panel.contact_rule))
     return FigureSpec(title=title, columns=out)
 
