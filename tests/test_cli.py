@@ -611,7 +611,7 @@ def test_compare_writes_the_report(compare_logs_dir, tmp_path, xdg_cache):
     out = tmp_path / "cmp"
     result = ok(invoke("compare", compare_logs_dir, "-e", "coba", "--baseline", "rls", "-o", out))
     lines = result.stdout.splitlines()
-    assert len(lines) == 3, result.stdout  # one line per log, then where the report is
+    assert len(lines) == 5, result.stdout  # one line per log and estimator, then where the report is
     rows = pd.read_csv(out / "metrics.csv")
     assert sorted(zip(rows["log"], rows["estimator"], strict=True)) == [
         ("contact", "coba"),
@@ -619,12 +619,11 @@ def test_compare_writes_the_report(compare_logs_dir, tmp_path, xdg_cache):
         ("step", "coba"),
         ("step", "rls"),
     ]
-    for line, label in zip(lines[:2], ["contact", "step"], strict=True):
-        assert line.startswith(f"{label}: coba ") and " · rls " in line
-        for name in ("coba", "rls"):
-            (median,) = rows[(rows["log"] == label) & (rows["estimator"] == name)]["episode_medians"]
-            assert f"{name} {float(median):.0f} N/m" in line
-    assert lines[2].startswith(f"wrote {out}/ (") and "metrics.csv" in lines[2]
+    pairs = [("contact", "coba"), ("contact", "rls"), ("step", "coba"), ("step", "rls")]
+    for line, (label, name) in zip(lines[:4], pairs, strict=True):
+        (median,) = rows[(rows["log"] == label) & (rows["estimator"] == name)]["episode_medians"]
+        assert line == f"{label}: {name} {float(median):.0f} N/m"
+    assert lines[4].startswith(f"wrote {out}/ (") and "metrics.csv" in lines[4]
     assert {"metrics.csv", "summary.json", "report.html", "report.md", "contact.png", "step.png"} <= {
         p.name for p in out.iterdir()
     }

@@ -1,5 +1,10 @@
 """The files of ``stiffcli compare``: metrics.csv, tracking.csv, summary.json, the pictures and a
-self-contained report.html with report.md beside it, written whole or not at all."""
+self-contained report.html with report.md beside it, written whole or not at all.
+
+The report grows with the logs and the estimators, not with a log's episodes or samples: the
+episode medians are summarised (count, median, quartiles, range) and listed in full in
+metrics.csv and summary.json; every picture has a fixed size in pixels.
+"""
 
 from __future__ import annotations
 
@@ -19,9 +24,12 @@ from stiffcli.config import dump_toml
 from stiffcli.io.atomic import staged_dir
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 
-__all__ = ["COMPARE_FILES", "write_comparison"]
+__all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "episode_summary", "write_comparison"]
 
 COMPARE_FILES = ("metrics.csv", "tracking.csv", "summary.json", "report.html", "report.md")
+# report.html (without its pictures) and report.md of five logs with four estimators each stay
+# well within this, however long the logs (docs/baselines.md, "Long logs")
+REPORT_BUDGET_BYTES = 200_000
 
 
 def _metric_rows(comp: Comparison) -> list[dict[str, Any]]:
@@ -62,6 +70,18 @@ def _versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             pass
     return out
+
+
+def episode_summary(medians: list[float | None] | None) -> str:
+    """The episode medians [N/m] in a few numbers: the one median, or ``median (IQR q1–q3, range
+    lo–hi)`` of several; "–" for none."""
+    values = np.array([m for m in medians or [] if m is not None], dtype=float)
+    if values.size == 0:
+        return "–"
+    if values.size == 1:
+        return f"{values[0]:.4g}"
+    q1, q2, q3 = np.percentile(values, [25, 50, 75])
+    return f"{q2:.4g} (IQR {q1:.4g}–{q3:.4g}, range {values.min():.4g}–{values.max():.4g})"
 
 
 def _fmt(value: Any) -> str:
@@ -106,7 +126,8 @@ _DEFINITIONS = (
     (
         "episode medians",
         "median estimate in each contact episode (contact: |force − free-space force| above [contact] enter, "
-        "0.5 N by default, with hysteresis)",
+        "0.5 N by default, with hysteresis); with several episodes their median (IQR, range), "
+        "each episode's in metrics.csv",
     ),
 )
 
@@ -153,10 +174,18 @@ def _table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
                 [
                     r["log"],
                     r["estimator"] + (" (baseline)" if r["role"] == "baseline" else ""),
-                    *[_fmt(r.get(k)) if not isinstance(r.get(k), str) else r.get(k, "") for k in _TABLE_KEYS],
+                    *[_cell(r, k) for k in _TABLE_KEYS],
                 ]
             )
     return head, body
+
+
+def _cell(row: dict[str, Any], key: str) -> str:
+    if key == "episode_medians":  # joined by ";" for metrics.csv
+        text = row.get(key) or ""
+        return episode_summary([float(v) if v else None for v in text.split(";")] if text else [])
+    value = row.get(key)
+    return value if isinstance(value, str) else _fmt(value)
 
 
 def _summary(comp: Comparison, versions: dict[str, str]) -> dict[str, Any]:
@@ -368,7 +397,7 @@ def _html(
 <h2>Metrics</h2>
 {_html_table(*_table(rows))}
 <ul>{definitions}</ul>
-<p>The numbers behind every picture are in metrics.csv (definitions: docs/baselines.md).</p>
+<p>The numbers behind every picture are in <a href="metrics.csv">metrics.csv</a> (definitions: docs/baselines.md).</p>
 {tracking_html}
 {skipped}
 <h2>Pictures</h2>

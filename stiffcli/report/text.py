@@ -102,21 +102,35 @@ def source_lines(result: EstimateResult) -> Iterator[str]:
 
 
 def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iterator[str]:
-    """The lines ``compare`` prints: each log's episode medians per estimator, then the files."""
+    """The lines ``compare`` prints: one per log and estimator (its episode median, or a summary of
+    its episode medians: each episode's is in metrics.csv), then the files."""
     for lc in comp.logs:
-        parts = []
         for name in comp.estimators:
             if name in lc.unavailable:
-                parts.append(f"{name} n/a")
+                yield f"{lc.label}: {name} n/a"
                 continue
             med = lc.metrics[name].get("episode_medians") or []
-            text = ", ".join("–" if v is None else f"{v:.0f}" for v in med)
-            parts.append(f"{name} {text} N/m" if med else f"{name} no contact")
-        yield f"{lc.label}: " + " · ".join(parts)
+            if not med:
+                yield f"{lc.label}: {name} no contact"
+            elif len(med) == 1:
+                yield f"{lc.label}: {name} {'–' if med[0] is None else f'{med[0]:.0f}'} N/m"
+            else:
+                yield f"{lc.label}: {name} {_episodes_text(med)} over {len(med)} episodes"
     for path, why in comp.skipped.items():
         yield f"left out {path}: {why}"
     pictures = sum(w.endswith(".png") for w in written)
     yield f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith('.png'))} and {pictures} picture(s))"
+
+
+def _episodes_text(medians: list[float | None]) -> str:
+    """``median 480 N/m (IQR 470–490, range 455–502)`` of the episodes with a median."""
+    import numpy as np
+
+    values = np.array([m for m in medians if m is not None], dtype=float)
+    if values.size == 0:
+        return "–"
+    q1, q2, q3 = np.percentile(values, [25, 50, 75])
+    return f"median {q2:.0f} N/m (IQR {q1:.0f}–{q3:.0f}, range {values.min():.0f}–{values.max():.0f})"
 
 
 def palpation_line(done: SimulatedPalpation) -> str:

@@ -375,9 +375,11 @@ def test_html_is_self_contained(report):
     for name in pngs:
         data = base64.b64encode((out / name).read_bytes()).decode()
         assert f'src="data:image/png;base64,{data}"' in html, name
-    sources = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)""", html, flags=re.IGNORECASE)
+    sources = re.findall(r"""\bsrc\s*=\s*["']([^"']*)""", html, flags=re.IGNORECASE)
     assert len(sources) == len(pngs)
     assert all(s.startswith("data:image/png;base64,") for s in sources)
+    # the only link is to the full table written beside the report (the page shows without it)
+    assert re.findall(r"""\bhref\s*=\s*["']([^"']*)""", html, flags=re.IGNORECASE) == ["metrics.csv"]
     assert len(re.findall(r"<img\b", html)) == len(pngs)
     assert "<link" not in html and "<script" not in html and "url(" not in html
     for lc_label in ("contact-csv", "contact-mcap", "step"):

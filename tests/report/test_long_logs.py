@@ -8,6 +8,7 @@ the Agg backend and inspected without being saved.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import matplotlib
@@ -26,7 +27,9 @@ from stiffcli.analysis.contact import Episode  # noqa: E402
 from stiffcli.analysis.metrics import estimator_metrics  # noqa: E402
 from stiffcli.app.compare import Comparison, LogComparison  # noqa: E402
 from stiffcli.report import compare_figures  # noqa: E402
+from stiffcli.report.compare_files import REPORT_BUDGET_BYTES, write_comparison  # noqa: E402
 from stiffcli.report.plot import AxisPanel, envelope, merge_spans, prepare_figure  # noqa: E402
+from stiffcli.report.text import comparison_lines  # noqa: E402
 
 ESTIMATORS = ("rls", "rls-joint")
 
@@ -163,3 +166,45 @@ def test_merge_spans_leaves_no_gap_below_the_resolution_and_covers_every_span():
     assert all(b[0] - a[1] >= 0.1 for a, b in zip(merged, merged[1:], strict=False))
     for a, b in spans:  # every span is inside a merged one
         assert any(m0 <= a and b <= m1 for m0, m1 in merged)
+
+
+def test_terminal_has_one_line_per_log_and_estimator_whatever_the_episodes():
+    logs = [long_log("one", samples=5_000, episodes=1), long_log("many", samples=50_000, episodes=400, seed=2)]
+    lines = list(comparison_lines(comparison(*logs), Path("out"), ["metrics.csv", "a.png"]))
+    assert len(lines) == len(logs) * len(ESTIMATORS) + 1
+    assert all(len(line) < 120 for line in lines), lines
+    many = [line for line in lines if line.startswith("many:")]
+    assert len(many) == len(ESTIMATORS)
+    medians = logs[1].metrics["rls"]["episode_medians"]
+    assert f"{np.median(medians):.0f} N/m" in many[0] and "400 episodes" in many[0]
+    assert len(re.findall(r"\d+", many[0])) < 12  # a summary, not the list of 400 medians
+
+
+def _report_sizes(tmp_path: Path, name: str, *logs: LogComparison, plots: bool) -> tuple[int, int]:
+    out = tmp_path / name
+    write_comparison(comparison(*logs), out, plots=plots)
+    return (out / "report.html").stat().st_size, (out / "report.md").stat().st_size
+
+
+def test_report_size_does_not_grow_with_episodes(tmp_path):
+    few = _report_sizes(tmp_path, "few", long_log("log", samples=20_000, episodes=10), plots=False)
+    many = _report_sizes(tmp_path, "many", long_log("log", samples=20_000, episodes=1000), plots=False)
+    assert abs(many[0] - few[0]) < 300 and abs(many[1] - few[1]) < 300, (few, many)
+
+
+def test_report_with_pictures_does_not_grow_with_episodes(tmp_path):
+    """The pictures have a fixed size in pixels: the self-contained report.html of a log with a
+    thousand episodes is about that of the same log with ten (measured 264 and 266 kB; 2.1 MB for
+    five such logs before the pictures followed pixels)."""
+    few, _ = _report_sizes(tmp_path, "few", long_log("log", samples=20_000, episodes=10), plots=True)
+    many, _ = _report_sizes(tmp_path, "many", long_log("log", samples=20_000, episodes=1000), plots=True)
+    assert abs(many - few) < 0.25 * few, (few, many)
+
+
+def test_five_long_logs_with_four_estimators_stay_within_the_report_budget(tmp_path):
+    four = ("rls", "rls-joint", "coba", "asba")
+    logs = [long_log(f"log{i}", samples=25_000, episodes=360, seed=i, estimators=four) for i in range(5)]
+    html, md = _report_sizes(tmp_path, "five", *logs, plots=False)
+    assert html < REPORT_BUDGET_BYTES and md < REPORT_BUDGET_BYTES
+    # and far from it: 20 rows of well under 1 kB each
+    assert html < 40_000 and md < 40_000, (html, md)
