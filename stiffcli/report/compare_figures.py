@@ -58,6 +58,14 @@ def _columns(fig: Figure) -> int:
     return math.ceil(fig.get_figwidth() * _DPI)
 
 
+def _margins(fig: Figure, *, hspace: float) -> None:
+    """Fixed margins [in] rather than a layout engine, which would draw the whole figure twice."""
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=0.8 / width, right=1 - 0.15 / width, bottom=0.5 / height, top=1 - 0.3 / height, hspace=hspace
+    )
+
+
 def _line(ax: Axes, t: np.ndarray, y: np.ndarray, columns: int, **style: object) -> None:
     tt, yy = envelope(np.asarray(t, dtype=float), np.asarray(y, dtype=float), columns)
     ax.plot(tt, yy, **style)  # type: ignore[arg-type]
@@ -81,9 +89,8 @@ def plot_log(path: Path, lc: LogComparison) -> None:
 def log_figure(lc: LogComparison) -> Figure:
     """One log: force above, the estimates (and the truth) below, their error against the truth."""
     rows = 3 if lc.truth is not None else 2
-    fig, axes = _pyplot().subplots(
-        rows, 1, sharex=True, figsize=(_LOG_WIDTH_IN, 2.4 * rows + 0.8), constrained_layout=True
-    )
+    fig, axes = _pyplot().subplots(rows, 1, sharex=True, figsize=(_LOG_WIDTH_IN, 2.4 * rows + 0.8))
+    _margins(fig, hspace=0.08)
     columns = _columns(fig)
     ax_f, ax_k = axes[0], axes[1]
     _shade(axes, lc.episodes, lc.force_t, columns)
@@ -145,9 +152,9 @@ def tracking_figure(logs: Sequence[LogComparison]) -> Figure:
         1,
         figsize=(_LOG_WIDTH_IN, 2.3 * len(logs) + 0.6),
         squeeze=False,
-        constrained_layout=True,
         sharex=True,
     )
+    _margins(fig, hspace=0.3)
     columns = _columns(fig)
     for ax, lc in zip(axes[:, 0], logs, strict=True):
         tr = lc.tracking or {}
@@ -285,7 +292,7 @@ def consistency_figure(comp: Comparison) -> Figure | None:
                 medianprops={"color": "k"},
             )
             across = x - 0.3 + 0.6 * np.arange(medians.size) / max(medians.size - 1, 1)
-            ax.scatter(*_thin(across, medians, x_step, y_step or 1.0), s=6, color=colour, alpha=0.7, zorder=3)
+            ax.scatter(*_thin(across, medians, x_step, y_step or 1.0), s=6, color=colour, zorder=3)
         labels.append(f"{lc.label}\n{name} ({medians.size})")
     ax.set_xticks([1.2 * i for i in range(len(groups))], labels, fontsize=7)
     ax.set_ylabel("episode median estimate [N/m]")

@@ -194,11 +194,15 @@ def test_report_size_does_not_grow_with_episodes(tmp_path):
 
 def test_report_with_pictures_does_not_grow_with_episodes(tmp_path):
     """The pictures have a fixed size in pixels: the self-contained report.html of a log with a
-    thousand episodes is about that of the same log with ten (measured 264 and 266 kB; 2.1 MB for
-    five such logs before the pictures followed pixels)."""
+    thousand episodes is about that of the same log with ten (measured 261 and 314 kB, the
+    difference the consistency picture's dots; five logs of 360 episodes took 2.1 MB before the
+    pictures followed pixels)."""
     few, _ = _report_sizes(tmp_path, "few", long_log("log", samples=20_000, episodes=10), plots=True)
     many, _ = _report_sizes(tmp_path, "many", long_log("log", samples=20_000, episodes=1000), plots=True)
-    assert abs(many - few) < 0.25 * few, (few, many)
+    assert abs(many - few) < 0.3 * few, (few, many)
+    assert (tmp_path / "many" / "log.png").stat().st_size == pytest.approx(
+        (tmp_path / "few" / "log.png").stat().st_size, rel=0.1
+    )
 
 
 def test_five_long_logs_with_four_estimators_stay_within_the_report_budget(tmp_path):
