@@ -109,8 +109,8 @@ def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iter
     its episode medians: each episode's is in metrics.csv), then the files."""
     for lc in comp.logs:
         for name in comp.estimators:
-            if name in lc.unavailable:
-                yield f"{lc.label}: {name} n/a"
+            if name in lc.unavailable:  # its first clause says why (the whole reason is in summary.json)
+                yield f"{lc.label}: {name} not run: {lc.unavailable[name].split('; ')[0]}"
                 continue
             med = lc.metrics[name].get("episode_medians") or []
             if not med:

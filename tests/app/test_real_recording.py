@@ -115,3 +115,11 @@ def test_compare_runs_over_the_folder_of_repeats(tmp_path):
     assert len(summary["logs"]) == 5
     for stem in (p.stem for p in LOGS):
         assert stem in result.stdout
+
+
+def test_compare_says_why_an_estimator_did_not_run_on_a_log(tmp_path):
+    """It printed "coba n/a", the reason only in summary.json."""
+    result = ok(invoke("compare", SAMPLES, "-e", "coba", "-e", "rls-joint", "--no-plots", "-o", tmp_path / "cmp"))
+    lines = [line for line in result.stdout.splitlines() if " coba " in line]
+    assert len(lines) == 5
+    assert all("coba not run: coba needs the signal 'command'" in line for line in lines)
