@@ -21,7 +21,7 @@ import json
 import math
 import os
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
@@ -59,6 +59,11 @@ class AsbaParams:
         t_u: proposals above K_sn must agree for t_u samples before they are accepted.
         t_o: proposals below K_sn must agree for t_o samples.
         initial_estimate: held until the first accepted estimate [N/m]; None means K_sn.
+        max_residual: the match residual (docs/asba.md) above which a match is poor: a proposal is
+            accepted only with a residual at most this, and a held estimate whose residual exceeds it
+            while another candidate's is lower by more than it becomes NaN (no estimate). ``inf``
+            turns this off (the thesis's Algorithm 1). A held estimate is also kept while the best
+            candidate's residual is good: that one is accepted soon.
         cache: cache the curve bank on disk (under $XDG_CACHE_HOME/stiffcli or ~/.cache/stiffcli).
     """
 
@@ -73,6 +78,7 @@ class AsbaParams:
     t_u: int = 6
     t_o: int = 20
     initial_estimate: float | None = None
+    max_residual: float = 0.1
     cache: bool = True
 
     def __post_init__(self) -> None:
@@ -96,6 +102,8 @@ class AsbaParams:
             raise ConfigError(
                 f"[asba] initial_estimate must be a non-negative stiffness, got {self.initial_estimate!r}"
             )
+        if isinstance(self.max_residual, bool) or not (self.max_residual > 0):  # also False for NaN
+            raise ConfigError(f"[asba] max_residual must be a positive number (inf: off), got {self.max_residual!r}")
         self._check_bounds()
 
     def _check_bounds(self) -> None:
@@ -246,6 +254,8 @@ class Asba:
         self.candidates = np.asarray(params.candidates)
         self._initial = model.nominal_stiffness if params.initial_estimate is None else params.initial_estimate
         self._dc_gains: dict[float, float] = {}
+        # a held estimate is contradicted only once a good proposal would have been accepted
+        self._grace = params.t_lse + max(params.t_u, params.t_o)
         self.reset()
 
     def reset(self) -> None:
@@ -261,6 +271,16 @@ class Asba:
         self._valid_run = 0
         self._proposals: list[float] = []
         self._estimate = float(self._initial)
+        m = self.candidates.shape[0]
+        self._a2 = np.zeros(self.params.t_lse)  # p_hat^2 of the last t_lse samples, ring
+        self._E, self._P, self._since = np.zeros(m), 0.0, 0  # sums since the last large variation
+        self.residual = math.nan  # the match residual of the estimate step() returned last
+
+    def _stretch_rho(self) -> np.ndarray:
+        """Each candidate's match residual at this sample (a full least-squares window is valid)."""
+        if self._since >= self.params.t_lse:
+            return _ratio(self._E, self._P)
+        return _ratio(self._err.sum(axis=0), float(self._a2.sum()))
 
     def _L1(self, K_sn: float) -> float:
         if K_sn not in self._dc_gains:
@@ -281,6 +301,7 @@ class Asba:
         mean_abs = float(np.mean(self._absr[: min(self._k, p.w2)])) if self._k > 0 else 0.0
         if dr != 0.0 and abs(dr) >= p.t_l * mean_abs:
             self._last_large = self._k
+            self._E[:], self._P, self._since = 0.0, 0.0, 0
         self._dr = np.roll(self._dr, 1)
         self._dr[0] = dr
         self._absr = np.roll(self._absr, 1)
@@ -289,21 +310,44 @@ class Asba:
         valid = self._k - self._last_large < self.w and self._last_retune < self._last_large
         curves = self.bank.row(K_sn)[:, : self.w + 1]
         predicted = curves @ self._dr[: curves.shape[1]]  # eq. 4.1
+        a = float(sample["active_state"])
         self._err = np.roll(self._err, 1, axis=0)
-        self._err[0] = (float(sample["active_state"]) - predicted) ** 2
+        self._err[0] = (a - predicted) ** 2
+        self._a2 = np.roll(self._a2, 1)
+        self._a2[0] = a * a
+        self._E += self._err[0]
+        self._P += a * a
+        self._since += 1
         self._valid_run = self._valid_run + 1 if valid else 0
         self._k += 1
         if self._valid_run < p.t_lse:
             self._proposals.clear()
             return self._estimate
-        proposal = float(self.candidates[int(np.argmin(self._err.sum(axis=0)))])
+        c = int(np.argmin(self._err.sum(axis=0)))
+        proposal = float(self.candidates[c])
+        rho = self._stretch_rho()
         self._proposals.append(proposal)
         need = p.t_u if proposal > K_sn else p.t_o
         recent = self._proposals[-(need + 1) :]
         if proposal != K_sn and len(recent) == need + 1 and all(v == proposal for v in recent):
-            self._estimate = proposal
+            if rho[c] <= p.max_residual:
+                self._estimate = proposal
         del self._proposals[: max(0, len(self._proposals) - (max(p.t_u, p.t_o) + 1))]
+        held = self._held_rho(self._estimate, K_sn, rho)
+        if self._since >= self._grace and _contradicted(held, float(rho.min()), p.max_residual):
+            self._estimate = math.nan
+        self.residual = held if math.isfinite(self._estimate) else math.nan
         return self._estimate
+
+    def _held_rho(self, estimate: float, K_sn: float, rho: np.ndarray) -> float:
+        """The match residual of a held estimate: its candidate's, 1 (or 0) for K_sn outside S
+        (the zero curve), NaN for NaN or a value outside S."""
+        hit = np.flatnonzero(self.candidates == estimate)
+        if hit.size:
+            return float(rho[hit[0]])
+        if estimate == K_sn:
+            return 1.0 if (self._P if self._since >= self.params.t_lse else float(self._a2.sum())) > 0 else 0.0
+        return math.nan
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         """Estimate over whole signals; equals a loop over ``step``."""
@@ -325,21 +369,27 @@ class Asba:
         L1 = {k: self._L1(k) for k in np.unique(K_sn)}
         r = f * np.vectorize(L1.__getitem__, otypes=[float])(K_sn)
         dr = np.diff(r, prepend=0.0)
-        valid = self._valid(r, dr, K_sn)
+        valid, large = self._valid(r, dr, K_sn)
         # Only samples in a valid run of at least t_lse samples enter a least-squares window: their
         # candidate active states (eq. 4.1) are computed, run by run, and nothing else.
         run_len = _run_lengths(valid)
         ok = run_len >= p.t_lse
         stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
         starts = stops - run_len[stops - 1]
-        proposal = np.full(N, np.nan)
+        proposal, rho_prop, rho_min = np.full(N, np.nan), np.full(N, np.nan), np.full(N, np.nan)
         for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
-            self._propose_run(s, t, dr, a, float(K_sn[s]), proposal)  # K_sn is constant over a valid run
-        estimate = self._accept(proposal, ok, K_sn)
-        return EstimatorTrace(self.name, estimate, {"proposal": proposal})
+            run = _Run(s, t, dr, a, large, float(K_sn[s]))  # K_sn is constant over a valid run
+            self._propose_run(run, proposal, rho_prop, rho_min)
+        held, accepted = self._accept(proposal, ok, K_sn, rho_prop)
+        rho_held = np.full(N, np.nan)
+        for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
+            self._held_residuals(_Run(s, t, dr, a, large, float(K_sn[s])), held, rho_held)
+        estimate, residual = _no_estimate(held, accepted, ok, rho_held, rho_min, p.max_residual)
+        return EstimatorTrace(self.name, estimate, {"proposal": proposal, "residual": residual})
 
-    def _valid(self, r: np.ndarray, dr: np.ndarray, K_sn: np.ndarray) -> np.ndarray:
-        """Samples within w of the last large variation of r, after the last change of K_sn."""
+    def _valid(self, r: np.ndarray, dr: np.ndarray, K_sn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Samples within w of the last large variation of r, after the last change of K_sn; and the
+        large variations."""
         p = self.params
         N = r.shape[0]
         # large variations: |dr_j| >= T_L mean(|r_{j-w2} .. r_{j-1}|), the mean over fewer at the start
@@ -355,41 +405,79 @@ class Asba:
         np.maximum.accumulate(last, out=last)
         retune = np.where(np.concatenate([[False], K_sn[1:] != K_sn[:-1]]), idx, -(10**18))
         np.maximum.accumulate(retune, out=retune)
-        return (idx - last < self.w) & (retune < last)  # a K_sn change ends the curves' validity
+        return (idx - last < self.w) & (retune < last), large  # a K_sn change ends the curves' validity
 
-    def _propose_run(self, s: int, t: int, dr: np.ndarray, a: np.ndarray, K_sn: float, proposal: np.ndarray) -> None:
-        """Into ``proposal[s + t_lse - 1 : t]``: the candidate whose active state (eq. 4.1) matches
-        the logged one best over the last t_lse samples, for the valid run [s, t), piece by piece."""
+    def _pieces(self, run: _Run, rows: np.ndarray) -> _Pieces:
+        """Over the valid run, piece by piece: (k_lo, k_hi, lse, rho, since, pw) for the samples
+        k_lo .. k_hi - 1 that propose, with each candidate of ``rows``' least squares over the last t_lse samples, its
+        match residual (over the samples since the last large variation, at least t_lse), how many
+        samples that is (0 while fewer than t_lse) and the sum of p_hat^2 over that stretch."""
         from scipy.signal import oaconvolve  # imported here: scipy.signal takes most of a second
 
         T = self.params.t_lse
-        carry = np.empty((0, self.candidates.shape[0]))  # squared errors of the run's last T - 1 samples
-        a0 = s
-        while a0 < t:
-            a1 = min(a0 + _PIECE, t)
-            taps = self.bank.row(K_sn)[:, : self.w + 1]
+        taps = self.bank.row(run.K_sn)[rows, : self.w + 1]
+        carry, carry2 = np.empty((0, rows.shape[0])), np.empty(0)  # the run's last T - 1 samples
+        E, P, since = np.zeros(rows.shape[0]), 0.0, 0
+        a0 = run.s
+        while a0 < run.t:
+            a1 = min(a0 + _PIECE, run.t)
             x0 = max(a0 - self.w, 0)
-            full = oaconvolve(dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
-            err = np.subtract(a[a0:a1, None], full.T)
+            full = oaconvolve(run.dr[None, x0:a1], taps, axes=1)[:, a0 - x0 : a1 - x0]  # eq. 4.1
+            err = np.subtract(run.a[a0:a1, None], full.T)
             np.square(err, out=err)
-            if carry.shape[0]:
-                err = np.concatenate([carry, err])
+            a2 = np.square(run.a[a0:a1])
+            cum, cum2, since_k, (E, P, since) = _stretch_sums(err, a2, run.large[a0:a1], E, P, since)
+            err, a2 = np.concatenate([carry, err]), np.concatenate([carry2, a2])
             base = a1 - err.shape[0]  # sample of err's first row
             # least squares over the last T samples, newest first as in step(); differences of
             # a cumulative sum would cancel catastrophically once a diverging candidate's errors
             # were large. Only the samples of this piece are held: memory does not grow with N.
-            k_lo = max(a0, s + T - 1)
+            k_lo = max(a0, run.s + T - 1)
             if k_lo < a1:
-                rows = np.arange(k_lo - base, a1 - base)
-                lse = err[rows]
+                sel = np.arange(k_lo - base, a1 - base)
+                lse, lse2 = err[sel], a2[sel]
                 for lag in range(1, T):
-                    lse += err[rows - lag]
-                proposal[k_lo:a1] = self.candidates[np.argmin(lse, axis=1)]
-            carry = err[max(0, err.shape[0] - (T - 1)) :] if T > 1 else err[:0]
+                    lse = lse + err[sel - lag]
+                    lse2 = lse2 + a2[sel - lag]
+                own = since_k[k_lo - a0 :] >= T
+                pw = np.where(own, cum2[k_lo - a0 :], lse2)  # the sum of p_hat^2 the residual divides by
+                rho = np.where(own[:, None], _ratio(cum[k_lo - a0 :], pw[:, None]), _ratio(lse, pw[:, None]))
+                yield k_lo, a1, lse, rho, np.where(own, since_k[k_lo - a0 :], 0), pw
+            carry, carry2 = (err[max(0, err.shape[0] - (T - 1)) :], a2[max(0, a2.shape[0] - (T - 1)) :]) if T > 1 else (
+                err[:0],
+                a2[:0],
+            )
             a0 = a1
 
-    def _accept(self, proposal: np.ndarray, ok: np.ndarray, K_sn: np.ndarray) -> np.ndarray:
-        """Algorithm 1, step 3: a proposal that stayed the same for t_u / t_o samples is accepted."""
+    def _propose_run(self, run: _Run, proposal: np.ndarray, rho_prop: np.ndarray, rho_min: np.ndarray) -> None:
+        """Into ``proposal[s + t_lse - 1 : t]``: the candidate whose active state (eq. 4.1) matches
+        the logged one best over the last t_lse samples, for the valid run [s, t); its match residual
+        and the least residual of any candidate."""
+        every = np.arange(self.candidates.shape[0])
+        for k_lo, k_hi, lse, rho, since, _ in self._pieces(run, every):
+            rho_min[k_lo:k_hi] = np.where(since >= self._grace, rho.min(axis=1), np.nan)
+            best = np.argmin(lse, axis=1)
+            proposal[k_lo:k_hi] = self.candidates[best]
+            rho_prop[k_lo:k_hi] = rho[np.arange(best.shape[0]), best]
+
+    def _held_residuals(self, run: _Run, held: np.ndarray, rho_held: np.ndarray) -> None:
+        """Into ``rho_held``: the match residual of the held estimate over the valid run (see step())."""
+        values = np.unique(held[run.s + self.params.t_lse - 1 : run.t])
+        rows = np.flatnonzero(np.isin(self.candidates, values))
+        if not rows.size:  # the held values are outside S: one row, only for the shape of the pieces
+            rows = np.zeros(1, dtype=np.int64)
+        for k_lo, k_hi, _, rho, _, pw in self._pieces(run, rows):
+            h = held[k_lo:k_hi]
+            out = np.where(h == run.K_sn, np.where(pw > 0, 1.0, 0.0), np.nan)  # K_sn outside S: the zero curve
+            for j, row in enumerate(rows.tolist()):
+                out = np.where(h == self.candidates[row], rho[:, j], out)
+            rho_held[k_lo:k_hi] = out
+
+    def _accept(
+        self, proposal: np.ndarray, ok: np.ndarray, K_sn: np.ndarray, rho_prop: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Algorithm 1, step 3: a proposal that stayed the same for t_u / t_o samples is accepted, if
+        its match is not poor; the held estimates and where one was accepted."""
         p = self.params
         N = proposal.shape[0]
         same = np.zeros(N, dtype=np.int64)  # how many consecutive valid samples gave this proposal
@@ -397,13 +485,84 @@ class Asba:
         runs = _run_lengths(same_prev)  # extra samples that repeated the proposal
         same[ok] = runs[ok]
         need = np.where(proposal > K_sn, p.t_u, p.t_o)
-        accept = ok & (proposal != K_sn) & (same >= need)
+        accept = ok & (proposal != K_sn) & (same >= need) & (rho_prop <= p.max_residual)
         idx = np.where(accept, np.arange(N), -1)
         np.maximum.accumulate(idx, out=idx)
-        return np.where(idx >= 0, proposal[np.maximum(idx, 0)], float(self._initial))
+        return np.where(idx >= 0, proposal[np.maximum(idx, 0)], float(self._initial)), accept
 
 
 _PIECE = 1 << 13  # samples per convolution of the candidate curves in run(): bounds its memory
+
+
+_Pieces = Iterator[tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class _Run:
+    """A valid run [s, t) of run(): the reference differences, the active state and the large
+    variations of the whole log, and the run's K_sn."""
+
+    s: int
+    t: int
+    dr: np.ndarray
+    a: np.ndarray
+    large: np.ndarray
+    K_sn: float
+
+
+def _stretch_sums(
+    err: np.ndarray, a2: np.ndarray, large: np.ndarray, E: np.ndarray, P: float, since: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, float, int]]:
+    """Running sums of ``err`` (samples x candidates) and ``a2`` that restart at each large variation,
+    added in order from the carried (E, P) as step() adds them; the samples since the last large
+    variation; and the carry for the next piece."""
+    n = err.shape[0]
+    cum, cum2, since_k = np.empty_like(err), np.empty(n), np.empty(n, dtype=np.int64)
+    cuts = [0, *np.flatnonzero(large).tolist(), n]
+    for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+        if hi <= lo:
+            continue
+        if large[lo]:
+            E, P, since = np.zeros_like(E), 0.0, 0
+        cum[lo:hi] = np.cumsum(np.concatenate([E[None, :], err[lo:hi]]), axis=0)[1:]
+        cum2[lo:hi] = np.cumsum(np.concatenate([[P], a2[lo:hi]]))[1:]
+        since_k[lo:hi] = since + np.arange(1, hi - lo + 1)
+        E, P, since = cum[hi - 1].copy(), float(cum2[hi - 1]), int(since_k[hi - 1])
+    return cum, cum2, since_k, (E, P, since)
+
+
+def _no_estimate(
+    held: np.ndarray, accepted: np.ndarray, ok: np.ndarray, rho_held: np.ndarray, rho_min: np.ndarray, limit: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The estimate (NaN from a sample that contradicts the held estimate until the next accepted
+    one) and its match residual, held between proposing samples, NaN where the estimate is."""
+    N = held.shape[0]
+    contradicted = ok & ~accepted & _contradicted(rho_held, rho_min, limit)
+    idx = np.where(accepted | contradicted, np.arange(N), -1)
+    np.maximum.accumulate(idx, out=idx)
+    estimate = np.where((idx >= 0) & contradicted[np.maximum(idx, 0)], np.nan, held)
+    at = np.where(ok, np.arange(N), -1)
+    np.maximum.accumulate(at, out=at)
+    residual = np.where(at >= 0, rho_held[np.maximum(at, 0)], np.nan)
+    residual[np.isnan(estimate)] = np.nan
+    return estimate, residual
+
+
+def _ratio(E: np.ndarray, P: float | np.ndarray) -> np.ndarray:
+    """The match residual sqrt(E / P): 0 for E = P = 0, inf for E > 0 = P."""
+    E = np.asarray(E, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.sqrt(E / P)
+    return np.where(E == 0.0, 0.0, out)
+
+
+def _contradicted(held: float | np.ndarray, best: float | np.ndarray, max_residual: float) -> np.ndarray:
+    """A held estimate is contradicted (becomes NaN) when its residual is poor, another candidate's is
+    lower by more than the threshold, and that one is poor too (a good one is accepted soon, so the
+    estimate holds until then, as in Algorithm 1)."""
+    held, best = np.asarray(held, dtype=float), np.asarray(best, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return (held > max_residual) & (best < held - max_residual) & (best > max_residual)
 
 
 def _run_lengths(mask: np.ndarray) -> np.ndarray:

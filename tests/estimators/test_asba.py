@@ -22,7 +22,7 @@ from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 from stiffcli.sim import SimConfig, StepInput, TeleopInput, simulate
-from tests.cli_helpers import invoke
+from tests.cli_helpers import invoke, ok
 from tests.reference_models import place_by_charpoly, reference_plant, rel_diff
 
 # Table 6.1, ASBA column: T_s = T_d = 0.002 s, K_D = 15, tau_f = 0.045 s, R = 1
@@ -350,9 +350,10 @@ SYN_CANDIDATES = (100.0, 200.0, 300.0, 400.0, 500.0)
 SYN_K_SN = 300.0
 
 
-def _synthetic(*, t_u=2, t_o=3, t_lse=1, w=60, w2=60, t_l=0.1, initial=None) -> Asba:
+def _synthetic(*, t_u=2, t_o=3, t_lse=1, w=60, w2=60, t_l=0.1, initial=None, max_residual=math.inf) -> Asba:
     """ASBA with a made-up bank: candidate c's curve is the constant c / 100, so after a single
-    reference step dr its expected active state is (c / 100) dr for the next w samples."""
+    reference step dr its expected active state is (c / 100) dr for the next w samples. No residual
+    gate unless ``max_residual`` is given: Algorithm 1 as the thesis has it."""
     params = AsbaParams(
         candidates=SYN_CANDIDATES,
         t_i=0.2,
@@ -364,6 +365,7 @@ def _synthetic(*, t_u=2, t_o=3, t_lse=1, w=60, w2=60, t_l=0.1, initial=None) -> 
         t_o=t_o,
         cache=False,
         initial_estimate=initial,
+        max_residual=max_residual,
     )
     est = Asba(params, _model(SYN_K_SN))
     est.bank.rows[SYN_K_SN] = np.repeat(np.asarray(SYN_CANDIDATES)[:, None] / 100.0, est.n_curve, axis=1)
@@ -412,6 +414,35 @@ def test_a_proposal_equal_to_the_nominal_stiffness_is_never_accepted():
     np.testing.assert_array_equal(estimate, 1000.0)  # the initial estimate holds
     estimate, _ = _both(est, _proposing(est, [400.0] * 3 + [SYN_K_SN] * 20))
     np.testing.assert_array_equal(estimate[2:], 400.0)
+
+
+def _both_with_residual(est: Asba, signals):
+    trace = est.run(signals)
+    est.reset()
+    loop, residual = [], []
+    for k in range(len(signals["reference"])):
+        loop.append(est.step({n: float(v[k]) for n, v in signals.items()}))
+        residual.append(est.residual)
+    np.testing.assert_array_equal(trace.estimate, loop)
+    np.testing.assert_allclose(trace.extra["residual"], residual, rtol=1e-12, atol=1e-15)
+    return trace
+
+
+def test_a_poor_match_is_not_accepted_and_contradicts_the_held_estimate():
+    """t_lse = 1: 400 N/m explains p_hat exactly for 3 samples (residual 0: accepted), then p_hat
+    jumps to what 100 N/m predicts for the rest: over the stretch since the step 100 N/m explains
+    the most, but poorly, and the held 400 worse: no estimate (NaN), and 100 is never accepted."""
+    est = _synthetic(t_u=2, t_o=3, max_residual=0.1)
+    trace = _both_with_residual(est, _proposing(est, [400.0] * 3 + [100.0] * 20))
+    assert list(trace.estimate[:3]) == [300.0, 300.0, 400.0]
+    assert trace.extra["residual"][2] == 0.0
+    assert not np.any(trace.estimate == 100.0)
+    gone = np.flatnonzero(np.isnan(trace.estimate))
+    assert gone.size and np.all(np.isnan(trace.estimate[gone[0] :]))
+    assert np.all(np.isnan(trace.extra["residual"][gone[0] :]))
+    # without the gate (the thesis's Algorithm 1) 100 N/m is accepted after t_o + 1 proposals
+    plain = _synthetic(t_u=2, t_o=3)
+    assert _both(plain, _proposing(plain, [400.0] * 3 + [100.0] * 20))[0][-1] == 100.0
 
 
 def test_t_u_and_t_o_zero_accept_the_first_proposal():
@@ -501,7 +532,7 @@ def scenario_figures(K_sn: float, K_s: float, params: AsbaParams, seed: int | No
     """Samples after the step (k - K_STEP) to the first accepted estimate and to the exact value,
     the first accepted estimate's error and the final estimate."""
     estimate = Asba(params, _model(K_sn)).run(_scenario_log(K_sn, K_s, seed)).estimate
-    changed = np.flatnonzero(estimate != estimate[0])
+    changed = np.flatnonzero(np.isfinite(estimate) & (estimate != estimate[0]))  # accepted, not NaN
     exact = np.flatnonzero(estimate == K_s)
     return {
         "first": int(changed[0]) - K_STEP if changed.size else None,
@@ -744,3 +775,67 @@ def test_a_cache_that_cannot_be_written_leaves_no_partial_file(tmp_path, monkeyp
     bank = CurveBank(_model(1000), CANDIDATES[:5], 101, cache_dir=tmp_path)
     bank.ensure(np.array([1000.0]))  # only costs time
     assert bank.computed == 1 and list(tmp_path.iterdir()) == []
+
+
+# --- after free space, and the match residual (issue: ASBA settled on 1900 N/m on the sponge run) ------
+
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
+
+
+def _log_and_model(path: Path):
+    """A log and the [model] of its sidecar."""
+    from stiffcli.config import load_toml
+    from stiffcli.io import read_log
+
+    log = read_log(path)
+    table = load_toml(path.with_suffix(".toml"))["model"]
+    model = ModelParams(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in table.items()})
+    return log, model
+
+
+def _last_half_second_honest(t, estimate, residual, K_s, max_residual):
+    """In the last 0.5 s every estimate is within 10 % of K_s, or NaN, or carries a poor residual."""
+    last = t >= t[-1] - 0.5
+    wrong = np.isfinite(estimate) & (np.abs(estimate / K_s - 1.0) > 0.10)
+    flagged = ~(residual <= max_residual)  # NaN (no residual) counts as flagged
+    return bool(np.all(~wrong[last] | flagged[last]))
+
+
+def test_sponge_sample_gives_no_estimate_rather_than_1900():
+    """Free space, then contact with 500 N/m: the only reference step (0.1008 s) comes 68 samples before
+    the contact (0.1824 s), so no candidate curve (a step from rest *in contact*) describes the active
+    state; the best explains half of it (residual 0.50 at 400 N/m; 500 N/m: 0.60). Before: 1900 N/m from
+    0.87 s to the end, the last proposal accepted before the curves' validity ran out."""
+    log, model = _log_and_model(SAMPLES / "sponge_contact_ks500.csv")
+    params = AsbaParams()
+    trace = Asba(params, model).run(log.signals)
+    estimate = trace.estimate
+    assert not np.any(estimate == 1900.0)
+    in_contact = log.signals["stiffness"] > 0
+    assert np.all(np.isnan(estimate[in_contact]) | (np.abs(estimate[in_contact] / 500.0 - 1.0) <= 0.10))
+    assert np.isnan(estimate[-1])
+    assert _last_half_second_honest(log.t, estimate, trace.extra["residual"], 500.0, params.max_residual)
+
+
+@pytest.mark.parametrize("K_s", [300.0, 1500.0, 4000.0])
+def test_free_space_then_contact_runs_are_right_or_say_so(tmp_path, K_s):
+    """The sponge command with other stiffnesses (K_sn 800, -5 N at 0.1 s, contact at 0.1824 s, 2 s).
+    Before: 2400 N/m (K_s 300), 1900 (1500) and 2400 (4000) held to the end with no word about them
+    (4000 N/m under K_sn 800 bounces off the surface to the end: no candidate describes it)."""
+    log_path = tmp_path / "run.csv"
+    sponge = ("--scenario", "contact", "--ksn", 800, "--steps", "0.1:-5", "--duration", 2, "--noise-std", 0.04)
+    ok(invoke("simulate", log_path, *sponge, "--ks", K_s, "--bias", 0.05, "--bias-after-contact", 0.12, "--seed", 4))
+    log, model = _log_and_model(log_path)
+    params = AsbaParams()
+    trace = Asba(params, model).run(log.signals)
+    assert _last_half_second_honest(log.t, trace.estimate, trace.extra["residual"], K_s, params.max_residual)
+
+
+def test_matched_noisy_sample_log_does_not_drift():
+    """matched_ks1000 (K_s = K_sn = 1000, -5 N at 1 s, noise 0.04 N): the curves decay into the noise
+    and the least squares follows it. Before: the estimate wandered over 700-1800 N/m in the last
+    0.5 s and ended at 1800; now a proposal explaining too little of the active state is not accepted."""
+    log, model = _log_and_model(SAMPLES / "matched_ks1000.csv")
+    estimate = Asba(AsbaParams(), model).run(log.signals).estimate
+    finite = estimate[np.isfinite(estimate)]
+    assert np.all(finite == 1000.0)
