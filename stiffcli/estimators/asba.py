@@ -61,9 +61,9 @@ class AsbaParams:
         initial_estimate: held until the first accepted estimate [N/m]; None means K_sn.
         max_residual: the match residual (docs/asba.md) above which a match is poor: a proposal is
             accepted only with a residual at most this, and a held estimate whose residual exceeds it
-            while another candidate's is lower by more than it becomes NaN (no estimate). ``inf``
-            turns this off (the thesis's Algorithm 1). A held estimate is also kept while the best
-            candidate's residual is good: that one is accepted soon.
+            while another candidate's is lower by more than it becomes NaN (no estimate). A large
+            value (1e9, or ``inf`` in Python) turns this off (the thesis's Algorithm 1). A held
+            estimate is also kept while the best candidate's residual is good: that one is accepted soon.
         cache: cache the curve bank on disk (under $XDG_CACHE_HOME/stiffcli or ~/.cache/stiffcli).
     """
 
@@ -103,7 +103,7 @@ class AsbaParams:
                 f"[asba] initial_estimate must be a non-negative stiffness, got {self.initial_estimate!r}"
             )
         if isinstance(self.max_residual, bool) or not (self.max_residual > 0):  # also False for NaN
-            raise ConfigError(f"[asba] max_residual must be a positive number (inf: off), got {self.max_residual!r}")
+            raise ConfigError(f"[asba] max_residual must be a positive number (1e9: off), got {self.max_residual!r}")
         self._check_bounds()
 
     def _check_bounds(self) -> None:
