@@ -64,6 +64,9 @@ class AsbaParams:
             while another candidate's is lower by more than it becomes NaN (no estimate). A large
             value (1e9, or ``inf`` in Python) turns this off (the thesis's Algorithm 1). A held
             estimate is also kept while the best candidate's residual is good: that one is accepted soon.
+        noise_ratio: a held estimate is also kept while the active state since the last large variation
+            is within what noise explains: its rms is at most this many times the rms of the active
+            state over the w2 samples before that variation (docs/asba.md). 0 turns this off.
         cache: cache the curve bank on disk (under $XDG_CACHE_HOME/stiffcli or ~/.cache/stiffcli).
     """
 
@@ -79,6 +82,7 @@ class AsbaParams:
     t_o: int = 20
     initial_estimate: float | None = None
     max_residual: float = 0.1
+    noise_ratio: float = 4.0
     cache: bool = True
 
     def __post_init__(self) -> None:
@@ -104,6 +108,8 @@ class AsbaParams:
             )
         if isinstance(self.max_residual, bool) or not (self.max_residual > 0):  # also False for NaN
             raise ConfigError(f"[asba] max_residual must be a positive number (1e9: off), got {self.max_residual!r}")
+        if isinstance(self.noise_ratio, bool) or not (math.isfinite(self.noise_ratio) and self.noise_ratio >= 0):
+            raise ConfigError(f"[asba] noise_ratio must be a non-negative number (0: off), got {self.noise_ratio!r}")
         self._check_bounds()
 
     def _check_bounds(self) -> None:
@@ -116,6 +122,7 @@ class AsbaParams:
             if getattr(self, name) is not None:
                 check_range(f"[asba] {name}", getattr(self, name), 0, 10_000_000, "samples")
         check_range("[asba] t_lse", self.t_lse, 1, 100_000, "samples")
+        check_range("[asba] noise_ratio", self.noise_ratio, 0.0, 1e6)
         if self.initial_estimate is not None:
             check_range("[asba] initial_estimate", self.initial_estimate, 0.0, MAX_STIFFNESS, "N/m")
 
@@ -274,7 +281,10 @@ class Asba:
         m = self.candidates.shape[0]
         self._a2 = np.zeros(self.params.t_lse)  # p_hat^2 of the last t_lse samples, ring
         self._E, self._P, self._since = np.zeros(m), 0.0, 0  # sums since the last large variation
+        self._a2_before = np.zeros(self.params.w2)  # p_hat^2 of the previous w2 samples, newest first
+        self._pre = math.nan  # mean p_hat^2 over the w2 samples before the last large variation
         self.residual = math.nan  # the match residual of the estimate step() returned last
+        self.noise_ratio = math.nan  # the rms ratio of the active state to its level before the step
 
     def _stretch_rho(self) -> np.ndarray:
         """Each candidate's match residual at this sample (a full least-squares window is valid)."""
@@ -302,6 +312,7 @@ class Asba:
         if dr != 0.0 and abs(dr) >= p.t_l * mean_abs:
             self._last_large = self._k
             self._E[:], self._P, self._since = 0.0, 0.0, 0
+            self._pre = _mean_before(self._a2_before[: min(self._k, p.w2)])
         self._dr = np.roll(self._dr, 1)
         self._dr[0] = dr
         self._absr = np.roll(self._absr, 1)
@@ -315,6 +326,8 @@ class Asba:
         self._err[0] = (a - predicted) ** 2
         self._a2 = np.roll(self._a2, 1)
         self._a2[0] = a * a
+        self._a2_before = np.roll(self._a2_before, 1)
+        self._a2_before[0] = a * a
         self._E += self._err[0]
         self._P += a * a
         self._since += 1
@@ -334,9 +347,12 @@ class Asba:
                 self._estimate = proposal
         del self._proposals[: max(0, len(self._proposals) - (max(p.t_u, p.t_o) + 1))]
         held = self._held_rho(self._estimate, K_sn, rho)
-        if self._since >= self._grace and _contradicted(held, float(rho.min()), p.max_residual):
+        ms_ratio = _ms_ratio(self._P, self._since, self._pre) if self._since >= p.t_lse else math.nan
+        quiet = bool(ms_ratio <= p.noise_ratio**2)  # within noise: nothing to contradict the estimate
+        if self._since >= self._grace and not quiet and _contradicted(held, float(rho.min()), p.max_residual):
             self._estimate = math.nan
         self.residual = held if math.isfinite(self._estimate) else math.nan
+        self.noise_ratio = math.sqrt(ms_ratio)
         return self._estimate
 
     def _held_rho(self, estimate: float, K_sn: float, rho: np.ndarray) -> float:
@@ -377,15 +393,21 @@ class Asba:
         stops = np.flatnonzero(ok & np.append(~ok[1:], True)) + 1  # ends of the runs that propose
         starts = stops - run_len[stops - 1]
         proposal, rho_prop, rho_min = np.full(N, np.nan), np.full(N, np.nan), np.full(N, np.nan)
+        pre, ms_ratio = _levels_before(a, large, p.w2), np.full(N, np.nan)
         for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
             run = _Run(s, t, dr, a, large, float(K_sn[s]))  # K_sn is constant over a valid run
-            self._propose_run(run, proposal, rho_prop, rho_min)
+            self._propose_run(run, proposal, rho_prop, rho_min, (pre, ms_ratio))
         held, accepted = self._accept(proposal, ok, K_sn, rho_prop)
         rho_held = np.full(N, np.nan)
         for s, t in zip(starts.tolist(), stops.tolist(), strict=True):
             self._held_residuals(_Run(s, t, dr, a, large, float(K_sn[s])), held, rho_held)
+        with np.errstate(invalid="ignore"):
+            rho_min[ms_ratio <= p.noise_ratio**2] = np.nan  # within noise: nothing contradicts the estimate
         estimate, residual = _no_estimate(held, accepted, ok, rho_held, rho_min, p.max_residual)
-        return EstimatorTrace(self.name, estimate, {"proposal": proposal, "residual": residual})
+        at = np.where(ok, np.arange(N), -1)
+        np.maximum.accumulate(at, out=at)
+        noise = np.where(at >= 0, np.sqrt(ms_ratio[np.maximum(at, 0)]), np.nan)  # held like the residual
+        return EstimatorTrace(self.name, estimate, {"proposal": proposal, "residual": residual, "noise_ratio": noise})
 
     def _valid(self, r: np.ndarray, dr: np.ndarray, K_sn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Samples within w of the last large variation of r, after the last change of K_sn; and the
@@ -449,13 +471,23 @@ class Asba:
             )
             a0 = a1
 
-    def _propose_run(self, run: _Run, proposal: np.ndarray, rho_prop: np.ndarray, rho_min: np.ndarray) -> None:
+    def _propose_run(
+        self,
+        run: _Run,
+        proposal: np.ndarray,
+        rho_prop: np.ndarray,
+        rho_min: np.ndarray,
+        noise: tuple[np.ndarray, np.ndarray],
+    ) -> None:
         """Into ``proposal[s + t_lse - 1 : t]``: the candidate whose active state (eq. 4.1) matches
-        the logged one best over the last t_lse samples, for the valid run [s, t); its match residual
-        and the least residual of any candidate."""
+        the logged one best over the last t_lse samples, for the valid run [s, t); its match residual,
+        the least residual of any candidate, and into ``noise[1]`` the mean p_hat^2 since the last large
+        variation over ``noise[0]``, its level before it."""
         every = np.arange(self.candidates.shape[0])
-        for k_lo, k_hi, lse, rho, since, _ in self._pieces(run, every):
+        pre, ms_ratio = noise
+        for k_lo, k_hi, lse, rho, since, pw in self._pieces(run, every):
             rho_min[k_lo:k_hi] = np.where(since >= self._grace, rho.min(axis=1), np.nan)
+            ms_ratio[k_lo:k_hi] = np.where(since > 0, _ms_ratio(pw, since, pre[k_lo:k_hi]), np.nan)
             best = np.argmin(lse, axis=1)
             proposal[k_lo:k_hi] = self.candidates[best]
             rho_prop[k_lo:k_hi] = rho[np.arange(best.shape[0]), best]
@@ -546,6 +578,28 @@ def _no_estimate(
     residual = np.where(at >= 0, rho_held[np.maximum(at, 0)], np.nan)
     residual[np.isnan(estimate)] = np.nan
     return estimate, residual
+
+
+def _mean_before(a2_newest_first: np.ndarray) -> float:
+    """The mean p_hat^2 over the samples before a large variation (NaN if there are none)."""
+    return float(np.mean(a2_newest_first)) if a2_newest_first.size else math.nan
+
+
+def _levels_before(a: np.ndarray, large: np.ndarray, w2: int) -> np.ndarray:
+    """For each sample, the mean p_hat^2 over the w2 samples before the last large variation, summed
+    newest first as step() does (NaN before the first one, or if it is the first sample)."""
+    N = a.shape[0]
+    at = np.full(N, np.nan)
+    cuts = [*np.flatnonzero(large).tolist(), N]
+    for j, nxt in zip(cuts[:-1], cuts[1:], strict=True):
+        at[j:nxt] = _mean_before(np.ascontiguousarray(np.square(a[max(j - w2, 0) : j])[::-1]))
+    return at
+
+
+def _ms_ratio(P: float | np.ndarray, since: int | np.ndarray, pre: float | np.ndarray) -> np.ndarray:
+    """The mean p_hat^2 over ``since`` samples (sum ``P``) relative to ``pre``: inf for pre = 0 < P."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray(np.asarray(P, dtype=float) / since / pre)
 
 
 def _ratio(E: np.ndarray, P: float | np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from stiffcli.model.controller import design_force_loop
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 from stiffcli.sim import SimConfig, StepInput, TeleopInput, simulate
-from tests.cli_helpers import invoke, ok
+from tests.cli_helpers import invoke, ok, one_line_error
 from tests.reference_models import place_by_charpoly, reference_plant, rel_diff
 
 # Table 6.1, ASBA column: T_s = T_d = 0.002 s, K_D = 15, tau_f = 0.045 s, R = 1
@@ -419,12 +419,14 @@ def test_a_proposal_equal_to_the_nominal_stiffness_is_never_accepted():
 def _both_with_residual(est: Asba, signals):
     trace = est.run(signals)
     est.reset()
-    loop, residual = [], []
+    loop, residual, noise = [], [], []
     for k in range(len(signals["reference"])):
         loop.append(est.step({n: float(v[k]) for n, v in signals.items()}))
         residual.append(est.residual)
+        noise.append(est.noise_ratio)
     np.testing.assert_array_equal(trace.estimate, loop)
     np.testing.assert_allclose(trace.extra["residual"], residual, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(trace.extra["noise_ratio"], noise)
     return trace
 
 
@@ -839,3 +841,63 @@ def test_matched_noisy_sample_log_does_not_drift():
     estimate = Asba(AsbaParams(), model).run(log.signals).estimate
     finite = estimate[np.isfinite(estimate)]
     assert np.all(finite == 1000.0)
+
+
+def test_matched_noisy_sample_log_keeps_the_nominal_stiffness():
+    """matched_ks1000: with K_s = K_sn there is no mismatch and the active state after the -5 N step
+    is noise (rms 1.2e-3 over the 834 samples before it, at most 2.7e-3 since it); every candidate's
+    residual is ~1 because the residual is relative to that noise. Before: NaN from sample 865 (26 ms
+    after the step) to the end. Now the held 1000 N/m stays while the active state since the step is
+    within what the noise before it explains (rms ratio <= [asba] noise_ratio)."""
+    log, model = _log_and_model(SAMPLES / "matched_ks1000.csv")
+    params = AsbaParams()
+    trace = Asba(params, model).run(log.signals)
+    estimate = trace.estimate
+    assert not np.any(np.isnan(estimate))
+    assert abs(estimate[-1] / 1000.0 - 1.0) <= 0.05
+    ratio = trace.extra["noise_ratio"]
+    after = log.t >= 1.05
+    assert np.all(ratio[after] <= params.noise_ratio)
+
+
+@pytest.mark.parametrize("name", ["sponge_contact_ks500.csv", "contact_ks6000_ksn3000.csv"])
+def test_free_space_step_is_not_taken_for_noise(name):
+    """After a step made in free space the active state grows far beyond its level before the step
+    (sponge: rms 0.0024 before, 0.043 over the first 32 samples after, 0.24 over 835): the noise test
+    does not excuse it, and the estimate ends as NaN."""
+    log, model = _log_and_model(SAMPLES / name)
+    params = AsbaParams()
+    trace = Asba(params, model).run(log.signals)
+    assert np.isnan(trace.estimate[-1])
+    ratio = trace.extra["noise_ratio"]
+    assert np.nanmin(ratio[np.isnan(trace.estimate)]) > 3 * params.noise_ratio
+
+
+@pytest.mark.parametrize("name", ["matched_ks1000.csv", "sponge_contact_ks500.csv"])
+def test_noise_test_is_the_same_step_by_step(name):
+    """run() and a loop over step() agree on the estimate, the residual and the noise ratio."""
+    log, model = _log_and_model(SAMPLES / name)
+    signals = {k: log.signals[k] for k in ("reference", "active_state", "nominal_stiffness")}
+    _both_with_residual(Asba(AsbaParams(), model), signals)
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("-1.0", "must be a non-negative number (0: off), got -1.0"),
+        ("nan", "must be finite"),
+        ("true", "must be a number"),
+    ],
+)
+def test_a_bad_noise_ratio_is_one_line(tmp_path, value, message):
+    cfg = tmp_path / "asba.toml"
+    cfg.write_text(f"[asba]\nnoise_ratio = {value}\n")
+    result = invoke("estimate", SAMPLES / "matched_ks1000.csv", "-e", "asba", "-c", cfg, "-o", tmp_path / "out")
+    one_line_error(result, f"[asba] noise_ratio {message}")
+    assert not (tmp_path / "out").exists()
+
+
+def test_noise_ratio_zero_is_the_earlier_rule():
+    """noise_ratio = 0 switches the noise test off: the matched log ends NaN again (as before)."""
+    log, model = _log_and_model(SAMPLES / "matched_ks1000.csv")
+    assert np.isnan(Asba(AsbaParams(noise_ratio=0.0), model).run(log.signals).estimate[-1])
