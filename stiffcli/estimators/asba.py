@@ -123,6 +123,8 @@ class AsbaParams:
                 check_range(f"[asba] {name}", getattr(self, name), 0, 10_000_000, "samples")
         check_range("[asba] t_lse", self.t_lse, 1, 100_000, "samples")
         check_range("[asba] noise_ratio", self.noise_ratio, 0.0, 1e6)
+        if not math.isinf(self.max_residual):  # inf (Python only) turns the residual test off
+            check_range("[asba] max_residual", self.max_residual, 0.0, 1e9, open_low=True)
         if self.initial_estimate is not None:
             check_range("[asba] initial_estimate", self.initial_estimate, 0.0, MAX_STIFFNESS, "N/m")
 
@@ -235,6 +237,7 @@ class CurveBank:
                 tmp.unlink(missing_ok=True)
 
 
+RATIO_CAP = 1e6  # the residual and noise ratio written out: larger values (inf where p_hat is 0) as this
 MAX_CURVE = 1_000_000  # samples of a step response (t_i / ts): the bank holds one per candidate and K_sn
 
 
@@ -351,8 +354,8 @@ class Asba:
         quiet = bool(ms_ratio <= p.noise_ratio**2)  # within noise: nothing to contradict the estimate
         if self._since >= self._grace and not quiet and _contradicted(held, float(rho.min()), p.max_residual):
             self._estimate = math.nan
-        self.residual = held if math.isfinite(self._estimate) else math.nan
-        self.noise_ratio = math.sqrt(ms_ratio)
+        self.residual = float(np.minimum(held, RATIO_CAP)) if math.isfinite(self._estimate) else math.nan
+        self.noise_ratio = float(np.minimum(math.sqrt(ms_ratio), RATIO_CAP))
         return self._estimate
 
     def _held_rho(self, estimate: float, K_sn: float, rho: np.ndarray) -> float:
@@ -407,7 +410,8 @@ class Asba:
         at = np.where(ok, np.arange(N), -1)
         np.maximum.accumulate(at, out=at)
         noise = np.where(at >= 0, np.sqrt(ms_ratio[np.maximum(at, 0)]), np.nan)  # held like the residual
-        return EstimatorTrace(self.name, estimate, {"proposal": proposal, "residual": residual, "noise_ratio": noise})
+        extra = {"proposal": proposal, "residual": np.minimum(residual, RATIO_CAP)}
+        return EstimatorTrace(self.name, estimate, extra | {"noise_ratio": np.minimum(noise, RATIO_CAP)})
 
     def _valid(self, r: np.ndarray, dr: np.ndarray, K_sn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Samples within w of the last large variation of r, after the last change of K_sn; and the

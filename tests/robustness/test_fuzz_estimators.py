@@ -33,7 +33,15 @@ from stiffcli.model.params import ModelParams
 from tests.robustness.fuzzkit import ROBUST
 
 # extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
-NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": set()}
+NAN_EXTRAS = {
+    "rls": {"x0"},
+    "rls-joint": {"x0"},
+    "asba": {"proposal", "residual", "noise_ratio"},
+    "coba": set(),
+    "anne": set(),
+}
+# asba says "no estimate" with NaN where no candidate explains the active state (docs/asba.md)
+NAN_ESTIMATES = {"asba"}
 NAMES = ("coba", "asba", "rls", "rls-joint", "anne")
 
 # ASBA with a small candidate set and short curves: its bank is computed once per K_sn and cached
@@ -98,9 +106,8 @@ def _run_checked(est, signals):
 
 def _check_trace(name, trace, n):
     assert trace.estimate.shape == (n,)
-    assert np.isfinite(trace.estimate).all(), (
-        f"{name}: non-finite estimate {trace.estimate[~np.isfinite(trace.estimate)][:3]}"
-    )
+    bad = np.isinf(trace.estimate) if name in NAN_ESTIMATES else ~np.isfinite(trace.estimate)
+    assert not bad.any(), f"{name}: non-finite estimate {trace.estimate[bad][:3]}"
     for key, values in trace.extra.items():
         assert values.shape == (n,), key
         assert not np.isinf(values).any(), f"{name}.{key} holds inf"
