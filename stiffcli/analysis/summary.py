@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stiffcli.analysis.contact import CONTACT_ENTER, CONTACT_EXIT, MIN_EPISODE, Episode, detect_contact
+from stiffcli.analysis.convergence import Convergence
 
 __all__ = [
     "Episode",
@@ -98,12 +99,15 @@ class EstimateSummary:
         median_in_contact: the median over every contact episode [N/m] (None without one).
         episodes: per contact episode, its median.
         truth: the comparison with the truth, where the log has it; None otherwise.
+        convergence: whether the estimate has converged, judged without the truth
+            (``stiffcli.analysis.convergence``); None where it was not judged.
     """
 
     final: float | None
     median_in_contact: float | None
     episodes: tuple[EpisodeMedian, ...]
     truth: TruthScore | None = None
+    convergence: Convergence | None = None
 
 
 def summarize_estimate(

@@ -16,6 +16,7 @@ __all__ = [
     "estimate_warnings",
     "force_position_sign",
     "no_contact_warning",
+    "not_converged_warning",
     "online_warning",
 ]
 
@@ -87,6 +88,16 @@ def estimate_warnings(
                 "check the model parameters and the signals"
             )
     return out
+
+
+def not_converged_warning(name: str, summary: EstimateSummary) -> str | None:
+    """``coba: 359.3 N/m, not converged: ...`` for an estimate the convergence rule does not pass
+    (``stiffcli.analysis.convergence``), with its reasons; None otherwise."""
+    c = summary.convergence
+    if c is None or c.converged:
+        return None
+    value = "no estimate" if summary.final is None else f"{summary.final:.1f} N/m"
+    return f"{name}: {value}, not converged: {'; '.join(c.reasons)}"
 
 
 def online_warning(name: str, max_seconds: float, period: float) -> str | None:

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from stiffcli.analysis.contact import Contact, detect_contact
+from stiffcli.analysis.convergence import Convergence, judge_convergence, model_displacement
 from stiffcli.analysis.normal import ContactNormal
 from stiffcli.analysis.summary import Episode, EstimateSummary, summarize_estimate
-from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning
+from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning, not_converged_warning
 from stiffcli.app.normal import read_along_normal
 from stiffcli.app.prepare import (
     STAMPS,
@@ -216,6 +217,8 @@ def _estimate_axis(
     log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
     truth = finite_truth(log)
     summaries = {tr.name: summarize_estimate(log.t, tr.estimate, episodes, truth) for tr in traces}
+    judged = _convergence(log.t, signals, config, built, traces, episodes)
+    summaries = {name: replace(s, convergence=judged[name]) for name, s in summaries.items()}
     replays = (
         {est.name: _replay_online(est, signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
         if online
@@ -225,6 +228,32 @@ def _estimate_axis(
     return AxisEstimate(
         axis, log, config, time, traces, episodes, summaries, online=replays, contact=contact, warnings=warnings
     )
+
+
+def _convergence(
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    config: Config,
+    built: list[Estimator],
+    traces: list[EstimatorTrace],
+    episodes: list[Episode],
+) -> dict[str, Convergence]:
+    """Per estimator, whether its estimate converged (``stiffcli.analysis.convergence``): against
+    the last contact's own fit on the motion it sees (the position it is given, or the model
+    plant's displacement under the command), and its quality where that is a standard error."""
+    force = signals.get("force")
+    displacement = None
+    out = {}
+    for est, tr in zip(built, traces, strict=True):
+        if "position" in est.required_signals:
+            regressor = signals.get("position")
+        else:
+            if displacement is None and "command" in signals:
+                displacement = model_displacement(signals["command"], config.model)
+            regressor = displacement
+        se = tr.quality if tr.quality_unit == "N/m" else None
+        out[tr.name] = judge_convergence(t, tr.estimate, episodes, force=force, regressor=regressor, standard_error=se)
+    return out
 
 
 def _with_force_sign(
@@ -274,6 +303,8 @@ def _warnings(
         candidates = getattr(params, "candidates", None)
         hint = fit_sign if "position" in est.required_signals else "; check the signs of force and command"
         out.extend(estimate_warnings(est.name, summaries[est.name], candidates=candidates, fit_sign=hint))
+    if not missing:  # without contact, that warning says it for every estimator
+        out.extend(w for est in built if (w := not_converged_warning(est.name, summaries[est.name])))
     return tuple(out)
 
 

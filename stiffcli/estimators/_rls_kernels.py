@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["first_bad_stamp", "rls_joint_kernel", "rls_kernel"]
+__all__ = ["first_bad_stamp", "rls_joint_kernel", "rls_kernel", "slope_error"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -48,17 +48,20 @@ def first_bad_stamp(t: np.ndarray) -> int:
 @njit(cache=True, nogil=True, error_model="numpy")
 def rls_kernel(
     F: np.ndarray, X: np.ndarray, t: np.ndarray, threshold: float, lam: float, memory: float, P0: float, anchored: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """``Rls.step`` over every sample: (estimate, x0), each of shape (N,). (Contact is |F| > epsilon,
-    one vectorised comparison; writing it here too would make the loop memory-bound.)"""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Rls.step`` over every sample: (estimate, x0, quality), each of shape (N,). (Contact is
+    |F| > epsilon, one vectorised comparison; writing it here too would make the loop memory-bound.)"""
     N = F.shape[0]
     est = np.empty(N)
     x0_out = np.empty(N)
+    quality = np.empty(N)
     contact = False
     Xs = math.nan
     Fs = 0.0
     K = 0.0
     S = 1.0 / P0
+    Syy = 0.0
+    n = 0.0
     lam_k = _forgetting(t, N, lam, memory)
     for k in range(N):
         f = F[k]
@@ -68,6 +71,7 @@ def rls_kernel(
             K = 0.0
             est[k] = 0.0
             x0_out[k] = math.nan
+            quality[k] = math.nan
             continue
         if not contact:
             contact = True
@@ -75,29 +79,49 @@ def rls_kernel(
             Fs = f if anchored else 0.0
             K = 0.0
             S = 1.0 / P0
+            Syy = 0.0
+            n = 0.0
         x = xk - Xs
+        y = f - Fs
         S = lam_k[k] * S + x * x
+        Syy = lam_k[k] * Syy + y * y
+        n = lam_k[k] * n + 1.0
         if x != 0.0:
-            K = K + (x / S) * ((f - Fs) - x * K)
+            K = K + (x / S) * (y - x * K)
         est[k] = K
+        quality[k] = slope_error(Syy - K * K * S, n - 1.0, 1.0 / S)
         if not anchored:
             x0_out[k] = Xs
         else:
             x0 = Xs - Fs / K if K != 0.0 else math.nan
             x0_out[k] = x0 if math.isfinite(x0) else math.nan
-    return est, x0_out
+    return est, x0_out, quality
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def slope_error(rss: float, dof: float, P: float) -> float:
+    """The standard error [N/m] of a fitted slope: sqrt(RSS / dof * P), from the weighted residual
+    sum of squares RSS [N^2] (clipped at 0: rounding), the degrees of freedom left (the weighted
+    sample count minus the parameters) and the slope's entry P [1/m^2] of the covariance; NaN
+    without a degree of freedom left."""
+    if not dof > 0.0:
+        return math.nan
+    return math.sqrt(max(rss, 0.0) / dof * P)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def rls_joint_kernel(
     F: np.ndarray, X: np.ndarray, t: np.ndarray, threshold: float, lam: float, memory: float, P0: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """``RlsJoint.step`` over every sample: (estimate, x0), each of shape (N,)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``RlsJoint.step`` over every sample: (estimate, x0, quality), each of shape (N,)."""
     N = F.shape[0]
     est = np.empty(N)
     x0_out = np.empty(N)
+    quality = np.empty(N)
     K = 0.0
     x0 = math.nan
+    q = math.nan
+    Sff = 0.0
     started = False
     X_r = 0.0
     R00 = 1.0 / P0
@@ -121,6 +145,7 @@ def rls_joint_kernel(
             R11 = w * R11 + 1.0
             r0 = w * r0 + phi0 * f
             r1 = w * r1 + f
+            Sff = w * Sff + f * f
             det = R00 * R11 - R01 * R10
             if det > 0.0:
                 a = (R11 * r0 - R01 * r1) / det
@@ -129,6 +154,8 @@ def rls_joint_kernel(
                 x0 = X_r - c / a if a != 0.0 else math.nan
                 if not math.isfinite(x0):  # c/a overflowed: a within rounding of 0
                     x0 = math.nan
+                q = slope_error(Sff - (a * r0 + c * r1), R11 - 2.0, R11 / det)
         est[k] = K
         x0_out[k] = x0
-    return est, x0_out
+        quality[k] = q
+    return est, x0_out, quality

@@ -31,11 +31,22 @@ class EstimatorTrace:
         name: estimator name, used as the column name in estimates.csv.
         estimate: stiffness estimate per sample [N/m], shape (N,).
         extra: further per-sample columns, written as ``<name>.<key>`` (e.g. ``coba.quality``).
+            The key ``quality`` is the estimator's confidence in each estimate, with the meaning
+            and unit its module documents (docs/csv-format.md lists them); an estimator without
+            it has no quality column.
+        quality_unit: the unit of ``extra["quality"]``; "N/m" means a standard error of the
+            estimate, which the convergence rule judges (``stiffcli.analysis.convergence``).
     """
 
     name: str
     estimate: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+    quality_unit: str = ""
+
+    @property
+    def quality(self) -> np.ndarray | None:
+        """The per-sample quality (``extra["quality"]``, shape (N,)), None where the estimator has none."""
+        return self.extra.get("quality")
 
 
 class Estimator(Protocol):

@@ -220,7 +220,7 @@ class Coba:
         quality[:head] = 0.0  # estimate[:head] is rejected below and needs no value
         if k2 == 0.0:
             self._run_fused(y, v, head, M, b, h_init, estimate, quality)
-            return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
+            return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality}, quality_unit="m")
         elif tail:
             e = y - linear_recursion(M, y, np.array([k1, k2]), np.array([h_init, 0.0]))
             g = linear_recursion(M, v, b, np.zeros(2))
@@ -231,7 +231,7 @@ class Coba:
         # d + 1 samples have G = 0 and are rejected
         accept = quality >= self.params.g_min if self.params.g_min > 0.0 else quality > 0.0
         fill_held(estimate, accept, self._initial_estimate)
-        return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality})
+        return EstimatorTrace(name=self.name, estimate=estimate, extra={"quality": quality}, quality_unit="m")
 
     def _drive(self, signals: Mapping[str, np.ndarray], tail: int) -> np.ndarray:
         """v_k = u_c[k-1-d] for k > d, the delayed command that drives the force state into sample

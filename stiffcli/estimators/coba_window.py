@@ -146,10 +146,12 @@ class CobaWindow:
         self._k = 0
         self._estimate = self._initial_estimate
         self.std_error = math.inf
+        self.quality = math.inf  # the standard error of the estimate returned (inf before the first)
 
     def step(self, sample: Mapping[str, float]) -> float:
         """Take one sample (``force`` y_k [N], ``command`` u_k) and return the estimate [N/m];
-        the standard error of the window's fit [N/m] is left in ``self.std_error``."""
+        the standard error of the window's fit [N/m] is left in ``self.std_error``, that of the
+        estimate returned (accepted now or held) in ``self.quality``."""
         y = float(sample["force"])
         if any(abs(float(sample[name])) > MAX_MAGNITUDE for name in self.required_signals):
             check_magnitudes(sample, self.required_signals, self.name)
@@ -172,13 +174,16 @@ class CobaWindow:
         self.std_error = se
         if _accepted(K, se, self.params):
             self._estimate = K
+            self.quality = se
         return self._estimate
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``.
 
-        The trace's extras are ``std_error`` [N/m] (inf where the window has no fit) and
-        ``excitation``, the RMS deviation of the model displacement over the window [m].
+        The trace's extras are ``quality``, the standard error [N/m] of the estimate in each row
+        (of the accepted fit it holds; inf before the first), ``std_error`` [N/m], that of each
+        window's own fit (inf where the window has no fit), and ``excitation``, the RMS deviation
+        of the model displacement over the window [m].
         """
         require_signals(signals, self.required_signals, self.name)
         check_magnitudes(signals, self.required_signals, self.name)
@@ -202,9 +207,11 @@ class CobaWindow:
         se = np.where(fitted, se, np.inf)
         accept = fitted & (se <= self.params.rel_error * np.abs(K) + self.params.abs_error)
         estimate = hold_last(np.where(accept, K, np.nan), accept, self._initial_estimate)
+        quality = hold_last(se, accept, math.inf)
         with np.errstate(invalid="ignore"):
             excitation = np.sqrt(np.maximum(C_xx, 0.0) / n)
-        return EstimatorTrace(name=self.name, estimate=estimate, extra={"std_error": se, "excitation": excitation})
+        extra = {"quality": quality, "std_error": se, "excitation": excitation}
+        return EstimatorTrace(name=self.name, estimate=estimate, extra=extra, quality_unit="N/m")
 
 
 def _fit(n: int, C_xx: float, C_xy: float, C_yy: float, X_k: float) -> tuple[float, float]:

@@ -144,6 +144,16 @@ def _bad_stamp(who: str, k: int | None, t: float) -> None:
     )
 
 
+def slope_error(rss: float, dof: float, P: float) -> float:
+    """The standard error [N/m] of a fitted slope, sqrt(RSS / dof * P): RSS [N^2] the weighted
+    residual sum of squares (clipped at 0: rounding), dof the weighted sample count minus the
+    parameters, P [1/m^2] the slope's entry of the covariance; NaN without a degree of freedom.
+    (The compiled paths compute the same in ``_rls_kernels.slope_error``.)"""
+    if not dof > 0.0:
+        return math.nan
+    return math.sqrt(max(rss, 0.0) / dof * P)
+
+
 class _Forgetting:
     """The forgetting of each step: lambda_k = exp(-(t_k - t_{k-1}) / tau) from the sample's
     ``t`` [s] (1 for the first sample), or the per-sample lambda of ``[rls] forgetting``."""
@@ -222,10 +232,14 @@ class Rls:
         self._X_s = math.nan
         self._F_s = 0.0
         self._S = 1.0 / self.params.initial_covariance  # information 1/P_k [m^2]
+        self._Syy = 0.0  # weighted sum of y_k^2 [N^2]
+        self._n = 0.0  # weighted sample count of the episode
+        self.quality = math.nan
         self._forgetting.reset()
 
     def step(self, sample: Mapping[str, float]) -> float:
-        """Take one sample (``force`` F_k [N], ``position`` X_k [m], ``t`` [s]); return K_k [N/m]."""
+        """Take one sample (``force`` F_k [N], ``position`` X_k [m], ``t`` [s]); return K_k [N/m]
+        (its standard error [N/m] is left in ``self.quality``)."""
         F = float(sample["force"])
         X = float(sample["position"])
         if abs(F) > MAX_MAGNITUDE or abs(X) > MAX_MAGNITUDE:
@@ -235,6 +249,7 @@ class Rls:
             self.contact = False
             self.x0 = math.nan
             self._K = 0.0
+            self.quality = math.nan
             return 0.0
         anchored = self.params.onset == "anchored"
         if not self.contact:  # contact onset: forget the past, new origin (X_s, F_s)
@@ -243,13 +258,19 @@ class Rls:
             self._F_s = F if anchored else 0.0
             self._K = 0.0
             self._S = 1.0 / self.params.initial_covariance
+            self._Syy = 0.0
+            self._n = 0.0
         x = X - self._X_s
+        y = F - self._F_s  # y_k = F_k - F_s
         # In information form 1/P_k = lambda_k/P_{k-1} + x_k^2 (no reciprocal of a reciprocal), and
         # g_k = P_{k-1} x_k / (lambda_k + x_k^2 P_{k-1}) = x_k P_k.
         self._S = lam * self._S + x * x  # x_k = 0 carries no information: only the forgetting acts
+        self._Syy = lam * self._Syy + y * y
+        self._n = lam * self._n + 1.0
         if x != 0.0:
-            y = F - self._F_s  # y_k = F_k - F_s
             self._K = self._K + (x / self._S) * (y - x * self._K)  # K_k = K_{k-1} + g_k (y_k - x_k K_{k-1})
+        # the fit's residual is S_yy - K^2 S_xx (S_xy = K S_xx); one parameter
+        self.quality = slope_error(self._Syy - self._K * self._K * self._S, self._n - 1.0, 1.0 / self._S)
         if not anchored:
             self.x0 = self._X_s
         else:
@@ -260,8 +281,10 @@ class Rls:
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``.
 
-        Returns the trace with extra columns ``contact`` (1.0 in contact, 0.0 in free space) and
-        ``x0`` (X0_hat [m] of the current episode, NaN in free space).
+        Returns the trace with extra columns ``quality`` (the standard error of K_k [N/m],
+        sqrt(RSS_k / (n_k - 1) * P_k) with the episode's weighted residual RSS_k = S_yy,k - K_k^2 S_xx,k
+        and weighted sample count n_k; NaN in free space and at the onset), ``contact`` (1.0 in
+        contact, 0.0 in free space) and ``x0`` (X0_hat [m] of the current episode, NaN in free space).
 
         Raises:
             MissingSignalError: if ``force``, ``position`` or (with memory_s) ``t`` is missing.
@@ -274,9 +297,14 @@ class Rls:
         p = self.params
         lam, memory = p.kernel_forgetting()
         anchored = p.onset == "anchored"
-        estimate, x0 = rls_kernel(F, X, t, p.threshold, lam, memory, p.initial_covariance, anchored)
+        estimate, x0, quality = rls_kernel(F, X, t, p.threshold, lam, memory, p.initial_covariance, anchored)
         contact = (np.abs(F) > p.threshold).astype(float)
-        return EstimatorTrace(name=self.name, estimate=estimate, extra={"contact": contact, "x0": x0})
+        return EstimatorTrace(
+            name=self.name,
+            estimate=estimate,
+            extra={"quality": quality, "contact": contact, "x0": x0},
+            quality_unit="N/m",
+        )
 
 
 class RlsJoint:
@@ -319,6 +347,8 @@ class RlsJoint:
         prior = 1.0 / self.params.initial_covariance
         self._R = (prior, 0.0, 0.0, prior)  # R_0 = I / P_0, row-major
         self._r = (0.0, 0.0)
+        self._Sff = 0.0  # weighted sum of F_j^2 [N^2]
+        self.quality = math.nan
         self._forgetting.reset()
 
     def step(self, sample: Mapping[str, float]) -> float:
@@ -342,6 +372,7 @@ class RlsJoint:
         r0 = lam * r0 + phi0 * F  # r_j = lambda_j r_{j-1} + phi_j F_j
         r1 = lam * r1 + F
         self._R, self._r = (R00, R01, R10, R11), (r0, r1)
+        self._Sff = lam * self._Sff + F * F
         det = R00 * R11 - R01 * R10
         if det > 0.0:  # not singular (only once the prior underflows)
             a = (R11 * r0 - R01 * r1) / det  # theta_j = solve(R_j, r_j), by Cramer's rule
@@ -351,12 +382,17 @@ class RlsJoint:
             # e.g. a subnormal slope: the intercept lies beyond the float range)
             x0 = self._X_r - c / a if a != 0.0 else math.nan
             self.x0 = x0 if math.isfinite(x0) else math.nan
+            # residual S_FF - theta^T r; R11 is the weighted sample count (and the negligible prior)
+            self.quality = slope_error(self._Sff - (a * r0 + c * r1), R11 - 2.0, R11 / det)
         return self._K
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         """Estimate over whole signals (arrays of shape (N,)); equals a loop over ``step``.
 
-        Returns the trace with the extra column ``x0`` (X_0 estimate [m], NaN before the first fit,
+        Returns the trace with the extra columns ``quality`` (the standard error of a_j [N/m],
+        sqrt(RSS_j / (n_j - 2) * P_aa,j) with RSS_j = S_FF,j - theta_j^T r_j, n_j = R_11,j the weighted
+        count of fitted samples and P_aa,j = R_11,j / det R_j; NaN before the third fitted sample,
+        held over skipped samples) and ``x0`` (X_0 estimate [m], NaN before the first fit,
         where a = 0 and where X_0 is beyond the float range; never infinite).
 
         Raises:
@@ -369,5 +405,7 @@ class RlsJoint:
         F, X, t = _signals(signals, self.required_signals, self.name)
         p = self.params
         lam, memory = p.kernel_forgetting()
-        estimate, x0 = rls_joint_kernel(F, X, t, p.threshold, lam, memory, p.initial_covariance)
-        return EstimatorTrace(name=self.name, estimate=estimate, extra={"x0": x0})
+        estimate, x0, quality = rls_joint_kernel(F, X, t, p.threshold, lam, memory, p.initial_covariance)
+        return EstimatorTrace(
+            name=self.name, estimate=estimate, extra={"quality": quality, "x0": x0}, quality_unit="N/m"
+        )

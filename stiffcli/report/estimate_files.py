@@ -53,6 +53,10 @@ def _estimator_json(s: EstimateSummary) -> dict[str, Any]:
         out["within_5_percent_from_s"] = s.truth.within_5_percent_from_s
         if s.truth.judged:
             out["median_relative_error_in_contact"] = s.truth.median_relative_error_in_contact
+    if s.convergence is not None:
+        out["converged"] = s.convergence.converged
+        out["convergence"] = {**dataclasses.asdict(s.convergence), "reasons": list(s.convergence.reasons)}
+        del out["convergence"]["converged"]
     return out
 
 

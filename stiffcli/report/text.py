@@ -37,7 +37,8 @@ def _nm(value: float | None) -> str:
 
 
 def _estimator_line(label: str, s: EstimateSummary) -> str:
-    parts = [f"final {_nm(s.final)}", f"median in contact {_nm(s.median_in_contact)}"]
+    flag = ", not converged" if s.convergence is not None and not s.convergence.converged else ""
+    parts = [f"final {_nm(s.final)}{flag}", f"median in contact {_nm(s.median_in_contact)}"]
     if s.truth is not None:
         w = s.truth.within_5_percent_from_s
         parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
