@@ -77,7 +77,7 @@ def _settled(result, axis):
 @pytest.mark.parametrize("log_fixture", ["csv_log", "mcap_log"])
 def test_each_axis_finds_its_own_stiffness(log_fixture, request):
     path = request.getfixturevalue(log_fixture)
-    result = estimate_log(path, cli=CommandLine(axis="x,y,z"))
+    result = estimate_log(path, cli=CommandLine(axis="x,y,z"), estimators=("coba",))
     assert [r.axis for r in result.axes] == ["x", "y", "z"]
     for axis, k in STIFFNESS.items():
         assert _settled(result, axis) == pytest.approx(k, rel=0.05), axis
@@ -89,8 +89,8 @@ def test_each_axis_finds_its_own_stiffness(log_fixture, request):
 @pytest.mark.parametrize("log_fixture", ["csv_log", "mcap_log"])
 def test_one_axis_alone_equals_its_column_of_the_run_of_three(log_fixture, request, tmp_path):
     path = request.getfixturevalue(log_fixture)
-    both = invoke("estimate", str(path), "--axis", "x,y,z", "-o", str(tmp_path / "xyz"), "-q")
-    alone = invoke("estimate", str(path), "--axis", "y", "-o", str(tmp_path / "y"), "-q")
+    both = invoke("estimate", str(path), "-e", "coba", "--axis", "x,y,z", "-o", str(tmp_path / "xyz"), "-q")
+    alone = invoke("estimate", str(path), "-e", "coba", "--axis", "y", "-o", str(tmp_path / "y"), "-q")
     assert both.exit_code == 0, both.output
     assert alone.exit_code == 0, alone.output
     import pandas as pd
@@ -120,8 +120,8 @@ def test_one_axis_alone_equals_its_column_of_the_run_of_three(log_fixture, reque
 
 
 def test_csv_and_mcap_give_the_same_estimates(csv_log, mcap_log):
-    a = estimate_log(csv_log, cli=CommandLine(axis="x,y,z"))
-    b = estimate_log(mcap_log, cli=CommandLine(axis="x,y,z"))
+    a = estimate_log(csv_log, cli=CommandLine(axis="x,y,z"), estimators=("coba",))
+    b = estimate_log(mcap_log, cli=CommandLine(axis="x,y,z"), estimators=("coba",))
     for ra, rb in zip(a.axes, b.axes, strict=True):
         assert np.array_equal(ra.traces[0].estimate, rb.traces[0].estimate), ra.axis
 
@@ -155,7 +155,7 @@ def test_a_plain_log_cannot_serve_several_axes(tmp_path, runs):
     path = tmp_path / "plain.csv"
     write_csv_log(path, runs["x"].t, runs["x"].signals)
     with pytest.raises(MissingSignalError, match=r"no axis 'x'.*no per-axis columns.*'force'"):
-        estimate_log(path, cli=CommandLine(axis="x,y"))
+        estimate_log(path, cli=CommandLine(axis="x,y"), estimators=("coba",))
 
 
 def test_a_message_log_without_per_axis_commands_says_which_axis(tmp_path, runs):
@@ -164,8 +164,10 @@ def test_a_message_log_without_per_axis_commands_says_which_axis(tmp_path, runs)
     write_message_log(path, "mcap", EPOCH_NS + np.arange(n, dtype=np.int64) * 1_200_000, runs["z"].signals)
     _sidecar(path)
     with pytest.raises(MissingSignalError, match=r"axis x: coba needs 'command'.*command_x"):
-        estimate_log(path, cli=CommandLine(axis="x,z"))
-    assert _settled(estimate_log(path, cli=CommandLine(axis="z")), "z") == pytest.approx(STIFFNESS["z"], rel=0.05)
+        estimate_log(path, cli=CommandLine(axis="x,z"), estimators=("coba",))
+    assert _settled(estimate_log(path, cli=CommandLine(axis="z"), estimators=("coba",)), "z") == pytest.approx(
+        STIFFNESS["z"], rel=0.05
+    )
 
 
 def test_signal_map_with_axis_placeholder(tmp_path, runs):
@@ -174,17 +176,21 @@ def test_signal_map_with_axis_placeholder(tmp_path, runs):
     signals.update({f"u{a}": r.signals["command"] for a, r in runs.items()})
     write_csv_log(path, runs["x"].t, signals)
     _sidecar(path)
-    result = estimate_log(path, cli=CommandLine(axis="x,z", signals={"force": "F{axis}", "command": "u{axis}"}))
+    result = estimate_log(
+        path, cli=CommandLine(axis="x,z", signals={"force": "F{axis}", "command": "u{axis}"}), estimators=("coba",)
+    )
     assert result.axes[1].log.sources["force"] == "Fz"
     assert _settled(result, "z") == pytest.approx(STIFFNESS["z"], rel=0.05)
     with pytest.raises(ConfigError, match=r"one column for every axis"):
-        estimate_log(path, cli=CommandLine(axis="x,z", signals={"force": "Fx", "command": "u{axis}"}))
+        estimate_log(
+            path, cli=CommandLine(axis="x,z", signals={"force": "Fx", "command": "u{axis}"}), estimators=("coba",)
+        )
 
 
 def test_config_axis_list_and_bad_axes(tmp_path, csv_log):
     config = tmp_path / "c.toml"
     config.write_text('[log]\naxis = ["z", "x"]\n')
-    result = estimate_log(csv_log, user=UserConfig.load(config))
+    result = estimate_log(csv_log, user=UserConfig.load(config), estimators=("coba",))
     assert [r.axis for r in result.axes] == ["z", "x"]
     assert summary_json(result)["config_sources"][-1] == str(config)
     assert summary_json(result)["axes"]["x"]["config"]["log"]["axis"] == ["z", "x"]

@@ -197,7 +197,7 @@ def test_simulate_bad_option_syntax_is_a_usage_error(tmp_path, option, value):
 
 def test_estimate_outputs(logs, tmp_path):
     out = tmp_path / "out"
-    result = ok(invoke("estimate", logs["matched"], "-o", out))
+    result = ok(invoke("estimate", "-e", "coba", logs["matched"], "-o", out))
     assert "1667 samples" in result.stdout and "1 contact episode(s)" in result.stdout
     assert sorted(p.name for p in out.iterdir()) == ["estimates.csv", "stiffness.png", "summary.json"]
     est = read_estimates(out)
@@ -216,7 +216,7 @@ def test_estimate_outputs(logs, tmp_path):
 
 
 def test_matched_step_is_exact_after_the_step(logs, tmp_path):
-    ok(invoke("estimate", logs["matched"], "-o", tmp_path / "out", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", logs["matched"], "-o", tmp_path / "out", "--no-plots"))
     est = read_estimates(tmp_path / "out")
     after = est["t"] >= 1.0
     assert after.sum() > 500
@@ -224,7 +224,7 @@ def test_matched_step_is_exact_after_the_step(logs, tmp_path):
 
 
 def test_under_estimated_stiffness_is_found(logs, tmp_path):
-    ok(invoke("estimate", logs["under"], "-o", tmp_path / "out", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", logs["under"], "-o", tmp_path / "out", "--no-plots"))
     est = read_estimates(tmp_path / "out")
     assert est["coba"].iloc[0] == 1000.0
     assert est["coba"].iloc[-1] == pytest.approx(2000.0, rel=1e-3)
@@ -233,12 +233,12 @@ def test_under_estimated_stiffness_is_found(logs, tmp_path):
 
 
 def test_no_plots(logs, tmp_path):
-    ok(invoke("estimate", logs["under"], "-o", tmp_path / "out", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", logs["under"], "-o", tmp_path / "out", "--no-plots"))
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["estimates.csv", "summary.json"]
 
 
 def test_quiet_prints_nothing(logs, tmp_path):
-    result = ok(invoke("estimate", logs["under"], "-o", tmp_path / "out", "--no-plots", "-q"))
+    result = ok(invoke("estimate", "-e", "coba", logs["under"], "-o", tmp_path / "out", "--no-plots", "-q"))
     assert result.stdout == "" and result.stderr == ""
     assert (tmp_path / "out" / "estimates.csv").is_file()
 
@@ -246,7 +246,7 @@ def test_quiet_prints_nothing(logs, tmp_path):
 def test_log_without_truth_has_no_settling_time(sim, tmp_path):
     path = tmp_path / "notruth.csv"
     write_csv_log(path, sim.t, {k: v for k, v in sim.signals.items() if k != "stiffness"})
-    ok(invoke("estimate", path, "-o", tmp_path / "out", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", path, "-o", tmp_path / "out", "--no-plots"))
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["truth_known"] is False
     assert "within_5_percent_from_s" not in summary["estimators"]["coba"]
@@ -256,7 +256,7 @@ def test_log_without_truth_has_no_settling_time(sim, tmp_path):
 def test_default_output_folder(logs, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     log = copy_log(logs["under"], tmp_path / "logs", "run1")
-    ok(invoke("estimate", log, "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", log, "--no-plots"))
     assert sorted(p.name for p in (tmp_path / "stiffcli-out" / "run1").iterdir()) == ["estimates.csv", "summary.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["logs", "stiffcli-out"]
 
@@ -264,7 +264,7 @@ def test_default_output_folder(logs, tmp_path, monkeypatch):
 def test_several_logs_with_output_folder(logs, tmp_path):
     a = copy_log(logs["matched"], tmp_path / "in", "a")
     b = copy_log(logs["under"], tmp_path / "in", "b")
-    ok(invoke("estimate", a, b, "-o", tmp_path / "OUT", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", a, b, "-o", tmp_path / "OUT", "--no-plots"))
     assert sorted(p.name for p in (tmp_path / "OUT").iterdir()) == ["a", "b"]
     finals = {
         n: json.loads((tmp_path / "OUT" / n / "summary.json").read_text())["estimators"]["coba"]["final"] for n in "ab"
@@ -276,14 +276,14 @@ def test_several_logs_default_folders(logs, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     a = copy_log(logs["under"], tmp_path / "in", "a")
     b = copy_log(logs["under"], tmp_path / "in", "b")
-    ok(invoke("estimate", a, b, "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", a, b, "--no-plots"))
     assert sorted(p.name for p in (tmp_path / "stiffcli-out").iterdir()) == ["a", "b"]
 
 
 def test_several_logs_with_one_name(logs, tmp_path):
     a = copy_log(logs["under"], tmp_path / "x", "run")
     b = copy_log(logs["under"], tmp_path / "y", "run")
-    one_line_error(invoke("estimate", a, b, "-o", tmp_path / "OUT"), "share a name")
+    one_line_error(invoke("estimate", "-e", "coba", a, b, "-o", tmp_path / "OUT"), "share a name")
     assert not (tmp_path / "OUT").exists()
 
 
@@ -293,9 +293,9 @@ def test_refuses_non_empty_output_folder(logs, tmp_path):
     (out / "estimates.csv").write_text("old\n")
     (out / "notes.txt").write_text("mine\n")
     before = tree(tmp_path)
-    one_line_error(invoke("estimate", logs["under"], "-o", out), "not empty", "--force")
+    one_line_error(invoke("estimate", "-e", "coba", logs["under"], "-o", out), "not empty", "--force")
     assert tree(tmp_path) == before
-    ok(invoke("estimate", logs["under"], "-o", out, "--force", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", logs["under"], "-o", out, "--force", "--no-plots"))
     assert list(read_estimates(out).columns) == ["t", "coba", "coba.quality"]
     assert (out / "summary.json").is_file()
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder left
@@ -307,24 +307,24 @@ def test_several_logs_are_written_all_or_nothing(logs, tmp_path):
     (tmp_path / "OUT" / "b").mkdir(parents=True)
     (tmp_path / "OUT" / "b" / "old.txt").write_text("x")
     before = tree(tmp_path / "OUT")
-    one_line_error(invoke("estimate", a, b, "-o", tmp_path / "OUT"), "not empty")
+    one_line_error(invoke("estimate", "-e", "coba", a, b, "-o", tmp_path / "OUT"), "not empty")
     assert tree(tmp_path / "OUT") == before  # a/ was not written either
     bad = tmp_path / "in" / "c.csv"
     bad.write_text("t,force\n")
-    one_line_error(invoke("estimate", a, bad, "-o", tmp_path / "OUT2"), "no samples")
+    one_line_error(invoke("estimate", "-e", "coba", a, bad, "-o", tmp_path / "OUT2"), "no samples")
     assert not (tmp_path / "OUT2").exists()
 
 
 def test_output_path_is_a_file(logs, tmp_path):
     (tmp_path / "out").write_text("a file")
-    one_line_error(invoke("estimate", logs["under"], "-o", tmp_path / "out"), "is a file")
+    one_line_error(invoke("estimate", "-e", "coba", logs["under"], "-o", tmp_path / "out"), "is a file")
     assert (tmp_path / "out").read_text() == "a file"
 
 
 def test_config_overrides_the_sidecar(logs, tmp_path):
     cfg = tmp_path / "gate.toml"
     cfg.write_text("[coba]\ng_min = 1.0\n")  # no |G_k| ever reaches 1 m: nothing is accepted
-    ok(invoke("estimate", logs["under"], "-c", cfg, "-o", tmp_path / "gated", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", logs["under"], "-c", cfg, "-o", tmp_path / "gated", "--no-plots"))
     est = read_estimates(tmp_path / "gated")
     assert np.all(est["coba"] == 1000.0)  # the initial value, K_sn from the log
     summary = json.loads((tmp_path / "gated" / "summary.json").read_text())
@@ -336,18 +336,20 @@ def test_config_wins_over_a_sidecar_key(logs, tmp_path):
     log = copy_log(logs["under"], tmp_path / "in")
     side = log.with_suffix(".toml")
     side.write_text(side.read_text() + "\n[coba]\ng_min = 1.0\n")
-    ok(invoke("estimate", log, "-o", tmp_path / "side", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", log, "-o", tmp_path / "side", "--no-plots"))
     assert np.all(read_estimates(tmp_path / "side")["coba"] == 1000.0)  # the sidecar's gate holds
     cfg = tmp_path / "open.toml"
     cfg.write_text("[coba]\ng_min = 0.002\n")
-    ok(invoke("estimate", log, "-c", cfg, "-o", tmp_path / "user", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", log, "-c", cfg, "-o", tmp_path / "user", "--no-plots"))
     assert read_estimates(tmp_path / "user")["coba"].iloc[-1] == pytest.approx(2000.0, rel=1e-3)
 
 
 def test_config_model_wins_over_the_sidecar_model(logs, tmp_path):
     cfg = tmp_path / "slow.toml"
     cfg.write_text("[model]\nts = 0.002\n")
-    one_line_error(invoke("estimate", logs["under"], "-c", cfg, "-o", tmp_path / "out"), "model's ts is 0.002 s")
+    one_line_error(
+        invoke("estimate", "-e", "coba", logs["under"], "-c", cfg, "-o", tmp_path / "out"), "model's ts is 0.002 s"
+    )
 
 
 @pytest.fixture
@@ -363,9 +365,11 @@ def fz_log(logs, tmp_path):
 
 
 def test_signal_option_maps_a_column(logs, fz_log, tmp_path):
-    one_line_error(invoke("estimate", fz_log, "-o", tmp_path / "plain"), "'force'", "--signal force=COLUMN")
-    ok(invoke("estimate", fz_log, "--signal", "force=Fz", "-o", tmp_path / "mapped", "--no-plots"))
-    ok(invoke("estimate", logs["under"], "-o", tmp_path / "orig", "--no-plots"))
+    one_line_error(
+        invoke("estimate", "-e", "coba", fz_log, "-o", tmp_path / "plain"), "'force'", "--signal force=COLUMN"
+    )
+    ok(invoke("estimate", "-e", "coba", fz_log, "--signal", "force=Fz", "-o", tmp_path / "mapped", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", logs["under"], "-o", tmp_path / "orig", "--no-plots"))
     assert (tmp_path / "mapped" / "estimates.csv").read_bytes() == (tmp_path / "orig" / "estimates.csv").read_bytes()
     assert json.loads((tmp_path / "mapped" / "summary.json").read_text())["signals"]["force"] == "Fz"
 
@@ -373,22 +377,22 @@ def test_signal_option_maps_a_column(logs, fz_log, tmp_path):
 def test_signals_table_maps_a_column_and_option_wins(fz_log, tmp_path):
     cfg = tmp_path / "map.toml"
     cfg.write_text('[signals]\nforce = "Fz"\n')
-    ok(invoke("estimate", fz_log, "-c", cfg, "-o", tmp_path / "a", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", fz_log, "-c", cfg, "-o", tmp_path / "a", "--no-plots"))
     assert read_estimates(tmp_path / "a")["coba"].iloc[-1] == pytest.approx(2000.0, rel=1e-3)
     cfg.write_text('[signals]\nforce = "nope"\n')
-    ok(invoke("estimate", fz_log, "-c", cfg, "--signal", "force=Fz", "-o", tmp_path / "b", "--no-plots"))
+    ok(invoke("estimate", "-e", "coba", fz_log, "-c", cfg, "--signal", "force=Fz", "-o", tmp_path / "b", "--no-plots"))
 
 
 @pytest.mark.parametrize("bad", ["force", "=Fz", "force="])
 def test_signal_option_syntax(logs, tmp_path, bad):
-    result = invoke("estimate", logs["under"], "--signal", bad, "-o", tmp_path / "out")
+    result = invoke("estimate", "-e", "coba", logs["under"], "--signal", bad, "-o", tmp_path / "out")
     assert result.exit_code == 2 and "NAME=COLUMN" in result.stderr
     assert not (tmp_path / "out").exists()
 
 
 def test_estimate_twice_is_byte_identical(logs, tmp_path):
     for name in ("one", "two"):
-        ok(invoke("estimate", logs["under"], "-o", tmp_path / name, "--no-plots"))
+        ok(invoke("estimate", "-e", "coba", logs["under"], "-o", tmp_path / name, "--no-plots"))
     for file in ("estimates.csv", "summary.json"):
         assert (tmp_path / "one" / file).read_bytes() == (tmp_path / "two" / file).read_bytes()
 
@@ -400,7 +404,7 @@ def test_observer_gain_stability_boundary(logs, tmp_path, gains, stable):
     # with 2K_c = 0 the FOB error eigenvalues are 1 - 1K_c and e^(-K_D T_s): stable for 0 < 1K_c < 2
     cfg = tmp_path / "g.toml"
     cfg.write_text(f"[coba]\ngains = {gains}\n")
-    result = invoke("estimate", logs["under"], "-c", cfg, "-o", tmp_path / "out", "--no-plots")
+    result = invoke("estimate", "-e", "coba", logs["under"], "-c", cfg, "-o", tmp_path / "out", "--no-plots")
     if stable:
         ok(result)
     else:
@@ -491,7 +495,7 @@ def test_estimate_errors(tmp_path, sim, case):
     args, parts = _case(case, tmp_path, sim)
     out = tmp_path / "out"
     before = tree(tmp_path)
-    one_line_error(invoke("estimate", *args, "-o", out), *parts)
+    one_line_error(invoke("estimate", "-e", "coba", *args, "-o", out), *parts)
     assert tree(tmp_path) == before  # no output folder, no staging folder, inputs untouched
 
 
@@ -517,7 +521,7 @@ def test_only_online_estimators_can_adapt_in_the_simulator(tmp_path):
 def test_estimate_error_leaves_no_default_folder(tmp_path, sim, monkeypatch):
     monkeypatch.chdir(tmp_path)
     args, parts = _case("nan in force", tmp_path, sim)
-    one_line_error(invoke("estimate", *args), *parts)
+    one_line_error(invoke("estimate", "-e", "coba", *args), *parts)
     assert not (tmp_path / "stiffcli-out").exists()
 
 
@@ -558,7 +562,12 @@ def test_installed_program(tmp_path):
     )
     assert sim_run.returncode == 0, sim_run.stderr
     est_run = subprocess.run(
-        [str(_script()), "estimate", "run.csv"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120
+        [str(_script()), "estimate", "run.csv", "-e", "coba"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=120,
     )
     assert est_run.returncode == 0, est_run.stderr
     out = tmp_path / "stiffcli-out" / "run"
@@ -566,7 +575,12 @@ def test_installed_program(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["estimators"]["coba"]["final"] == pytest.approx(2000.0, rel=1e-3)
     again = subprocess.run(
-        [str(_script()), "estimate", "run.csv"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120
+        [str(_script()), "estimate", "run.csv", "-e", "coba"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=120,
     )
     assert again.returncode == 1
     (line,) = again.stderr.splitlines()

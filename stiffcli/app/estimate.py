@@ -129,13 +129,15 @@ def estimator_names(names: Sequence[str]) -> tuple[str, ...]:
 def estimate_log(
     path: Path,
     *,
-    estimators: Sequence[str] = (registry.DEFAULT_ESTIMATOR,),
+    estimators: Sequence[str] | None = None,
     user: UserConfig | None = None,
     cli: CommandLine | None = None,
     online: bool = False,
 ) -> EstimateResult:
     """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
 
+    ``estimators`` None runs the default: ``registry.DEFAULT_ESTIMATOR``, or on a log without what
+    it needs (the position) ``registry.DEFAULT_WITHOUT_POSITION``, with a note saying so.
     ``user`` is the ``-c`` file, ``cli`` the command line's options (see ``stiffcli.config``).
     With ``online``, every estimator is also replayed sample by sample through ``step()``, as a
     controller would run it, and timed (``AxisEstimate.online``).
@@ -143,7 +145,7 @@ def estimate_log(
     Raises:
         StiffcliError: (subclasses) for every problem with the log, the config or the signals.
     """
-    names = estimator_names(estimators)
+    names = estimator_names(estimators) if estimators is not None else None
     resolver = Resolver(path, user or UserConfig(), cli or CommandLine())
     normal = None
     if resolver.reading.log.normal:
@@ -154,6 +156,8 @@ def estimate_log(
     logs = {ax: with_recorded_truth(log) for ax, log in logs.items()}
     first = next(iter(logs.values()))
     base = resolver.config(first.meta, first.meta_sources)
+    if names is None:
+        names, logs = _default_estimator(logs, base)
     several = len(logs) > 1
     prepared: dict[str, tuple[Log, Config, list[Estimator]]] = {}
     for ax, log in logs.items():
@@ -172,6 +176,22 @@ def estimate_log(
     if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
     return EstimateResult(path=path, config=base if several else results[0].config, axes=tuple(results))
+
+
+def _default_estimator(logs: dict[str, Log], config: Config) -> tuple[tuple[str, ...], dict[str, Log]]:
+    """The estimator run without -e on these logs, and the logs with a note where it is not the
+    first choice."""
+    have = set(estimator_signals(next(iter(logs.values()))))
+    if {"force", "command"} <= have:
+        have.add("active_state")  # recomputed for the estimators that need it
+    name = registry.default_estimator(have, config.estimator)
+    if name == registry.DEFAULT_ESTIMATOR:
+        return (name,), logs
+    note = (
+        f"no -e given and the log has no position, which {registry.DEFAULT_ESTIMATOR} (the default) needs: "
+        f"ran {name}, the most accurate estimator on force and command alone"
+    )
+    return (name,), {ax: replace(log, notes=log.notes + (note,)) for ax, log in logs.items()}
 
 
 @contextlib.contextmanager

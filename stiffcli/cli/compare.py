@@ -16,13 +16,14 @@ from stiffcli.cli.options import (
     setup_logging,
     verbosity,
 )
+from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
 __all__ = ["compare"]
 
 
 @click.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="LOG_OR_DIR...")
-@estimator_options("compare")
+@estimator_options("compare", f"{DEFAULT_ESTIMATOR} and {DEFAULT_WITHOUT_POSITION}")
 @click.option(
     "--baseline",
     type=EstimatorChoice(),
@@ -81,7 +82,7 @@ def compare(
     with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
         comparison = compare_logs(
             logs,
-            estimators=estimators,
+            estimators=estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION),
             baseline=baseline,
             user=UserConfig.load(config_path),
             cli=cli,

@@ -17,6 +17,7 @@ from stiffcli.cli.options import (
     verbosity,
 )
 from stiffcli.errors import StiffcliError
+from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
 __all__ = ["estimate"]
 
@@ -38,7 +39,7 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
 
 @click.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@estimator_options("run")
+@estimator_options("run", f"{DEFAULT_ESTIMATOR}, or {DEFAULT_WITHOUT_POSITION} on a log without position")
 @config_option("TOML config with [model], [coba], [signals] and [log] tables.")
 @click.option(
     "-o",
@@ -94,7 +95,7 @@ def estimate(
     with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
         for path in logs:
             bar.label = f"estimating {path.name}"
-            results.append(estimate_log(path, estimators=estimators, user=user, cli=cli, online=online))
+            results.append(estimate_log(path, estimators=estimators or None, user=user, cli=cli, online=online))
             bar.update(1)
         for result, target in zip(results, targets, strict=True):
             bar.label = f"writing {target}"

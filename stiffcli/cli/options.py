@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 import click
 
 from stiffcli.errors import StiffcliError, did_you_mean
-from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, ESTIMATORS
+from stiffcli.estimators.registry import ESTIMATORS
 
 __all__ = [
     "EstimatorChoice",
@@ -109,8 +109,9 @@ def reading_options(command: F) -> F:
     )
 
 
-def estimator_options(verb: str) -> Callable[[F], F]:
-    """-e/--estimator NAME (repeatable, the registry's names) and --model FILE (for -e anne)."""
+def estimator_options(verb: str, default: str) -> Callable[[F], F]:
+    """-e/--estimator NAME (repeatable, the registry's names; none given is ``()``, and the command
+    runs its ``default``, said in the help) and --model FILE (for -e anne)."""
     return lambda command: apply_options(
         [
             click.option(
@@ -119,8 +120,8 @@ def estimator_options(verb: str) -> Callable[[F], F]:
                 "estimators",
                 type=EstimatorChoice(),
                 multiple=True,
-                default=(DEFAULT_ESTIMATOR,),
-                show_default=True,
+                default=(),
+                show_default=default,
                 help=f"Estimator to {verb} (repeatable).",
             ),
             click.option(

@@ -23,10 +23,12 @@ from stiffcli.model.params import ModelParams
 
 __all__ = [
     "DEFAULT_ESTIMATOR",
+    "DEFAULT_WITHOUT_POSITION",
     "ESTIMATORS",
     "EstimatorSpec",
     "PARAMETER_TABLES",
     "build",
+    "default_estimator",
     "online_names",
     "own_stamps_names",
     "runnable",
@@ -94,7 +96,11 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
     )
 }
 
-DEFAULT_ESTIMATOR = Coba.name  # what estimate and compare run without -e
+# What estimate and compare run without -e: the most accurate across the sample logs and noisy
+# free-space -> contact runs (README, "Which estimator"). It needs the end effector's position; a log
+# without one runs DEFAULT_WITHOUT_POSITION, the most accurate of those that need force and command only.
+DEFAULT_ESTIMATOR = RlsJoint.name
+DEFAULT_WITHOUT_POSITION = CobaWindow.name
 
 # table -> parameter class, in the order the tables are written (each table once)
 PARAMETER_TABLES: dict[str, type[Parameters]] = {s.table: s.params for s in ESTIMATORS.values()}
@@ -117,6 +123,12 @@ def spec(name: str) -> EstimatorSpec:
 def build(name: str, params: Any, model: ModelParams) -> Estimator:
     """Estimator ``name`` with its ``params`` (an instance of its spec's ``params``) and ``model``."""
     return spec(name).build(params, model)
+
+
+def default_estimator(available: Collection[str], built: Callable[[str], Estimator]) -> str:
+    """What runs without -e on a log with the signals ``available``: ``DEFAULT_ESTIMATOR`` where it
+    can run, else ``DEFAULT_WITHOUT_POSITION`` (``built`` as for ``runnable``)."""
+    return DEFAULT_ESTIMATOR if DEFAULT_ESTIMATOR in runnable(available, built) else DEFAULT_WITHOUT_POSITION
 
 
 def online_names() -> tuple[str, ...]:

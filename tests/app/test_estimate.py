@@ -59,7 +59,7 @@ def test_simulate_to_file_writes_log_and_sidecar(tmp_path):
     assert side["simulate"]["stiffness_schedule"] == [[0.0, 2000.0]]
     assert side["simulate"]["input_steps"] == [[0.2, -5.0]]
     assert log.meta == {}  # the reader knows nothing of sidecars; estimate_log adds it
-    assert estimate_log(out).axes[0].log.meta == side
+    assert estimate_log(out, estimators=("coba",)).axes[0].log.meta == side
 
 
 def _with_sidecar(path, logs):
@@ -119,7 +119,7 @@ def test_simulate_to_file_wants_csv(tmp_path):
 
 
 def test_estimate_log_converges_to_true_stiffness(under_log):
-    result = estimate_log(under_log)
+    result = estimate_log(under_log, estimators=("coba",))
     (axis,) = result.axes
     (trace,) = axis.traces
     t = axis.log.t
@@ -138,7 +138,7 @@ def test_estimate_log_converges_to_true_stiffness(under_log):
 
 
 def test_run_equals_a_loop_over_step(under_log):
-    (axis,) = estimate_log(under_log).axes
+    (axis,) = estimate_log(under_log, estimators=("coba",)).axes
     est = axis.config.estimator("coba")
     est.reset()
     signals = axis.log.signals
@@ -149,7 +149,7 @@ def test_run_equals_a_loop_over_step(under_log):
 def test_config_layers(under_log, tmp_path):
     user = tmp_path / "user.toml"
     user.write_text("[model]\nkd = 10.0\n[coba]\ng_min = 0.003\ninitial_estimate = 700.0\n")
-    result = estimate_log(under_log, user=UserConfig.load(user))
+    result = estimate_log(under_log, user=UserConfig.load(user), estimators=("coba",))
     assert result.config.of("coba").g_min == 0.003
     assert result.config.of("coba").initial_estimate == 700.0  # the user's value is not replaced by K_sn
     assert result.config.model.nominal_stiffness == 1000.0  # from the sidecar
@@ -160,7 +160,7 @@ def test_config_layers(under_log, tmp_path):
 
 def test_unknown_signal_is_refused_before_reading(tmp_path):
     with pytest.raises(ConfigError, match="unknown signal 'forse'"):
-        estimate_log(tmp_path / "does-not-matter.csv", cli=CommandLine(signals={"forse": "Fz"}))
+        estimate_log(tmp_path / "does-not-matter.csv", cli=CommandLine(signals={"forse": "Fz"}), estimators=("coba",))
 
 
 def test_the_config_builds_every_registered_estimator():
@@ -188,7 +188,7 @@ def test_a_missing_active_state_is_replayed_from_force_and_command(tmp_path):
             }
         )
     )
-    out = estimate_log(path, user=UserConfig.load(cfg))
+    out = estimate_log(path, user=UserConfig.load(cfg), estimators=("coba",))
     log = out.axes[0].log
     assert any("recomputed by replaying the AOB" in n for n in log.notes)
     # the replayed active state is the controller's own
@@ -202,7 +202,7 @@ def test_compensation_without_active_state_or_command_names_what_is_missing(tmp_
     cfg = tmp_path / "c.toml"
     cfg.write_text("[coba]\ncompensate = true\n")
     with pytest.raises(MissingSignalError, match="coba needs the signals 'command' and 'active_state'"):
-        estimate_log(path, user=UserConfig.load(cfg))
+        estimate_log(path, user=UserConfig.load(cfg), estimators=("coba",))
 
 
 def test_unstable_gains():
@@ -225,7 +225,7 @@ def test_non_finite_samples_name_signal_column_and_row(tmp_path):
         match=r"signal 'force' \(column 'force'\) has 1 NaN or infinite sample\(s\), "
         r"the first at row 11 \(t = 0\.0108 s\)",
     ):
-        estimate_log(path)
+        estimate_log(path, estimators=("coba",))
 
 
 def test_nan_in_an_unused_signal_is_fine(tmp_path):
@@ -234,21 +234,21 @@ def test_nan_in_an_unused_signal_is_fine(tmp_path):
     position[3] = np.nan
     path = tmp_path / "run.csv"
     write_csv_log(path, sim.t, {**sim.signals, "position": position})
-    assert estimate_log(path).axes[0].traces[0].estimate.shape == sim.t.shape
+    assert estimate_log(path, estimators=("coba",)).axes[0].traces[0].estimate.shape == sim.t.shape
 
 
 def test_without_truth_no_settling_time(tmp_path):
     sim = simulate(_step_config())
     path = tmp_path / "notruth.csv"
     write_csv_log(path, sim.t, {k: v for k, v in sim.signals.items() if k != "stiffness"})
-    result = estimate_log(path)
+    result = estimate_log(path, estimators=("coba",))
     assert result.axes[0].truth is None and result.axes[0].summaries["coba"].truth is None
     assert summary_json(result)["truth_known"] is False
     assert "within_5_percent_from_s" not in summary_json(result)["estimators"]["coba"]
 
 
 def test_estimates_table_and_outputs(under_log, tmp_path):
-    result = estimate_log(under_log)
+    result = estimate_log(under_log, estimators=("coba",))
     text = estimates_table(result)
     lines = text.splitlines()
     assert lines[0] == "t,coba,coba.quality"
@@ -267,7 +267,7 @@ def test_estimates_table_and_outputs(under_log, tmp_path):
 
 def test_estimate_log_does_not_change_the_log(under_log):
     before = under_log.read_bytes(), under_log.with_suffix(".toml").read_bytes()
-    estimate_log(under_log)
+    estimate_log(under_log, estimators=("coba",))
     assert (under_log.read_bytes(), under_log.with_suffix(".toml").read_bytes()) == before
 
 
@@ -275,20 +275,20 @@ def test_model_from_sidecar_drives_the_time_check(tmp_path):
     config = replace(_step_config(duration=0.3), model=ModelParams(ts=0.002, nominal_stiffness=1000.0))
     path = tmp_path / "slow.csv"
     simulate_to_file(config, path, scenario="step")
-    assert estimate_log(path).axes[0].time.rate_hz == pytest.approx(500.0)
+    assert estimate_log(path, estimators=("coba",)).axes[0].time.rate_hz == pytest.approx(500.0)
     path.with_suffix(".toml").unlink()
     with pytest.raises(TimeStampError, match=r"500 Hz\) but the model's ts is 0\.0012 s"):
-        estimate_log(path)
+        estimate_log(path, estimators=("coba",))
 
 
 def test_initial_estimate_comes_from_the_logged_nominal_stiffness(tmp_path):
     sim = simulate(_step_config(ksn=1000.0))
     path = tmp_path / "nosidecar.csv"
     write_csv_log(path, sim.t, sim.signals)  # no sidecar: the model's K_sn is the default 800 N/m
-    result = estimate_log(path)
+    result = estimate_log(path, estimators=("coba",))
     assert result.config.model.nominal_stiffness == 800.0
     assert result.config.of("coba").initial_estimate == 1000.0
     assert result.axes[0].traces[0].estimate[0] == 1000.0
     without = tmp_path / "nocolumn.csv"
     write_csv_log(without, sim.t, {k: v for k, v in sim.signals.items() if k != "nominal_stiffness"})
-    assert estimate_log(without).axes[0].traces[0].estimate[0] == 800.0
+    assert estimate_log(without, estimators=("coba",)).axes[0].traces[0].estimate[0] == 800.0
