@@ -106,17 +106,27 @@ def model_displacement(command: np.ndarray, model: ModelParams) -> np.ndarray:
     return np.cumsum(step)
 
 
+_CHUNK = 1 << 16  # samples per pass of the centred sums: bounded temporaries on long contacts
+
+
 def _slope(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """Least-squares slope of y on x with an intercept, and its standard error (NaN, inf if none)."""
-    if x.size < 3:
+    """Least-squares slope of y on x with an intercept, and its standard error (NaN, inf if none),
+    from the centred sums C_xx, C_xy, C_yy taken a chunk at a time."""
+    n = x.size
+    if n < 3:
         return math.nan, math.inf
-    xc, yc = x - x.mean(), y - y.mean()
-    C_xx = float(xc @ xc)
+    mx, my = float(x.mean()), float(y.mean())
+    C_xx = C_xy = C_yy = 0.0
+    for lo in range(0, n, _CHUNK):
+        xc, yc = x[lo : lo + _CHUNK] - mx, y[lo : lo + _CHUNK] - my
+        C_xx += float(xc @ xc)
+        C_xy += float(xc @ yc)
+        C_yy += float(yc @ yc)
     if not C_xx > 0.0:
         return math.nan, math.inf
-    K = float(xc @ yc) / C_xx
-    r = yc - K * xc
-    return K, math.sqrt(float(r @ r) / ((x.size - 2) * C_xx))
+    K = C_xy / C_xx
+    rss = max(C_yy - K * C_xy, 0.0)
+    return K, math.sqrt(rss / ((n - 2) * C_xx))
 
 
 def contact_fit(

@@ -53,13 +53,13 @@ def simulated(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def estimated(simulated, tmp_path_factory):
-    """`stiffcli estimate LOG --no-plots` on each of the five."""
+    """`stiffcli estimate LOG -e coba --no-plots` (coba: it uses the log's model) on each of the five."""
     _, paths, _ = simulated
     root = tmp_path_factory.mktemp("estimates")
     outs = {}
     for stem, path in paths.items():
         outs[stem] = root / stem
-        ok(invoke("estimate", path, "-o", outs[stem], "--no-plots"))
+        ok(invoke("estimate", path, "-e", "coba", "-o", outs[stem], "--no-plots"))
     return outs
 
 

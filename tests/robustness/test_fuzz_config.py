@@ -186,7 +186,7 @@ def test_stiffcli_error_is_the_root_of_config_errors():
 def _estimate_with(tmp_path, text):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
-    return invoke("estimate", str(SAMPLE), "-c", str(cfg), "-o", str(tmp_path / "o"), "--no-plots")
+    return invoke("estimate", str(SAMPLE), "-e", "coba", "-c", str(cfg), "-o", str(tmp_path / "o"), "--no-plots")
 
 
 def test_a_huge_damping_gain_is_an_error_line_not_a_traceback(tmp_path):

@@ -83,8 +83,8 @@ def csv_texts(draw):
 
 
 def _estimate(args, cwd: Path):
-    """The estimate command in-process; returns (exit code, stdout, stderr)."""
-    result = invoke("estimate", *args)
+    """The estimate command with coba in-process; returns (exit code, stdout, stderr)."""
+    result = invoke("estimate", "-e", "coba", *args)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception  # a traceback: the bug this file looks for
     return result.exit_code, result.stdout, result.stderr

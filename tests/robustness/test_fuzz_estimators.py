@@ -32,8 +32,15 @@ from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
 from tests.robustness.fuzzkit import ROBUST
 
-# extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
-NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": set()}
+# extra columns documented to hold NaN (rls: "x0 ... NaN in free space", quality NaN where there is no
+# standard error yet; asba: no proposal yet)
+NAN_EXTRAS = {
+    "rls": {"x0", "quality"},
+    "rls-joint": {"x0", "quality"},
+    "asba": {"proposal"},
+    "coba": set(),
+    "anne": set(),
+}
 NAMES = ("coba", "asba", "rls", "rls-joint", "anne")
 
 # ASBA with a small candidate set and short curves: its bank is computed once per K_sn and cached

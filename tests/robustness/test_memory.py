@@ -111,7 +111,8 @@ MEASURE = textwrap.dedent(
             if line.startswith(key + ":"):
                 return int(line.split()[1]) * 1024
 
-    warm = estimate_log(Path(sys.argv[1]))  # imports and first-call set-up are not the log's
+    # coba: the pipeline this budget was set for (the default, rls-joint, writes two more columns)
+    warm = estimate_log(Path(sys.argv[1]), estimators=("coba",))  # imports and first-call set-up are not the log's
     write_estimate_outputs(warm, Path(sys.argv[3]) / "warm", plots=False)
     del warm
     try:
@@ -120,7 +121,7 @@ MEASURE = textwrap.dedent(
     except OSError:
         sys.exit(print("unsupported"))
     base = status("VmRSS")
-    result = estimate_log(Path(sys.argv[2]))
+    result = estimate_log(Path(sys.argv[2]), estimators=("coba",))
     write_estimate_outputs(result, Path(sys.argv[3]) / "long", plots=False)
     print(status("VmHWM") - base)
     """
