@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from stiffcli.analysis.contact import Contact, detect_contact
+from stiffcli.analysis.convergence import Convergence, judge_convergence, model_displacement
 from stiffcli.analysis.normal import ContactNormal
 from stiffcli.analysis.summary import Episode, EstimateSummary, summarize_estimate
-from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning
+from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning, not_converged_warning
 from stiffcli.app.normal import read_along_normal
 from stiffcli.app.prepare import (
     STAMPS,
@@ -128,13 +129,15 @@ def estimator_names(names: Sequence[str]) -> tuple[str, ...]:
 def estimate_log(
     path: Path,
     *,
-    estimators: Sequence[str] = (registry.DEFAULT_ESTIMATOR,),
+    estimators: Sequence[str] | None = None,
     user: UserConfig | None = None,
     cli: CommandLine | None = None,
     online: bool = False,
 ) -> EstimateResult:
     """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
 
+    ``estimators`` None runs the default: ``registry.DEFAULT_ESTIMATOR``, or on a log without what
+    it needs (the position) ``registry.DEFAULT_WITHOUT_POSITION``, with a note saying so.
     ``user`` is the ``-c`` file, ``cli`` the command line's options (see ``stiffcli.config``).
     With ``online``, every estimator is also replayed sample by sample through ``step()``, as a
     controller would run it, and timed (``AxisEstimate.online``).
@@ -142,7 +145,7 @@ def estimate_log(
     Raises:
         StiffcliError: (subclasses) for every problem with the log, the config or the signals.
     """
-    names = estimator_names(estimators)
+    names = estimator_names(estimators) if estimators is not None else None
     resolver = Resolver(path, user or UserConfig(), cli or CommandLine())
     normal = None
     if resolver.reading.log.normal:
@@ -153,6 +156,8 @@ def estimate_log(
     logs = {ax: with_recorded_truth(log) for ax, log in logs.items()}
     first = next(iter(logs.values()))
     base = resolver.config(first.meta, first.meta_sources)
+    if names is None:
+        names, logs = _default_estimator(logs, base)
     several = len(logs) > 1
     prepared: dict[str, tuple[Log, Config, list[Estimator]]] = {}
     for ax, log in logs.items():
@@ -171,6 +176,22 @@ def estimate_log(
     if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
     return EstimateResult(path=path, config=base if several else results[0].config, axes=tuple(results))
+
+
+def _default_estimator(logs: dict[str, Log], config: Config) -> tuple[tuple[str, ...], dict[str, Log]]:
+    """The estimator run without -e on these logs, and the logs with a note where it is not the
+    first choice."""
+    have = set(estimator_signals(next(iter(logs.values()))))
+    if {"force", "command"} <= have:
+        have.add("active_state")  # recomputed for the estimators that need it
+    name = registry.default_estimator(have, config.estimator)
+    if name == registry.DEFAULT_ESTIMATOR:
+        return (name,), logs
+    note = (
+        f"no -e given and the log has no position, which {registry.DEFAULT_ESTIMATOR} (the default) needs: "
+        f"ran {name}, the most accurate estimator on force and command alone"
+    )
+    return (name,), {ax: replace(log, notes=log.notes + (note,)) for ax, log in logs.items()}
 
 
 @contextlib.contextmanager
@@ -216,6 +237,8 @@ def _estimate_axis(
     log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
     truth = finite_truth(log)
     summaries = {tr.name: summarize_estimate(log.t, tr.estimate, episodes, truth) for tr in traces}
+    judged = _convergence(log.t, signals, config, built, traces, episodes)
+    summaries = {name: replace(s, convergence=judged[name]) for name, s in summaries.items()}
     replays = (
         {est.name: _replay_online(est, signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
         if online
@@ -225,6 +248,32 @@ def _estimate_axis(
     return AxisEstimate(
         axis, log, config, time, traces, episodes, summaries, online=replays, contact=contact, warnings=warnings
     )
+
+
+def _convergence(
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    config: Config,
+    built: list[Estimator],
+    traces: list[EstimatorTrace],
+    episodes: list[Episode],
+) -> dict[str, Convergence]:
+    """Per estimator, whether its estimate converged (``stiffcli.analysis.convergence``): against
+    the last contact's own fit on the motion it sees (the position it is given, or the model
+    plant's displacement under the command), and its quality where that is a standard error."""
+    force = signals.get("force")
+    displacement = None
+    out = {}
+    for est, tr in zip(built, traces, strict=True):
+        if "position" in est.required_signals:
+            regressor = signals.get("position")
+        else:
+            if displacement is None and "command" in signals:
+                displacement = model_displacement(signals["command"], config.model)
+            regressor = displacement
+        se = tr.quality if tr.quality_unit == "N/m" else None
+        out[tr.name] = judge_convergence(t, tr.estimate, episodes, force=force, regressor=regressor, standard_error=se)
+    return out
 
 
 def _with_force_sign(
@@ -274,6 +323,8 @@ def _warnings(
         candidates = getattr(params, "candidates", None)
         hint = fit_sign if "position" in est.required_signals else "; check the signs of force and command"
         out.extend(estimate_warnings(est.name, summaries[est.name], candidates=candidates, fit_sign=hint))
+    if not missing:  # without contact, that warning says it for every estimator
+        out.extend(w for est in built if (w := not_converged_warning(est.name, summaries[est.name])))
     return tuple(out)
 
 

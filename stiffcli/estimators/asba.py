@@ -410,8 +410,11 @@ class Asba:
         at = np.where(ok, np.arange(N), -1)
         np.maximum.accumulate(at, out=at)
         noise = np.where(at >= 0, np.sqrt(ms_ratio[np.maximum(at, 0)]), np.nan)  # held like the residual
-        extra = {"proposal": proposal, "residual": np.minimum(residual, RATIO_CAP)}
-        return EstimatorTrace(self.name, estimate, extra | {"noise_ratio": np.minimum(noise, RATIO_CAP)})
+        # the quality column is the match residual (dimensionless: poor above max_residual)
+        extra = {"quality": np.minimum(residual, RATIO_CAP), "proposal": proposal}
+        return EstimatorTrace(
+            self.name, estimate, extra | {"noise_ratio": np.minimum(noise, RATIO_CAP)}, quality_unit="1"
+        )
 
     def _valid(self, r: np.ndarray, dr: np.ndarray, K_sn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Samples within w of the last large variation of r, after the last change of K_sn; and the

@@ -425,7 +425,7 @@ def _both_with_residual(est: Asba, signals):
         residual.append(est.residual)
         noise.append(est.noise_ratio)
     np.testing.assert_array_equal(trace.estimate, loop)
-    np.testing.assert_allclose(trace.extra["residual"], residual, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(trace.extra["quality"], residual, rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(trace.extra["noise_ratio"], noise)
     return trace
 
@@ -437,11 +437,11 @@ def test_a_poor_match_is_not_accepted_and_contradicts_the_held_estimate():
     est = _synthetic(t_u=2, t_o=3, max_residual=0.1)
     trace = _both_with_residual(est, _proposing(est, [400.0] * 3 + [100.0] * 20))
     assert list(trace.estimate[:3]) == [300.0, 300.0, 400.0]
-    assert trace.extra["residual"][2] == 0.0
+    assert trace.extra["quality"][2] == 0.0
     assert not np.any(trace.estimate == 100.0)
     gone = np.flatnonzero(np.isnan(trace.estimate))
     assert gone.size and np.all(np.isnan(trace.estimate[gone[0] :]))
-    assert np.all(np.isnan(trace.extra["residual"][gone[0] :]))
+    assert np.all(np.isnan(trace.extra["quality"][gone[0] :]))
     # without the gate (the thesis's Algorithm 1) 100 N/m is accepted after t_o + 1 proposals
     plain = _synthetic(t_u=2, t_o=3)
     assert _both(plain, _proposing(plain, [400.0] * 3 + [100.0] * 20))[0][-1] == 100.0
@@ -816,7 +816,7 @@ def test_sponge_sample_gives_no_estimate_rather_than_1900():
     in_contact = log.signals["stiffness"] > 0
     assert np.all(np.isnan(estimate[in_contact]) | (np.abs(estimate[in_contact] / 500.0 - 1.0) <= 0.10))
     assert np.isnan(estimate[-1])
-    assert _last_half_second_honest(log.t, estimate, trace.extra["residual"], 500.0, params.max_residual)
+    assert _last_half_second_honest(log.t, estimate, trace.extra["quality"], 500.0, params.max_residual)
 
 
 @pytest.mark.parametrize("K_s", [300.0, 1500.0, 4000.0])
@@ -830,7 +830,7 @@ def test_free_space_then_contact_runs_are_right_or_say_so(tmp_path, K_s):
     log, model = _log_and_model(log_path)
     params = AsbaParams()
     trace = Asba(params, model).run(log.signals)
-    assert _last_half_second_honest(log.t, trace.estimate, trace.extra["residual"], K_s, params.max_residual)
+    assert _last_half_second_honest(log.t, trace.estimate, trace.extra["quality"], K_s, params.max_residual)
 
 
 def test_matched_noisy_sample_log_does_not_drift():

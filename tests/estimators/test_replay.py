@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -31,7 +33,12 @@ def _estimators(tmp_path_factory):
     return [
         Coba(CobaParams(), model),
         CobaWindow(CobaWindowParams(), model),
-        Asba(AsbaParams(candidates=(300.0, 600.0, 800.0, 1000.0), t_lse=4, t_u=2, t_o=5), model, cache_dir=cache),
+        # a made-up bank explains this log poorly: without the residual test, so that it estimates
+        Asba(
+            AsbaParams(candidates=(300.0, 600.0, 800.0, 1000.0), t_lse=4, t_u=2, t_o=5, max_residual=math.inf),
+            model,
+            cache_dir=cache,
+        ),
         Rls(RlsParams()),
         RlsJoint(RlsParams()),
         Anne(AnneParams(), tiny_anne_model(11), 600.0),
@@ -43,9 +50,13 @@ def test_replay_equals_run_for_every_estimator(contact_log, tmp_path_factory):
         batch = est.run(contact_log).estimate
         online = replay(est, contact_log)
         assert online.shape == batch.shape
-        scale = np.maximum(np.abs(batch), 1.0)
-        assert np.max(np.abs(online - batch) / scale) < 1e-9, est.name
-        assert np.unique(batch).size > 1, est.name  # the log moved every estimate at least once
+        # NaN (asba's "no estimate") at the same samples, equal numbers elsewhere
+        np.testing.assert_array_equal(np.isnan(online), np.isnan(batch), err_msg=est.name)
+        both = ~np.isnan(batch)
+        scale = np.maximum(np.abs(batch[both]), 1.0)
+        assert both.sum() > batch.size // 2, est.name
+        assert np.max(np.abs(online[both] - batch[both]) / scale) < 1e-9, est.name
+        assert np.unique(batch[both]).size > 1, est.name  # the log moved every estimate at least once
 
 
 def test_replay_names_a_missing_signal():

@@ -144,7 +144,11 @@ def test_every_log_and_estimator_has_metrics(comparison, three_logs):
         assert lc.truth is not None and len(lc.episodes) == 1
         for name in ("coba", "asba", "rls"):
             assert lc.metrics[name]["episodes"] == 1
+        for name in ("coba", "rls"):
             assert lc.metrics[name]["rmse"] is not None  # the truth reached the metrics
+        # asba after free space has no estimate (NaN: docs/asba.md), so no error to measure
+        if lc.metrics["asba"]["rmse"] is None:
+            assert np.isnan(lc.estimates["asba"][-100:]).all()
 
 
 def test_metrics_are_those_of_each_estimate(comparison):
@@ -170,8 +174,12 @@ def test_mcap_copy_gives_the_csv_numbers(comparison):
     for name in comparison.estimators:
         a, b = csv_log.metrics[name], mcap_log.metrics[name]
         assert a["samples"] == b["samples"] and a["episodes"] == b["episodes"]
-        assert b["rmse"] == pytest.approx(a["rmse"], rel=1e-6), name
-        assert b["episode_medians"] == pytest.approx(a["episode_medians"], rel=1e-6), name
+        assert (a["rmse"] is None) == (b["rmse"] is None), name
+        if a["rmse"] is not None:
+            assert b["rmse"] == pytest.approx(a["rmse"], rel=1e-6), name
+        assert [m is None for m in b["episode_medians"]] == [m is None for m in a["episode_medians"]], name
+        known = [(x, y) for x, y in zip(a["episode_medians"], b["episode_medians"], strict=True) if x is not None]
+        assert [y for _, y in known] == pytest.approx([x for x, _ in known], rel=1e-6), name
 
 
 def test_coba_finds_the_step_stiffness(comparison):
@@ -487,7 +495,8 @@ def test_consistency_over_two_contacts(tmp_path):
 def test_consistency_ratio_is_not_defined_for_one_episode(comparison):
     for lc in comparison.logs:
         for m in lc.metrics.values():
-            assert len(m["episode_medians"]) == 1 and m["episode_medians"][0] > 0
+            assert len(m["episode_medians"]) == 1  # None for asba's no estimate
+            assert m["episode_medians"][0] is None or m["episode_medians"][0] > 0
             assert m["consistency_ratio"] is None
 
 

@@ -32,11 +32,12 @@ from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
 from tests.robustness.fuzzkit import ROBUST
 
-# extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
+# extra columns documented to hold NaN (rls: "x0 ... NaN in free space", quality NaN where there is no
+# standard error yet; asba: no proposal yet)
 NAN_EXTRAS = {
-    "rls": {"x0"},
-    "rls-joint": {"x0"},
-    "asba": {"proposal", "residual", "noise_ratio"},
+    "rls": {"x0", "quality"},
+    "rls-joint": {"x0", "quality"},
+    "asba": {"proposal", "quality", "noise_ratio"},
     "coba": set(),
     "anne": set(),
 }
