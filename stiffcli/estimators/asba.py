@@ -472,9 +472,13 @@ class Asba:
                 pw = np.where(own, cum2[k_lo - a0 :], lse2)  # the sum of p_hat^2 the residual divides by
                 rho = np.where(own[:, None], _ratio(cum[k_lo - a0 :], pw[:, None]), _ratio(lse, pw[:, None]))
                 yield k_lo, a1, lse, rho, np.where(own, since_k[k_lo - a0 :], 0), pw
-            carry, carry2 = (err[max(0, err.shape[0] - (T - 1)) :], a2[max(0, a2.shape[0] - (T - 1)) :]) if T > 1 else (
-                err[:0],
-                a2[:0],
+            carry, carry2 = (
+                (err[max(0, err.shape[0] - (T - 1)) :], a2[max(0, a2.shape[0] - (T - 1)) :])
+                if T > 1
+                else (
+                    err[:0],
+                    a2[:0],
+                )
             )
             a0 = a1
 
