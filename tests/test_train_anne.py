@@ -10,7 +10,7 @@ import pytest
 from stiffcli.config import dump_toml
 from stiffcli.estimators.anne import AnneModel
 from stiffcli.sim.suites import write_anne_suite
-from tests.cli_helpers import invoke
+from tests.cli_helpers import invoke, one_line_error
 
 
 @pytest.fixture(scope="module")
@@ -83,3 +83,17 @@ def test_estimate_with_a_damaged_model_is_one_error_line(suite, tmp_path):
     result = invoke("estimate", log, "-e", "anne", "--model", bad, "-o", tmp_path / "o")
     assert result.exit_code == 1 and "is not a readable stiffcli ANNE model" in result.output
     assert "Traceback" not in result.output and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("given", "expected"), [((), 0.04), (("--noise-std", "0"), 0.0), (("--noise-std", "0.1"), 0.1)])
+def test_the_default_suite_has_the_thesis_force_noise(monkeypatch, tmp_path, given, expected):
+    """ANNE's defaults are chosen for the suite a user makes with no options: it must carry the
+    thesis's sensor noise (std 0.04 N) unless --noise-std says otherwise."""
+    from stiffcli.errors import StiffcliError
+
+    def record(out, *, noise_std, **kwargs):
+        raise StiffcliError(f"suite noise {noise_std!r}")
+
+    monkeypatch.setattr("stiffcli.app.simulate.write_anne_suite", record)
+    line = one_line_error(invoke("simulate", tmp_path / "s", "--suite", "anne-train", *given))
+    assert line == f"Error: suite noise {expected!r}"

@@ -18,6 +18,7 @@ from stiffcli.sim.adapt import AdaptRule
 from stiffcli.sim.files import simulate_to_file
 from stiffcli.sim.palpation import PalpationConfig, PalpationRun, palpation_to_file
 from stiffcli.sim.scenarios import build_palpation
+from stiffcli.sim.suites import SUITE_NOISE_STD
 
 __all__ = [
     "Adaptation",
@@ -150,10 +151,10 @@ def simulate_palpation(
 
 
 def simulate_suite(
-    out: Path, *, noise_std: float = 0.0, seed: int = 0, user: UserConfig | None = None, force: bool = False
+    out: Path, *, noise_std: float = SUITE_NOISE_STD, seed: int = 0, user: UserConfig | None = None, force: bool = False
 ) -> SuiteResult:
     """``simulate --suite anne-train``: the ANNE training and test suite in the folder ``out``, under
-    the ``-c`` file's model.
+    the ``-c`` file's model, with the thesis's force noise (std 0.04 N) unless ``noise_std`` says otherwise.
 
     Raises:
         ConfigError, ModelError, OutputError: see ``write_anne_suite``.

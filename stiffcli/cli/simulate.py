@@ -221,7 +221,7 @@ _adaptation_options = _collect(
     "--suite",
     type=click.Choice(["anne-train"]),
     help="Write a suite of runs into the folder OUT instead: anne-train = the ANNE training set of Table 6.4 "
-    "and a test set. Only --noise-std, --seed, --force and -c apply.",
+    "and a test set, with --noise-std 0.04 unless given. Only --noise-std, --seed, --force and -c apply.",
 )
 @_scenario_options
 @config_option("TOML with a [model] table.")
@@ -278,7 +278,11 @@ def simulate(
     user = UserConfig.load(config_path)
     if suite is not None:
         _refuse_single_run_options()
-        result = simulate_suite(out, noise_std=run.noise_std, seed=run.seed, user=user, force=force)
+        from click.core import ParameterSource
+
+        given = click.get_current_context().get_parameter_source("noise_std") != ParameterSource.DEFAULT
+        noise = {"noise_std": run.noise_std} if given else {}  # a suite's own default: the thesis's noise
+        result = simulate_suite(out, **noise, seed=run.seed, user=user, force=force)
         if not quiet:
             click.echo(suite_line(suite, result, out))
         return

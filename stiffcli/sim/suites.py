@@ -28,6 +28,7 @@ __all__ = [
     "ANNE_TELEOP",
     "SUITES",
     "SUITE_FILE",
+    "SUITE_NOISE_STD",
     "SuiteResult",
     "SuiteRun",
     "write_anne_suite",
@@ -35,6 +36,7 @@ __all__ = [
 
 SUITES = ("anne-train",)
 SUITE_FILE = "suite.json"
+SUITE_NOISE_STD = 0.04  # N: simulate --suite's default force noise, the thesis's JR3 (variance 1.6e-3 N^2)
 
 # The teleop scenario's input with a mean of -6 N instead of -4 N: over 1 s runs the mean sits
 # 4 std below zero, so the controller pushes throughout (sec. 7.2.1: little content above a few Hz).
