@@ -43,23 +43,30 @@ __all__ = [
     "MODEL_FORMAT",
     "MAX_HIDDEN",
     "MAX_LAGS",
+    "MAX_MEMBERS",
     "MAX_STRIDE",
+    "REPRESENTATIONS",
+    "window_start",
 ]
 
 MODEL_FORMAT = "stiffcli-anne"
-MODEL_VERSION = 1
+MODEL_VERSION = 2  # 2: several networks (members) per K_T; version 1 files (one each) still load
 
 # bounds of a model file (AnneModel.check), and of train-anne's options
 MAX_LAGS = 1000  # force and command terms per window
 MAX_STRIDE = 10_000  # samples per force change (with MAX_LAGS, windows of at most 1e7 samples)
 MAX_NETWORKS = 1000  # as [anne] neighbours
 MAX_HIDDEN = 10_000  # neurons per network
+MAX_MEMBERS = 100  # networks per K_T
+REPRESENTATIONS = ("scaled", "means", "diff", "thesis")  # input windows (input_windows)
+_NO_COMMAND = 1e-12  # m/s^2: the command scale of a window without any command (its inputs are then 0)
 MAX_OUTPUT = 1e12  # N/m: the largest estimate a network may give (tanh bounds its hidden layer)
 
 
 @dataclass(frozen=True)
 class AnneNetwork:
-    """One network: tanh hidden layer, linear output, with its input and output scaling."""
+    """One network: tanh hidden layer, linear output, with its input and output scaling; ``member``
+    numbers the networks trained for one K_T (from different initial weights), whose mean is ANN<K_T>."""
 
     k_t: float
     W1: np.ndarray  # (hidden, inputs)
@@ -72,6 +79,7 @@ class AnneNetwork:
     y_std: float
     train_rmse: float = float("nan")
     val_rmse: float = float("nan")
+    member: int = 0
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Stiffness estimates [N/m] for windows X of shape (N, inputs)."""
@@ -100,7 +108,17 @@ class AnneModel:
 
     @property
     def k_t(self) -> np.ndarray:
-        return np.array([n.k_t for n in self.networks])
+        """The training nominal stiffnesses K_T [N/m], ascending, each once."""
+        return np.unique([n.k_t for n in self.networks])
+
+    @property
+    def members(self) -> int:
+        """Networks per K_T (every K_T has as many)."""
+        return len(self.networks) // len(self.k_t)
+
+    def banks(self) -> list[list[AnneNetwork]]:
+        """The networks of each K_T (in the order of ``k_t``), by member."""
+        return [sorted((n for n in self.networks if n.k_t == k), key=lambda n: n.member) for k in self.k_t]
 
     def windows(self, force: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, int]:
         """The networks' inputs over a log (see ``input_windows``) and the index of the first."""
@@ -143,6 +161,7 @@ class AnneModel:
                     "y_std": n.y_std,
                     "train_rmse": _num(n.train_rmse),
                     "val_rmse": _num(n.val_rmse),
+                    "member": n.member,
                 }
                 for n in self.networks
             ],
@@ -185,12 +204,15 @@ class AnneModel:
     def check(self) -> None:
         """Raise ModelFileError naming the first entry that makes the model unusable: its sizes
         (lags, stride, networks, hidden neurons) out of bounds, inconsistent shapes, a NaN or
-        infinite number, x_std or y_std not positive, two networks for one K_T."""
+        infinite number, x_std or y_std not positive, two networks for one K_T and member, or K_T
+        with different numbers of members."""
         for name, value, high in (("lags_y", self.lags_y, MAX_LAGS), ("lags_u", self.lags_u, MAX_LAGS)):
             _whole(name, value, 1, high)
         _whole("stride", self.stride, 1, MAX_STRIDE)
-        if self.representation not in ("diff", "thesis"):
-            raise ModelFileError(f"representation must be 'diff' or 'thesis', got {self.representation!r}")
+        if self.representation not in REPRESENTATIONS:
+            raise ModelFileError(
+                f"representation must be 'scaled', 'means', 'diff' or 'thesis', got {self.representation!r}"
+            )
         if self.representation == "thesis" and self.stride != 1:
             raise ModelFileError(f"the thesis representation takes stride 1, got {self.stride}")
         r = self.k_s_range
@@ -205,10 +227,7 @@ class AnneModel:
         n_in = input_size(self.lags_y, self.lags_u, self.representation)
         for j, n in enumerate(self.networks):
             _check_network(j, n, n_in, f"for lags_y = {self.lags_y} and lags_u = {self.lags_u}")
-        k_t = np.sort(self.k_t)
-        twice = k_t[1:][np.diff(k_t) == 0]
-        if twice.size:
-            raise ModelFileError(f"two networks for K_T = {twice[0]:g} N/m")
+        _check_members(self.networks)
 
 
 _ARRAYS = ("W1", "b1", "W2", "x_mean", "x_std")
@@ -248,6 +267,7 @@ def _from_file(cls: type[AnneModel], meta: dict[str, Any], tensors: dict[str, An
                 raise ModelFileError(f"{where}: {key} must be {kind}, got {n.get(key)!r}")
             values[key] = float(n[key])
         values.update(train_rmse=_num(n.get("train_rmse")), val_rmse=_num(n.get("val_rmse")))
+        values["member"] = n.get("member", 0)  # a version 1 file: one network per K_T
         networks.append(AnneNetwork(k_t=float(k_t), **values))
     k_s_range = meta.get("k_s_range")
     fields: dict[str, Any] = {  # as the file has them: AnneModel.check judges them
@@ -260,6 +280,21 @@ def _from_file(cls: type[AnneModel], meta: dict[str, Any], tensors: dict[str, An
         "info": meta.get("info", {}),
     }
     return cls(networks=tuple(networks), **fields)
+
+
+def _check_members(networks: tuple[AnneNetwork, ...]) -> None:
+    """Raise ModelFileError unless each network has its own (K_T, member) and every K_T as many members."""
+    seen: dict[float, set[int]] = {}
+    for j, n in enumerate(networks):
+        _whole(f"network {j}: member", n.member, 0, MAX_MEMBERS - 1)
+        if n.member in seen.setdefault(n.k_t, set()):
+            extra = f" (member {n.member})" if n.member else ""
+            raise ModelFileError(f"two networks for K_T = {n.k_t:g} N/m{extra}")
+        seen[n.k_t].add(n.member)
+    counts = {k: len(m) for k, m in seen.items()}
+    if len(set(counts.values())) > 1:
+        listed = ", ".join(f"{c} for K_T = {k:g} N/m" for k, c in sorted(counts.items()))
+        raise ModelFileError(f"every K_T must have as many networks: {listed}")
 
 
 def _check_network(j: int, n: AnneNetwork, n_in: int, lags: str) -> None:
@@ -343,15 +378,19 @@ def input_windows(
     - "diff": force changes over S samples, [y_k - y_{k-S}, ..., y_{k-(lags_y-1)S} - y_{k-lags_y S}], and
       the commands averaged over the same S-sample blocks, [mean(u_{k-1} .. u_{k-S}), ...]. With S = 1
       these are the force differences and the command lags of eq. 5.4.
+    - "means": as "diff", but the force changes are between the means of consecutive S-sample blocks,
+      [mean(y_k .. y_{k-S+1}) - mean(y_{k-S} .. y_{k-2S+1}), ...]: averaging S samples divides the
+      sensor noise of each change by sqrt(S), where "diff" keeps the noise of two single samples.
+    - "scaled": the "means" window divided by the root mean square r of its command means. The force
+      is the plant's linear response to the command (y'' + K_D y' = K_s u), so the scaled force changes
+      are about K_s times a pattern of the scaled commands whatever the excitation's size: the
+      network reads K_s from one scale instead of dividing two magnitudes that each span decades.
     """
     y = np.asarray(force, dtype=float)
     u = np.asarray(command, dtype=float)
     n = y.shape[0]
     S = int(stride)
-    if representation == "thesis":
-        first = max(lags_y - 1, lags_u)
-    else:
-        first = S * max(lags_y, lags_u)
+    first = window_start(lags_y, lags_u, representation, S)
     if n <= first:
         return np.empty((0, lags_y + lags_u)), first
     if representation == "thesis":
@@ -359,10 +398,27 @@ def input_windows(
         U = sliding_window_view(u, lags_u)[first - lags_u : n - lags_u, ::-1]
         return np.concatenate([Y, U], axis=1), first
     k = np.arange(first, n)[:, None]
-    Y = y[k - S * np.arange(lags_y)] - y[k - S * np.arange(1, lags_y + 1)]
+    if representation in ("means", "scaled"):
+        y_means = sliding_window_view(y, S).mean(axis=1)  # y_means[j] = mean(y_j .. y_{j+S-1})
+        ends = k - S + 1 - S * np.arange(lags_y + 1)  # the first sample of blocks 0 .. lags_y
+        Y = y_means[ends[:, :-1]] - y_means[ends[:, 1:]]
+    else:
+        Y = y[k - S * np.arange(lags_y)] - y[k - S * np.arange(1, lags_y + 1)]
     means = sliding_window_view(u, S).mean(axis=1)  # means[j] = mean(u_j .. u_{j+S-1})
     U = means[k - S * np.arange(1, lags_u + 1)]
+    if representation == "scaled":
+        r = np.sqrt(np.mean(U**2, axis=1, keepdims=True)) + _NO_COMMAND
+        return np.concatenate([Y / r, U / r], axis=1), first
     return np.concatenate([Y, U], axis=1), first
+
+
+def window_start(lags_y: int, lags_u: int, representation: str, stride: int) -> int:
+    """The index of the first sample with a full input window (the samples before it are its history)."""
+    if representation == "thesis":
+        return max(lags_y - 1, lags_u)
+    if representation in ("means", "scaled"):
+        return max((lags_y + 1) * stride - 1, lags_u * stride)
+    return stride * max(lags_y, lags_u)
 
 
 def fuse(
@@ -430,7 +486,13 @@ _BLOCK = 16384  # windows evaluated at once by Anne.run
 
 
 class Anne:
-    """ANNE over one task axis; needs ``force`` and ``command`` (and uses ``nominal_stiffness``)."""
+    """ANNE over one task axis; needs ``force`` and ``command`` (and uses ``nominal_stiffness``).
+
+    ``run`` gives, beside the estimate, per sample: ``extrapolated`` (1 where K_sn lies outside the
+    trained K_T range, so fusion extrapolates, else 0) and ``spread`` (the standard deviation of the
+    estimates of the bank's members [N/m], each member fused on its own; NaN before the first full
+    window and for a bank of one network per K_T).
+    """
 
     name = "anne"
     required_signals: tuple[str, ...] = ("force", "command")
@@ -443,22 +505,29 @@ class Anne:
 
     def reset(self) -> None:
         m = self.model
-        size = max(m.lags_y, m.lags_u) * (m.stride if m.representation == "diff" else 1) + 1
+        size = window_start(m.lags_y, m.lags_u, m.representation, m.stride) + 1
         self._y: list[float] = []
         self._u: list[float] = []
         self._size = size
 
-    def _estimate(self, X: np.ndarray, k_sn: np.ndarray) -> np.ndarray:
+    def _estimate(self, X: np.ndarray, k_sn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The estimate per window, the mean of the members' fused estimates, and their spread (the
+        members' standard deviation, NaN for a bank of one network per K_T) [N/m]."""
         # only the networks that fusion uses for some K_sn of the log are evaluated (the others stay NaN)
-        k_t = self.model.k_t
+        k_t, banks = self.model.k_t, self.model.banks()
         n = min(self.params.neighbours, k_t.shape[0])
         used = np.zeros(k_t.shape[0], dtype=bool)
         for value in np.unique(k_sn):
             used[np.argsort(np.abs(k_t - value), kind="stable")[:n]] = True
-        per_net = np.full((X.shape[0], k_t.shape[0]), np.nan)
-        for j in np.flatnonzero(used):
-            per_net[:, j] = self.model.networks[j].predict(X)
-        return fuse(self.model.k_t, per_net, k_sn, order=self.params.order, neighbours=self.params.neighbours)
+        fused = np.empty((self.model.members, X.shape[0]))
+        for m in range(fused.shape[0]):
+            per_net = np.full((X.shape[0], k_t.shape[0]), np.nan)
+            for j in np.flatnonzero(used):
+                per_net[:, j] = banks[j][m].predict(X)
+            fused[m] = fuse(k_t, per_net, k_sn, order=self.params.order, neighbours=self.params.neighbours)
+        if fused.shape[0] == 1:
+            return fused[0], np.full(X.shape[0], np.nan)
+        return fused.mean(axis=0), fused.std(axis=0, ddof=1)
 
     def step(self, sample: Mapping[str, float]) -> float:
         if abs(float(sample["force"])) > MAX_MAGNITUDE or abs(float(sample["command"])) > MAX_MAGNITUDE:
@@ -471,7 +540,7 @@ class Anne:
         if X.shape[0] == 0:
             return self._initial
         k_sn = float(sample.get("nominal_stiffness", self.nominal))
-        return float(self._estimate(X[-1:], np.array([k_sn]))[0])
+        return float(self._estimate(X[-1:], np.array([k_sn]))[0][0])
 
     def run(self, signals: Mapping[str, np.ndarray]) -> EstimatorTrace:
         require_signals(signals, self.required_signals, "anne")
@@ -481,12 +550,13 @@ class Anne:
         N = y.shape[0]
         k_sn = np.asarray(signals.get("nominal_stiffness", np.full(N, self.nominal)), dtype=float)
         out = np.full(N, self._initial)
+        spread = np.full(N, np.nan)  # no spread before the first full window
         first = self.model.windows(y[:0], u[:0])[1]  # samples before the first full window
         # in blocks of windows, so the (rows, inputs) matrices stay in cache and memory stays bounded
         for lo in range(first, N, _BLOCK):
             hi = min(N, lo + _BLOCK)
             X, _ = self.model.windows(y[lo - first : hi], u[lo - first : hi])
-            out[lo:hi] = self._estimate(X, k_sn[lo:hi])
+            out[lo:hi], spread[lo:hi] = self._estimate(X, k_sn[lo:hi])
         k_lo, k_hi = float(self.model.k_t.min()), float(self.model.k_t.max())
         outside = ((k_sn < k_lo) | (k_sn > k_hi)).astype(float)
-        return EstimatorTrace(self.name, out, {"extrapolated": outside})
+        return EstimatorTrace(self.name, out, {"extrapolated": outside, "spread": spread})

@@ -72,7 +72,7 @@ CASES = {
     "lags_y 0": (_set_meta("lags_y", 0), "lags_y must be a whole number in [1, 1000], got 0"),
     "lags_u huge": (_set_meta("lags_u", 10**6), "lags_u must be a whole number in [1, 1000]"),
     "lags_u true": (_set_meta("lags_u", True), "lags_u must be a whole number in [1, 1000], got True"),
-    "representation": (_set_meta("representation", "raw"), "representation must be 'diff' or 'thesis', got 'raw'"),
+    "representation": (_set_meta("representation", "raw"), "must be 'scaled', 'means', 'diff' or 'thesis', got 'raw'"),
     "thesis stride": (_set_meta("representation", "thesis"), "the thesis representation takes stride 1, got 2"),
     "k_s_range nan": (_set_meta("k_s_range", [NAN, 5.0]), "k_s_range must be two stiffnesses"),
     "k_s_range order": (_set_meta("k_s_range", [900.0, 100.0]), "k_s_range must be two stiffnesses"),
@@ -84,6 +84,15 @@ CASES = {
     "K_T nan": (_set_net("k_t", NAN), "network 0: K_T must be a stiffness in (0, 1e+09] N/m, got nan"),
     "K_T negative": (_set_net("k_t", -400.0), "network 0: K_T must be a stiffness in (0, 1e+09] N/m, got -400"),
     "K_T twice": (_set_net("k_t", 800.0), "two networks for K_T = 800 N/m"),
+    "member text": (_set_net("member", "1"), "network 0: member must be a whole number in [0, 99], got '1'"),
+    "member twice": (
+        lambda meta, tensors: [n.update(k_t=400.0, member=1) for n in meta["networks"][:2]],
+        "two networks for K_T = 400 N/m (member 1)",
+    ),
+    "members uneven": (
+        lambda meta, tensors: meta["networks"][1].update(k_t=400.0, member=1),
+        "every K_T must have as many networks: 2 for K_T = 400 N/m, 1 for K_T = 1600 N/m",
+    ),
     "y_std 0": (_set_net("y_std", 0.0), "network 0 (K_T = 400 N/m): y_std must be a positive finite number, got 0"),
     "y_std nan": (_set_net("y_std", NAN), "network 0 (K_T = 400 N/m): y_std must be a positive finite number"),
     "y_mean inf": (_set_net("y_mean", float("inf")), "network 0 (K_T = 400 N/m): y_mean must be a finite number"),
@@ -161,3 +170,18 @@ def test_the_library_refuses_such_a_model_too():
     bad = model.networks[0].__class__(**{**model.networks[0].__dict__, "x_std": np.zeros(8)})
     with pytest.raises(ModelFileError, match="x_std must be positive"):
         AnneModel(networks=(bad,), lags_y=4, lags_u=4, stride=2)
+
+
+def test_a_version_1_file_one_network_per_k_t_still_loads(tmp_path):
+    """Files written before banks had members carry no member numbers and version 1."""
+
+    def version_1(meta, tensors):
+        meta["version"] = 1
+        for n in meta["networks"]:
+            n.pop("member")
+
+    model = AnneModel.load(_edited(tmp_path, version_1))
+    assert model.members == 1 and [n.member for n in model.networks] == [0, 0, 0]
+    X = np.random.default_rng(0).normal(size=(20, 8))
+    for a, b in zip(tiny_anne_model(seed=4).networks, model.networks, strict=True):
+        assert np.array_equal(a.predict(X), b.predict(X))
