@@ -28,11 +28,12 @@ def _last_value(path, column):
 
 def test_train_then_estimate(suite, tmp_path):
     model = tmp_path / "anne.pt"
-    result = invoke("train-anne", suite / "train", "-o", model, "--samples-per-run", "200")
+    result = invoke("train-anne", suite / "train", "-o", model, "--samples-per-run", "200", "--members", "2")
     assert result.exit_code == 0, result.output
-    assert "ANN400: 4 runs" in result.output and f"wrote {model}" in result.output
+    assert "ANN400 (2 networks): 4 runs" in result.output and f"wrote {model}" in result.output
     loaded = AnneModel.load(model)
     assert loaded.k_t.tolist() == [400.0, 800.0, 1200.0] and loaded.k_s_range == (200.0, 1400.0)
+    assert loaded.members == 2 and (loaded.representation, loaded.stride, loaded.lags_y) == ("scaled", 20, 10)
     out = tmp_path / "out"
     result = invoke(
         "estimate", suite / "test" / "ksn0500_ks0900.csv", "-e", "anne", "--model", model, "-o", out, "--no-plots"
@@ -85,7 +86,9 @@ def test_estimate_with_a_damaged_model_is_one_error_line(suite, tmp_path):
     assert "Traceback" not in result.output and not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize(("given", "expected"), [((), 0.04), (("--noise-std", "0"), 0.0), (("--noise-std", "0.1"), 0.1)])
+@pytest.mark.parametrize(
+    ("given", "expected"), [((), 0.04), (("--noise-std", "0"), 0.0), (("--noise-std", "0.1"), 0.1)]
+)
 def test_the_default_suite_has_the_thesis_force_noise(monkeypatch, tmp_path, given, expected):
     """ANNE's defaults are chosen for the suite a user makes with no options: it must carry the
     thesis's sensor noise (std 0.04 N) unless --noise-std says otherwise."""

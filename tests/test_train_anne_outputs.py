@@ -101,7 +101,7 @@ def test_the_model_file_is_mode_0644_under_umask_022_like_every_output(runs, tmp
     model = tmp_path / "m.pt"
     ok(invoke("train-anne", runs, "-o", model, *SMALL))
     assert stat.S_IMODE(model.stat().st_mode) == 0o644
-    assert _listing(tmp_path) == ["m.pt"] and len(AnneModel.load(model).networks) == 2
+    assert _listing(tmp_path) == ["m.pt"] and AnneModel.load(model).k_t.tolist() == [400.0, 800.0]
 
 
 def _full_disk_in(folder: pathlib.Path, monkeypatch) -> None:
@@ -164,6 +164,7 @@ def test_a_full_disk_everywhere_says_the_training_could_not_be_kept_and_leaves_n
         ("--hidden", "100000000", "--hidden must be a whole number in [1, 10000], got 100000000"),
         ("--samples-per-run", "0", "--samples-per-run must be a whole number in [1, 1000000], got 0"),
         ("--max-epochs", "10000000", "--max-epochs must be a whole number in [1, 100000]"),
+        ("--members", "0", "--members must be a whole number in [1, 100], got 0"),
     ],
 )
 def test_training_options_beyond_what_a_model_file_may_hold_are_refused_before_training(

@@ -20,7 +20,16 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.errors import ConfigError, StiffcliError
-from stiffcli.estimators.anne import MAX_HIDDEN, MAX_LAGS, MAX_STRIDE, AnneModel, AnneNetwork, input_windows
+from stiffcli.estimators.anne import (
+    MAX_HIDDEN,
+    MAX_LAGS,
+    MAX_MEMBERS,
+    MAX_STRIDE,
+    REPRESENTATIONS,
+    AnneModel,
+    AnneNetwork,
+    input_windows,
+)
 from stiffcli.estimators.coba import Coba
 
 __all__ = [
@@ -49,6 +58,7 @@ _BOUNDS = {
     "max_epochs": 10**5,
     "patience": 10**5,
     "stride": MAX_STRIDE,
+    "members": MAX_MEMBERS,
 }
 
 
@@ -60,19 +70,20 @@ class TrainOptions:
     hidden: int = 10
     samples_per_run: int = 400
     seed: int = 0
-    lags_y: int = 9
-    lags_u: int = 9
-    representation: str = "diff"
-    stride: int = 1
+    lags_y: int = 10
+    lags_u: int = 10
+    representation: str = "scaled"
+    stride: int = 20  # 11 blocks of 20 samples: a window of 0.26 s at T_s = 1.2 ms
     max_epochs: int = 300
     patience: int = 5
     validation: float = 0.25
+    members: int = 3
 
     def __post_init__(self) -> None:
         if self.labels not in LABELS:
             raise ConfigError(f"--labels must be {' or '.join(LABELS)}, got {self.labels!r}")
-        if self.representation not in ("diff", "thesis"):
-            raise ConfigError(f"--representation must be diff or thesis, got {self.representation!r}")
+        if self.representation not in REPRESENTATIONS:
+            raise ConfigError(f"--representation must be {', '.join(REPRESENTATIONS)}, got {self.representation!r}")
         if self.representation == "thesis" and self.stride != 1:
             raise ConfigError("the thesis representation (eq. 5.4) takes consecutive samples: use --stride 1")
         for name, high in _BOUNDS.items():
@@ -156,26 +167,32 @@ def build_datasets(
     return datasets, report
 
 
+def _split(n: int, options: TrainOptions, j: int, k_t: float) -> tuple[np.ndarray, np.ndarray]:
+    """The training and validation rows of network ``j``'s ``n`` samples (one split for its members)."""
+    order = np.random.default_rng([options.seed, j]).permutation(n)
+    n_val = max(1, int(round(options.validation * n)))
+    val, tr = order[:n_val], order[n_val:]
+    if tr.size < 2:
+        raise StiffcliError(f"too few samples to train the network for K_T = {k_t:g} N/m ({n})")
+    return tr, val
+
+
 def _fit_network(
     k_t: float,
     X: np.ndarray,
     y: np.ndarray,
     options: TrainOptions,
     j: int,
+    member: int,
     progress: Callable[[float, int, float], None] | None,
 ) -> tuple[AnneNetwork, int]:
-    """One network: 75/25 split, scaling, full-batch L-BFGS epochs until validation stops improving."""
-
-    rng = np.random.default_rng([options.seed, j])
-    order = rng.permutation(y.shape[0])
-    n_val = max(1, int(round(options.validation * y.shape[0])))
-    val, tr = order[:n_val], order[n_val:]
-    if tr.size < 2:
-        raise StiffcliError(f"too few samples to train the network for K_T = {k_t:g} N/m ({y.shape[0]})")
+    """One network: its split, scaling, full-batch L-BFGS epochs until validation stops improving."""
+    tr, val = _split(y.shape[0], options, j, k_t)
     x_mean, x_std = X[tr].mean(axis=0), X[tr].std(axis=0)
     x_std = np.where(x_std > 0, x_std, 1.0)
     y_mean, y_std = float(y[tr].mean()), float(y[tr].std()) or 1.0
-    state, epoch = _lbfgs_fit((X - x_mean) / x_std, (y - y_mean) / y_std, tr, val, options, j, k_t, y_std, progress)
+    Z, T = (X - x_mean) / x_std, (y - y_mean) / y_std
+    state, epoch = _lbfgs_fit(Z, T, tr, val, options, _torch_seed(options.seed, j, member), k_t, y_std, progress)
     W1, b1 = state["0.weight"], state["0.bias"]
     W2, b2 = state["2.weight"][0], float(state["2.bias"][0])
     network = AnneNetwork(
@@ -184,7 +201,15 @@ def _fit_network(
     pred = network.predict(X)
     train_rmse = float(np.sqrt(np.mean((pred[tr] - y[tr]) ** 2)))
     val_rmse = float(np.sqrt(np.mean((pred[val] - y[val]) ** 2)))
-    return AnneNetwork(**{**network.__dict__, "train_rmse": train_rmse, "val_rmse": val_rmse}), epoch
+    fields = {**network.__dict__, "train_rmse": train_rmse, "val_rmse": val_rmse, "member": member}
+    return AnneNetwork(**fields), epoch
+
+
+def _torch_seed(seed: int, j: int, member: int) -> int:
+    """The initial weights' seed of member ``member`` of network ``j`` (member 0: as before members)."""
+    if member == 0:
+        return seed * 1000 + j
+    return int(np.random.SeedSequence([seed, j, member]).generate_state(1)[0])
 
 
 def _lbfgs_fit(
@@ -193,7 +218,7 @@ def _lbfgs_fit(
     tr: np.ndarray,
     val: np.ndarray,
     options: TrainOptions,
-    j: int,
+    torch_seed: int,
     k_t: float,
     y_std: float,
     progress: Callable[[float, int, float], None] | None,
@@ -206,7 +231,7 @@ def _lbfgs_fit(
 
     Z = torch.from_numpy(Z_np)
     T = torch.from_numpy(T_np)
-    torch.manual_seed(options.seed * 1000 + j)
+    torch.manual_seed(torch_seed)
     net = torch.nn.Sequential(
         torch.nn.Linear(Z_np.shape[1], options.hidden), torch.nn.Tanh(), torch.nn.Linear(options.hidden, 1)
     ).double()
@@ -282,16 +307,22 @@ def train_bank(
     """
     require_torch()
     report = report or TrainReport()
-    networks = []
+    networks: list[AnneNetwork] = []
     k_all = np.concatenate([y for _, y in datasets.values()])
     for j, k_t in enumerate(sorted(datasets)):
         X, y = datasets[k_t]
+        members = []
         with _one_thread():
-            network, epochs = _fit_network(float(k_t), X, y, options, j, progress)
-        networks.append(network)
-        report.epochs[float(k_t)] = epochs
-        report.train_rmse[float(k_t)] = network.train_rmse
-        report.val_rmse[float(k_t)] = network.val_rmse
+            for member in range(options.members):
+                network, epochs = _fit_network(float(k_t), X, y, options, j, member, progress)
+                members.append(network)
+                report.epochs[float(k_t)] = report.epochs.get(float(k_t), 0) + epochs
+        networks.extend(members)
+        # the errors of ANN<K_T>, the mean of its members, on the split they share
+        tr, val = _split(y.shape[0], options, j, float(k_t))
+        pred = np.mean([n.predict(X) for n in members], axis=0)
+        report.train_rmse[float(k_t)] = float(np.sqrt(np.mean((pred[tr] - y[tr]) ** 2)))
+        report.val_rmse[float(k_t)] = float(np.sqrt(np.mean((pred[val] - y[val]) ** 2)))
     return AnneModel(
         networks=tuple(networks),
         lags_y=options.lags_y,
@@ -307,5 +338,6 @@ def train_bank(
             "seed": options.seed,
             "optimizer": "L-BFGS (full batch, float64)",
             "patience": options.patience,
+            "members": options.members,
         },
     )

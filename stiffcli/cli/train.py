@@ -7,10 +7,13 @@ from pathlib import Path
 
 import click
 
-from stiffcli.anne.train import LABELS
+from stiffcli.anne.train import LABELS, TrainOptions
 from stiffcli.cli.options import config_option, setup_logging, verbosity
+from stiffcli.estimators.anne import REPRESENTATIONS
 
 __all__ = ["train_anne"]
+
+_DEFAULTS = TrainOptions()  # the options' defaults are the library's
 
 
 @click.command("train-anne")
@@ -23,24 +26,41 @@ __all__ = ["train_anne"]
     show_default=True,
     help="Train on the runs' stiffness signal, or on COBA's estimate where the truth is unknown.",
 )
-@click.option("--hidden", type=int, default=10, show_default=True, help="Hidden neurons per network.")
-@click.option("--samples-per-run", type=int, default=400, show_default=True, help="Random instants taken per run.")
+@click.option("--hidden", type=int, default=_DEFAULTS.hidden, show_default=True, help="Hidden neurons per network.")
+@click.option(
+    "--samples-per-run",
+    type=int,
+    default=_DEFAULTS.samples_per_run,
+    show_default=True,
+    help="Random instants taken per run.",
+)
 @click.option(
     "--representation",
-    type=click.Choice(["diff", "thesis"]),
-    default="diff",
+    type=click.Choice(REPRESENTATIONS),
+    default=_DEFAULTS.representation,
     show_default=True,
-    help="Network input: force differences, or the raw window of thesis eq. 5.4.",
+    help="Network input: changes of the force's block means, force differences, or the raw window of eq. 5.4.",
 )
-@click.option("--lags", type=int, default=9, show_default=True, help="Force and command terms in the window.")
+@click.option(
+    "--lags", type=int, default=_DEFAULTS.lags_y, show_default=True, help="Force and command terms in the window."
+)
 @click.option(
     "--stride",
     type=int,
-    default=1,
+    default=_DEFAULTS.stride,
     show_default=True,
-    help="Samples per force change and command average (diff); 30 with --lags 8 copes with sensor noise.",
+    help="Samples per block (means, diff): the window spans (lags + 1) x stride samples.",
 )
-@click.option("--max-epochs", type=int, default=300, show_default=True, help="L-BFGS epochs at most per network.")
+@click.option(
+    "--members",
+    type=int,
+    default=_DEFAULTS.members,
+    show_default=True,
+    help="Networks per K_T, from different initial weights; their mean is the estimate, their spread its doubt.",
+)
+@click.option(
+    "--max-epochs", type=int, default=_DEFAULTS.max_epochs, show_default=True, help="L-BFGS epochs at most per network."
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed (training is deterministic).")
 @config_option("TOML config for the runs.")
 @click.option("--force", is_flag=True, help="Overwrite the model file.")
@@ -54,6 +74,7 @@ def train_anne(
     representation: str,
     lags: int,
     stride: int,
+    members: int,
     max_epochs: int,
     seed: int,
     config_path: Path | None,
@@ -64,7 +85,6 @@ def train_anne(
     """Train ANNE's network bank from labelled runs (one network per nominal stiffness) into the -o file."""
     setup_logging(quiet, verbose)
     # training loads numpy, the log readers and torch: imported here, so --help stays instant
-    from stiffcli.anne import TrainOptions
     from stiffcli.app.train import train_anne as train
     from stiffcli.config import UserConfig
     from stiffcli.report.text import training_lines
@@ -86,6 +106,7 @@ def train_anne(
         lags_u=lags,
         representation=representation,
         stride=stride,
+        members=members,
         max_epochs=max_epochs,
     )
     model, report = train(runs, out, options, user=UserConfig.load(config_path), force=force, progress=progress)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -152,13 +153,13 @@ def suite_line(suite: str, result: SuiteResult, out: Path) -> str:
 
 
 def training_lines(model: AnneModel, report: TrainReport, out: Path) -> Iterator[str]:
-    """The lines ``train-anne`` prints: one per network, the notes, the file."""
-    for net in model.networks:
-        k = net.k_t
+    """The lines ``train-anne`` prints: one per K_T (the mean of its members), the notes, the file."""
+    members = f" ({model.members} networks)" if model.members > 1 else ""
+    for k in model.k_t.tolist():
         yield (
-            f"ANN{k:g}: {report.runs.get(k, 0)} runs, {report.samples.get(k, 0)} samples, "
-            f"{report.epochs.get(k, 0)} epochs, RMSE {net.train_rmse:.1f} N/m training, "
-            f"{net.val_rmse:.1f} N/m validation"
+            f"ANN{k:g}{members}: {report.runs.get(k, 0)} runs, {report.samples.get(k, 0)} samples, "
+            f"{report.epochs.get(k, 0)} epochs, RMSE {report.train_rmse.get(k, math.nan):.1f} N/m training, "
+            f"{report.val_rmse.get(k, math.nan):.1f} N/m validation"
         )
     yield from (f"note: {note}" for note in report.notes)
     yield f"wrote {out} (K_s seen in training {model.k_s_range[0]:g} to {model.k_s_range[1]:g} N/m)"

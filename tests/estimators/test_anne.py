@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from stiffcli.anne.train import TrainOptions, TrainReport, train_bank
+from stiffcli.anne.train import TrainingRun, TrainOptions, TrainReport, build_datasets, train_bank
 from stiffcli.errors import ConfigError, StiffcliError
-from stiffcli.estimators.anne import Anne, AnneModel, AnneParams, fuse, input_windows
+from stiffcli.estimators.anne import Anne, AnneModel, AnneNetwork, AnneParams, fuse, input_windows
 from stiffcli.model import ModelParams
 from stiffcli.sim import SimConfig, simulate
 from stiffcli.sim.suites import ANNE_TELEOP
@@ -36,6 +38,40 @@ def test_diff_windows_are_force_differences():
         row = X[k - first]
         assert np.allclose(row[:9], [y[k - i] - y[k - i - 1] for i in range(9)], rtol=0, atol=1e-15)
         assert np.array_equal(row[9:], u[k - 1 - np.arange(9)])
+
+
+@pytest.mark.parametrize(("lags_y", "lags_u", "stride"), [(4, 4, 5), (3, 6, 4), (6, 2, 1)])
+def test_means_windows_are_changes_of_block_means(lags_y, lags_u, stride):
+    rng = np.random.default_rng(2)
+    y, u = rng.normal(size=120), rng.normal(size=120)
+    X, first = input_windows(y, u, lags_y=lags_y, lags_u=lags_u, representation="means", stride=stride)
+    S = stride
+    assert first == max((lags_y + 1) * S - 1, lags_u * S) and X.shape == (120 - first, lags_y + lags_u)
+
+    def block(x, end):  # the mean of the S samples ending at ``end``
+        return x[end - S + 1 : end + 1].mean()
+
+    for k in (first, first + 7, 119):
+        row = X[k - first]
+        expected = [block(y, k - i * S) - block(y, k - (i + 1) * S) for i in range(lags_y)]
+        np.testing.assert_allclose(row[:lags_y], expected, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(row[lags_y:], [block(u, k - 1 - i * S) for i in range(lags_u)], rtol=0, atol=1e-13)
+
+
+def test_scaled_windows_are_means_windows_over_their_command_rms():
+    """Scaling a window by its command's size: the same window for a command twice as large and a
+    force response twice as large (a linear plant), so only the stiffness moves the inputs."""
+    rng = np.random.default_rng(3)
+    y, u = rng.normal(size=200), rng.normal(size=200)
+    kw = {"lags_y": 5, "lags_u": 5, "stride": 7}
+    M, first = input_windows(y, u, representation="means", **kw)
+    X, first_scaled = input_windows(y, u, representation="scaled", **kw)
+    assert first_scaled == first
+    r = np.sqrt(np.mean(M[:, 5:] ** 2, axis=1, keepdims=True))
+    np.testing.assert_allclose(X, M / r, rtol=1e-9)
+    np.testing.assert_allclose(input_windows(2 * y, 2 * u, representation="scaled", **kw)[0], X, rtol=1e-9)
+    stiffer = input_windows(2 * y, u, representation="scaled", **kw)[0]  # the force response of twice K_s
+    np.testing.assert_allclose(stiffer[:, :5], 2 * X[:, :5], rtol=1e-9)
 
 
 def test_fusion_interpolates_linearly_between_the_two_nearest_networks():
@@ -110,8 +146,10 @@ def _run(k_sn, k_s, seed, duration=1.0, noise=0.0):
     )
 
 
-def test_step_equals_run():
+@pytest.mark.parametrize("representation", ["diff", "means", "scaled"])
+def test_step_equals_run(representation):
     model = _tiny_model(k_t=(400.0, 800.0, 1200.0))
+    model = AnneModel(**{**model.__dict__, "representation": representation})
     r = _run(500.0, 900.0, seed=3, duration=0.3, noise=0.04)
     anne = Anne(AnneParams(), model, 500.0)
     batch = anne.run(r.signals).estimate
@@ -120,9 +158,43 @@ def test_step_equals_run():
         [anne.step({"force": f, "command": u}) for f, u in zip(r.signals["force"], r.signals["command"], strict=True)]
     )
     assert np.allclose(loop, batch, rtol=1e-12, atol=0)
-    first = max(model.lags_y, model.lags_u) * model.stride
+    first = input_windows(np.zeros(0), np.zeros(0), lags_y=8, lags_u=8, representation=representation, stride=3)[1]
+    assert first == (24 if representation == "diff" else 26)
     assert np.all(batch[:first] == 500.0) and np.all(batch[first:] != 500.0)  # initial value until a full window
     assert model.stride > 1
+
+
+def _members(*banks):
+    """One bank whose members are the networks of ``banks`` (same K_T, lags, stride)."""
+    nets = tuple(AnneNetwork(**{**n.__dict__, "member": m}) for m, b in enumerate(banks) for n in b.networks)
+    return AnneModel(**{**banks[0].__dict__, "networks": nets})
+
+
+def test_members_give_their_mean_and_their_spread(tmp_path):
+    """A bank of several networks per K_T estimates the mean of its members' fused estimates, and
+    ``spread`` is their standard deviation; one network per K_T has no spread (NaN)."""
+    k_t = (400.0, 800.0, 1200.0)
+    a, b = (AnneModel(**{**_tiny_model(s, k_t).__dict__, "representation": "means"}) for s in (1, 2))
+    bank = _members(a, b)
+    assert bank.members == 2 and bank.k_t.tolist() == list(k_t)
+    r = _run(500.0, 900.0, seed=3, duration=0.3, noise=0.04)
+    trace = Anne(AnneParams(), bank, 500.0).run(r.signals)
+    ea, eb = (Anne(AnneParams(), m, 500.0).run(r.signals) for m in (a, b))
+    first = a.windows(np.zeros(0), np.zeros(0))[1]
+    np.testing.assert_allclose(trace.estimate, (ea.estimate + eb.estimate) / 2, rtol=1e-12)
+    spread = trace.extra["spread"]
+    assert np.all(np.isnan(spread[:first])) and np.all(np.isnan(ea.extra["spread"]))
+    np.testing.assert_allclose(spread[first:], np.abs(ea.estimate - eb.estimate)[first:] / np.sqrt(2), rtol=1e-9)
+    assert np.all(spread[first:] > 0)
+    bank.save(tmp_path / "bank.pt")
+    back = AnneModel.load(tmp_path / "bank.pt")
+    assert (back.members, back.representation, back.stride, back.lags_y) == (2, "means", 3, 8)
+    np.testing.assert_array_equal(Anne(AnneParams(), back, 500.0).run(r.signals).estimate, trace.estimate)
+    anne = Anne(AnneParams(), bank, 500.0)
+    loop = [
+        anne.step({"force": f, "command": u}) for f, u in zip(r.signals["force"], r.signals["command"], strict=True)
+    ]
+    np.testing.assert_allclose(loop, trace.estimate, rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize("block", [1, 7, 64])
@@ -140,30 +212,37 @@ def test_run_in_blocks_equals_one_block(monkeypatch, block):
     np.testing.assert_allclose(Anne(AnneParams(), model, 500.0).run(signals).estimate, whole, rtol=1e-12, atol=0)
 
 
-OPTIONS = TrainOptions(seed=0)
+TABLE_6_4_K_S = range(100, 1601, 50)
 
 
-def _datasets(k_s_grid, samples=800, seed=0, noise=0.0, options=OPTIONS):
-    rng = np.random.default_rng(seed)
-    out = {}
-    for k_t in (400.0, 800.0, 1200.0):
-        xs, ys = [], []
-        for i, k_s in enumerate(k_s_grid):
-            r = _run(k_t, float(k_s), seed=int(k_t) * 100 + i, noise=noise)
-            X, first = options.windows(r.signals["force"], r.signals["command"])
-            rows = np.arange(max(0, int(0.2 / TS) - first), X.shape[0])
-            pick = rng.choice(rows, min(samples, rows.size), replace=False)
-            xs.append(X[pick])
-            ys.append(r.signals["stiffness"][first + pick])
-        out[k_t] = (np.concatenate(xs), np.concatenate(ys))
-    return out
+def _training_runs(noise, k_t=(400.0, 800.0), k_s=TABLE_6_4_K_S):
+    """The runs of ``simulate --suite anne-train`` for the networks that the sec. 6.6.2 case fuses
+    (ANN400 and ANN800; ANN1200 is the cut): 1 s of the suite's input per K_T and K_s of Table 6.4,
+    each with its own input realisation, at force noise ``noise`` [N]."""
+    runs = []
+    for K_T in k_t:
+        for i, K_s in enumerate(k_s):
+            r = _run(K_T, float(K_s), seed=int(K_T) * 100 + i, noise=noise)
+            usable = np.ones(r.t.size, dtype=bool)
+            s = r.signals
+            runs.append(TrainingRun(Path(f"kt{K_T:g}_ks{K_s}"), K_T, s["force"], s["command"], s["stiffness"], usable))
+    return runs
+
+
+def _train(noise, options):
+    """A bank trained as ``train-anne`` trains it (``build_datasets``, then ``train_bank``)."""
+    datasets, report = build_datasets(_training_runs(noise), options)
+    return train_bank(datasets, options, report), report, datasets
+
+
+# The accuracy tests' cut: one network per K_T (not the default three) and 200 samples per run (not
+# 400). Cut so, the old defaults (diff, stride 1, 9 lags) still fail (docs/anne.md).
+CUT = {"members": 1, "samples_per_run": 200}
 
 
 @pytest.fixture(scope="module")
 def bank():
-    data = _datasets(range(100, 1601, 50))  # the Table 6.4 grid
-    report = TrainReport()
-    return train_bank(data, OPTIONS, report), report, data
+    return _train(0.0, TrainOptions(seed=0, **CUT))
 
 
 def test_training_is_deterministic_under_its_seed(bank):
@@ -173,15 +252,23 @@ def test_training_is_deterministic_under_its_seed(bank):
     b = train_bank(small, TrainOptions(seed=3, max_epochs=20))
     c = train_bank(small, TrainOptions(seed=4, max_epochs=20))
     assert not np.array_equal(a.networks[0].W1, c.networks[0].W1)
+    assert not np.array_equal(a.networks[0].W1, a.networks[1].W1)  # members start from their own weights
     for na, nb in zip(a.networks, b.networks, strict=True):
         assert np.array_equal(na.W1, nb.W1) and na.b2 == nb.b2
 
 
 def test_training_reports_errors_per_network(bank):
-    model, report, _ = bank
-    assert sorted(report.val_rmse) == [400.0, 800.0, 1200.0]
+    model, report, data = bank
+    assert sorted(report.val_rmse) == [400.0, 800.0]
     for net in model.networks:
-        assert 0 < net.train_rmse < 250 and 0 < net.val_rmse < 250  # labels span 100..1600 N/m
+        assert 0 < net.train_rmse < 60 and 0 < net.val_rmse < 60  # labels span 100..1600 N/m
+    small = {k: (x[:600], y[:600]) for k, (x, y) in data.items()}
+    report = TrainReport()
+    model = train_bank(small, TrainOptions(seed=3, max_epochs=20), report)
+    assert model.members == TrainOptions().members == 3
+    for k_t in (400.0, 800.0):  # the members' mean errs less than they do on average (RMSE is a norm)
+        members = [n.val_rmse for n in model.networks if n.k_t == k_t]
+        assert len(members) == 3 and report.val_rmse[k_t] < np.mean(members)
 
 
 def _settled(model, noise, seeds=range(5000, 5004)):
@@ -193,18 +280,11 @@ def _settled(model, noise, seeds=range(5000, 5004)):
     return float(np.median(runs))
 
 
-def test_thesis_6_6_2_unseen_input_without_noise(bank):
-    """K_sn = 500 (between ANN400 and ANN800), K_s = 1020, inputs not used in training: within 5 %
-    (the thesis: about 2 %). Measured over the four test runs: -4.3 % for this bank (seed 0); banks
-    trained with seeds 0-5 give -6.5 % to -0.8 %, median -3.4 % (L-BFGS ends in a different local
-    minimum for each seed)."""
-    model, _, _ = bank
-    assert abs(_settled(model, 0.0) - 1020.0) / 1020.0 < 0.05
-
-
-def test_thesis_6_6_2_with_the_thesis_force_noise():
-    """Force noise of variance 1.6e-3 N^2 in training and test: 30-sample blocks (eight of them) keep the
-    estimate within 5 % (measured -4.6 %), where consecutive samples fall about 20 % short."""
-    options = TrainOptions(seed=0, stride=30, lags_y=8, lags_u=8)
-    model = train_bank(_datasets(range(100, 1601, 50), noise=0.04, samples=2500, options=options), options)
-    assert abs(_settled(model, 0.04) - 1020.0) / 1020.0 < 0.05
+@pytest.mark.parametrize(("noise", "tolerance"), [(0.04, 0.05), (0.0, 0.03)])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_thesis_6_6_2_with_the_defaults(bank, noise, tolerance, seed):
+    """K_sn = 500 N/m (between ANN400 and ANN800), K_s = 1020 N/m, inputs not used in training,
+    ``train-anne``'s defaults (cut: ``CUT``): within 5 % at the thesis's force noise (std 0.04 N, in
+    training and test) and within 3 % without noise, for each of three training seeds."""
+    model = bank[0] if (noise, seed) == (0.0, 0) else _train(noise, TrainOptions(seed=seed, **CUT))[0]
+    assert abs(_settled(model, noise) - 1020.0) / 1020.0 < tolerance
