@@ -100,3 +100,15 @@ def test_the_default_suite_has_the_thesis_force_noise(monkeypatch, tmp_path, giv
     monkeypatch.setattr("stiffcli.app.simulate.write_anne_suite", record)
     line = one_line_error(invoke("simulate", tmp_path / "s", "--suite", "anne-train", *given))
     assert line == f"Error: suite noise {expected!r}"
+
+
+def test_the_command_line_defaults_are_the_tested_library_defaults():
+    """The accuracy tests train with TrainOptions(); train-anne must default to the same options."""
+    from stiffcli.anne.train import TrainOptions
+    from stiffcli.cli.train import train_anne
+
+    given = {p.name: p.default for p in train_anne.params}
+    options = TrainOptions()
+    assert given["lags"] == options.lags_y == options.lags_u
+    for name in ("representation", "stride", "members", "samples_per_run", "hidden", "max_epochs", "seed", "labels"):
+        assert given[name] == getattr(options, name), name

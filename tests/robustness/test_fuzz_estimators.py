@@ -32,8 +32,9 @@ from stiffcli.estimators.rls import RlsParams
 from stiffcli.model.params import ModelParams
 from tests.robustness.fuzzkit import ROBUST
 
-# extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet)
-NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": set()}
+# extra columns documented to hold NaN (rls: "x0 ... NaN in free space"; asba: no proposal yet; anne: no
+# spread before the first full window or with one network per K_T)
+NAN_EXTRAS = {"rls": {"x0"}, "rls-joint": {"x0"}, "asba": {"proposal"}, "coba": set(), "anne": {"spread"}}
 NAMES = ("coba", "asba", "rls", "rls-joint", "anne")
 
 # ASBA with a small candidate set and short curves: its bank is computed once per K_sn and cached
