@@ -10,7 +10,7 @@ import pytest
 from stiffcli.config import dump_toml
 from stiffcli.estimators.anne import AnneModel
 from stiffcli.sim.suites import write_anne_suite
-from tests.cli_helpers import invoke
+from tests.cli_helpers import invoke, one_line_error
 
 
 @pytest.fixture(scope="module")
@@ -28,11 +28,12 @@ def _last_value(path, column):
 
 def test_train_then_estimate(suite, tmp_path):
     model = tmp_path / "anne.pt"
-    result = invoke("train-anne", suite / "train", "-o", model, "--samples-per-run", "200")
+    result = invoke("train-anne", suite / "train", "-o", model, "--samples-per-run", "200", "--members", "2")
     assert result.exit_code == 0, result.output
-    assert "ANN400: 4 runs" in result.output and f"wrote {model}" in result.output
+    assert "ANN400 (2 networks): 4 runs" in result.output and f"wrote {model}" in result.output
     loaded = AnneModel.load(model)
     assert loaded.k_t.tolist() == [400.0, 800.0, 1200.0] and loaded.k_s_range == (200.0, 1400.0)
+    assert loaded.members == 2 and (loaded.representation, loaded.stride, loaded.lags_y) == ("scaled", 20, 10)
     out = tmp_path / "out"
     result = invoke(
         "estimate", suite / "test" / "ksn0500_ks0900.csv", "-e", "anne", "--model", model, "-o", out, "--no-plots"
@@ -83,3 +84,31 @@ def test_estimate_with_a_damaged_model_is_one_error_line(suite, tmp_path):
     result = invoke("estimate", log, "-e", "anne", "--model", bad, "-o", tmp_path / "o")
     assert result.exit_code == 1 and "is not a readable stiffcli ANNE model" in result.output
     assert "Traceback" not in result.output and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("given", "expected"), [((), 0.04), (("--noise-std", "0"), 0.0), (("--noise-std", "0.1"), 0.1)]
+)
+def test_the_default_suite_has_the_thesis_force_noise(monkeypatch, tmp_path, given, expected):
+    """ANNE's defaults are chosen for the suite a user makes with no options: it must carry the
+    thesis's sensor noise (std 0.04 N) unless --noise-std says otherwise."""
+    from stiffcli.errors import StiffcliError
+
+    def record(out, *, noise_std, **kwargs):
+        raise StiffcliError(f"suite noise {noise_std!r}")
+
+    monkeypatch.setattr("stiffcli.app.simulate.write_anne_suite", record)
+    line = one_line_error(invoke("simulate", tmp_path / "s", "--suite", "anne-train", *given))
+    assert line == f"Error: suite noise {expected!r}"
+
+
+def test_the_command_line_defaults_are_the_tested_library_defaults():
+    """The accuracy tests train with TrainOptions(); train-anne must default to the same options."""
+    from stiffcli.anne.train import TrainOptions
+    from stiffcli.cli.train import train_anne
+
+    given = {p.name: p.default for p in train_anne.params}
+    options = TrainOptions()
+    assert given["lags"] == options.lags_y == options.lags_u
+    for name in ("representation", "stride", "members", "samples_per_run", "hidden", "max_epochs", "seed", "labels"):
+        assert given[name] == getattr(options, name), name

@@ -33,13 +33,14 @@ from stiffcli.model.params import ModelParams
 from tests.robustness.fuzzkit import ROBUST
 
 # extra columns documented to hold NaN (rls: "x0 ... NaN in free space", quality NaN where there is no
-# standard error yet; asba: no proposal yet)
+# standard error yet; asba: no proposal yet; anne: no spread before the first full window or with one
+# network per K_T)
 NAN_EXTRAS = {
     "rls": {"x0", "quality"},
     "rls-joint": {"x0", "quality"},
     "asba": {"proposal", "quality", "noise_ratio"},
     "coba": set(),
-    "anne": set(),
+    "anne": {"spread"},
 }
 # asba says "no estimate" with NaN where no candidate explains the active state (docs/asba.md)
 NAN_ESTIMATES = {"asba"}
