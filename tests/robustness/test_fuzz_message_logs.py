@@ -31,7 +31,7 @@ def damage(draw, data: bytes) -> bytes:
 
 
 def _estimate_and_check(log: Path, outdir: Path) -> None:
-    result = invoke("estimate", str(log), "-o", str(outdir), "--no-plots")
+    result = invoke("estimate", str(log), "-e", "coba", "-o", str(outdir), "--no-plots")
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
     assert "Traceback" not in result.output

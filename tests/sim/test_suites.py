@@ -273,9 +273,11 @@ def test_a_model_replaces_table_7_1_but_not_the_nominal_stiffness(tmp_path):
 
 
 def test_cli_writes_the_default_suite(full_suite, tmp_path):
+    """The library's suite, byte for byte, given the library's noise (none: the command's default
+    is the thesis's 0.04 N, tested on its own)."""
     root, _, _ = full_suite
     out = tmp_path / "anne"
-    result = invoke("simulate", out, "--suite", "anne-train")
+    result = invoke("simulate", out, "--suite", "anne-train", "--noise-std", "0")
     assert result.exit_code == 0, (result.output, result.exception)
     lines = result.stdout.splitlines()
     assert len(lines) == 1
