@@ -561,27 +561,24 @@ def test_installed_program(tmp_path):
         timeout=120,
     )
     assert sim_run.returncode == 0, sim_run.stderr
-    est_run = subprocess.run(
-        [str(_script()), "estimate", "run.csv", "-e", "coba"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        env=env,
-        timeout=120,
-    )
+
+    def estimate_coba() -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [str(_script()), "estimate", "run.csv", "-e", "coba"],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            env=env,
+            timeout=120,
+        )
+
+    est_run = estimate_coba()
     assert est_run.returncode == 0, est_run.stderr
     out = tmp_path / "stiffcli-out" / "run"
     assert (out / "stiffness.png").read_bytes().startswith(b"\x89PNG")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["estimators"]["coba"]["final"] == pytest.approx(2000.0, rel=1e-3)
-    again = subprocess.run(
-        [str(_script()), "estimate", "run.csv", "-e", "coba"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        env=env,
-        timeout=120,
-    )
+    again = estimate_coba()
     assert again.returncode == 1
     (line,) = again.stderr.splitlines()
     assert line.startswith("Error: output folder ") and "not empty" in line and "--force" in line

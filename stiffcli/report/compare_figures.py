@@ -210,13 +210,17 @@ def _stretch_points(lc: LogComparison, name: str) -> list[tuple[float, float]]:
     return points
 
 
-def plot_scatter(path: Path, comp: Comparison) -> bool:
-    """Write ``scatter_figure(comp)`` to ``path`` (PNG); False (nothing written) if no log has a truth."""
-    fig = scatter_figure(comp)
+def _save_if(fig: Figure | None, path: Path) -> bool:
+    """Save ``fig`` to ``path`` (PNG) if there is one; whether it was."""
     if fig is None:
         return False
     _save(fig, path)
     return True
+
+
+def plot_scatter(path: Path, comp: Comparison) -> bool:
+    """Write ``scatter_figure(comp)`` to ``path`` (PNG); False (nothing written) if no log has a truth."""
+    return _save_if(scatter_figure(comp), path)
 
 
 def scatter_figure(comp: Comparison) -> Figure | None:
@@ -254,11 +258,7 @@ def scatter_figure(comp: Comparison) -> Figure | None:
 def plot_consistency(path: Path, comp: Comparison) -> bool:
     """Write ``consistency_figure(comp)`` to ``path`` (PNG); False (nothing written) if no log has
     several episodes."""
-    fig = consistency_figure(comp)
-    if fig is None:
-        return False
-    _save(fig, path)
-    return True
+    return _save_if(consistency_figure(comp), path)
 
 
 def consistency_figure(comp: Comparison) -> Figure | None:
