@@ -34,7 +34,7 @@ __all__ = [
 
 
 def _nm(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.1f} N/m"
+    return "no estimate" if value is None else f"{value:.1f} N/m"
 
 
 def _estimator_line(label: str, s: EstimateSummary) -> str:

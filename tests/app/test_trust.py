@@ -131,3 +131,11 @@ def test_an_online_replay_slower_than_the_period_is_warned():
     assert online_warning("coba", 0.0011, 0.0012) is None
     late = online_warning("coba", 0.0025, 0.0012)
     assert late is not None and "2.5e+03 µs" in late and "1200 µs" in late and "online:" not in late
+
+
+def test_an_estimator_without_an_estimate_says_so_on_the_terminal(tmp_path):
+    """asba after free space holds no estimate (NaN); the line said "final n/a"."""
+    sponge = SAMPLES / "sponge_contact_ks500.csv"
+    result = ok(invoke("estimate", sponge, "-e", "asba", "--no-plots", "-o", tmp_path / "out"))
+    (line,) = [s for s in result.stdout.splitlines() if s.strip().startswith("asba")]
+    assert "final no estimate, not converged" in line and "n/a" not in line
