@@ -21,13 +21,20 @@ from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSI
 __all__ = ["compare"]
 
 
-@click.command()
+@click.command(
+    short_help="Run estimators and a baseline on many logs and write their metrics and a report.",
+    epilog="""Examples:
+
+\b
+  stiffcli compare sample_logs/matched_ks1000.csv sample_logs/under_ks2000_ksn1000.csv -o out/compare
+  stiffcli compare sample_logs -e coba -e coba-window --baseline rls-joint -o out/all""",
+)
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="LOG_OR_DIR...")
 @estimator_options("compare", f"{DEFAULT_ESTIMATOR} and {DEFAULT_WITHOUT_POSITION}")
 @click.option(
     "--baseline",
     type=EstimatorChoice(),
-    help="Position-based baseline to compare with: rls or rls-joint (needs position).",
+    help="Estimator shown as the reference, usually a position-based baseline: rls or rls-joint (they need position).",
 )
 @config_option("TOML config for every log.")
 @click.option(

@@ -37,7 +37,15 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
     return [outdir] if len(logs) == 1 else [outdir / n for n in names]
 
 
-@click.command()
+@click.command(
+    short_help="Estimate the contact stiffness over each log and write the estimates, a summary and a picture.",
+    epilog="""Examples:
+
+\b
+  stiffcli estimate sample_logs/matched_ks1000.csv -o out/matched
+  stiffcli estimate sample_logs/sponge_contact_ks500.mcap -e coba -e asba -o out/sponge
+  stiffcli estimate sample_logs/matched_ks1000.csv sample_logs/under_ks2000_ksn1000.csv -o out/two""",
+)
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @estimator_options("run", f"{DEFAULT_ESTIMATOR}, or {DEFAULT_WITHOUT_POSITION} on a log without position")
 @config_option("TOML config with [model], [coba], [signals] and [log] tables.")

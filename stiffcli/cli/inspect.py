@@ -13,7 +13,14 @@ from stiffcli.cli.options import command_line, config_option, reading_options, s
 __all__ = ["inspect"]
 
 
-@click.command()
+@click.command(
+    short_help="Show what a log holds and which of its signals stiffcli would read.",
+    epilog="""Examples:
+
+\b
+  stiffcli inspect sample_logs/sponge_contact_ks500.mcap
+  stiffcli inspect sample_logs/sponge_contact_ks500_ros2 --json""",
+)
 @click.argument("log_path", metavar="LOG", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for scripts.")
 @reading_options

@@ -141,8 +141,14 @@ def verbosity(command: F) -> F:
     """-q/--quiet and -v/--verbose (the command calls ``setup_logging`` with them)."""
     return apply_options(
         [
-            click.option("-q", "--quiet", is_flag=True, help="Print errors only."),
-            click.option("-v", "--verbose", count=True, help="Say more (repeat for debug output)."),
+            click.option("-q", "--quiet", is_flag=True, help="Print errors only: no results, notes or warnings."),
+            click.option(
+                "-v",
+                "--verbose",
+                count=True,
+                help="Say more on standard error (estimate: where the model came from, the signal map); "
+                "-vv: debug detail.",
+            ),
         ],
         command,
     )

@@ -207,7 +207,16 @@ _adaptation_options = _collect(
 )
 
 
-@click.command()
+@click.command(
+    short_help="Simulate the thesis force-control loop and write a log with its model, or a suite of logs.",
+    epilog="""Examples:
+
+\b
+  stiffcli simulate out/step.csv --scenario step --ks 2000 --ksn 1000
+  stiffcli simulate out/contact.mcap --scenario contact --ks 500 --format mcap
+  stiffcli simulate out/adapted.csv --scenario hetero --adapt coba-window
+  stiffcli simulate out/suite --suite anne-train""",
+)
 @click.argument("out", type=click.Path(path_type=Path))
 @click.option(
     "--scenario",

@@ -16,7 +16,16 @@ __all__ = ["train_anne"]
 _DEFAULTS = TrainOptions()  # the options' defaults are the library's
 
 
-@click.command("train-anne")
+@click.command(
+    "train-anne",
+    short_help="Train ANNE's network bank from labelled runs into a model file for -e anne.",
+    epilog="""Examples:
+
+\b
+  stiffcli simulate out/suite --suite anne-train
+  stiffcli train-anne out/suite/train -o out/anne.pt
+  stiffcli estimate sample_logs/matched_ks1000.csv -e anne --model out/anne.pt -o out/anne""",
+)
 @click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="RUN_OR_DIR...")
 @click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Model file to write.")
 @click.option(
