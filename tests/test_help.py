@@ -135,6 +135,26 @@ def test_shell_completion_script_is_documented_and_works():
     assert "_stiffcli_completion" in script.stdout, script
 
 
+def test_debug_output_has_no_font_manager_lines(tmp_path):
+    """-vv in a fresh process (matplotlib looks fonts up once per process) while drawing a picture."""
+    env = {**os.environ, "MPLCONFIGDIR": str(tmp_path / "mpl"), "MPLBACKEND": "Agg"}
+    log = ROOT / "sample_logs" / "matched_ks1000.csv"
+    run = subprocess.run(
+        [sys.executable, "-m", "stiffcli", "estimate", str(log), "-e", "coba", "-vv", "-o", str(tmp_path / "o")],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "o" / "stiffness.png").is_file()  # a picture was drawn, so fonts were looked up
+    noisy = [line for line in run.stderr.splitlines() if re.search(r"findfont|font_manager|fontManager", line)]
+    assert noisy == [], noisy[:3]
+    assert "matplotlib data path" not in run.stderr and "Loaded backend" not in run.stderr
+    assert re.search(r"^\s+force\s+<- force$", run.stderr, re.M), run.stderr  # stiffcli's own detail stays
+
+
 def _doc_list(pattern: str) -> list[list[str]]:
     text = (ROOT / "docs" / "troubleshooting.md").read_text()
     found = [[n.strip() for n in m.split(",")] for m in re.findall(pattern, text)]

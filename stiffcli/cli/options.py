@@ -155,8 +155,11 @@ def verbosity(command: F) -> F:
 
 
 def setup_logging(quiet: bool, verbose: int) -> None:
+    """stiffcli's own messages at the level -q/-v ask for; the libraries' (matplotlib's font
+    look-ups, Pillow's chunks) at warnings and above whatever the verbosity."""
     level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
-    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
+    logging.basicConfig(level=max(level, logging.WARNING), format="%(message)s", stream=sys.stderr, force=True)
+    logging.getLogger("stiffcli").setLevel(level)
 
 
 def signal_overrides(items: tuple[str, ...]) -> dict[str, str]:
