@@ -141,16 +141,25 @@ def verbosity(command: F) -> F:
     """-q/--quiet and -v/--verbose (the command calls ``setup_logging`` with them)."""
     return apply_options(
         [
-            click.option("-q", "--quiet", is_flag=True, help="Print errors only."),
-            click.option("-v", "--verbose", count=True, help="Say more (repeat for debug output)."),
+            click.option("-q", "--quiet", is_flag=True, help="Print errors only: no results, notes or warnings."),
+            click.option(
+                "-v",
+                "--verbose",
+                count=True,
+                help="Say more on standard error (estimate: where the model came from, the signal map); "
+                "-vv: debug detail.",
+            ),
         ],
         command,
     )
 
 
 def setup_logging(quiet: bool, verbose: int) -> None:
+    """stiffcli's own messages at the level -q/-v ask for; the libraries' (matplotlib's font
+    look-ups, Pillow's chunks) at warnings and above whatever the verbosity."""
     level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING)
-    logging.basicConfig(level=level, format="%(message)s", stream=sys.stderr, force=True)
+    logging.basicConfig(level=max(level, logging.WARNING), format="%(message)s", stream=sys.stderr, force=True)
+    logging.getLogger("stiffcli").setLevel(level)
 
 
 def signal_overrides(items: tuple[str, ...]) -> dict[str, str]:
