@@ -1,3 +1,3 @@
-from stiffcli.cli import main
+from stiffcli.cli import run
 
-main()
+run()

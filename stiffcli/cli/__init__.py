@@ -7,7 +7,9 @@ signal's number, as shells expect."""
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Any
 
 import click
@@ -19,9 +21,14 @@ from stiffcli.cli.inspect import inspect
 from stiffcli.cli.simulate import simulate
 from stiffcli.cli.train import train_anne
 from stiffcli.errors import StiffcliError
-from stiffcli.io.atomic import Interrupted, stop_on_signals
+from stiffcli.io.atomic import STOP_SIGNALS, Interrupted, stop_on_signals
 
-__all__ = ["main"]
+__all__ = ["main", "run"]
+
+
+# set once a command has finished (its outputs committed, or its error said): a stop signal from then
+# on, while the interpreter shuts down, is too late to stop anything (see ``run``)
+_FINISHED = threading.Event()
 
 
 class _Stiffcli(click.Group):
@@ -32,6 +39,8 @@ class _Stiffcli(click.Group):
             except Interrupted as stop:
                 click.echo(f"Error: stopped by {stop.name}; nothing half-written was left", err=True)
                 sys.exit(128 + stop.signum)
+            finally:
+                _FINISHED.set()  # before stop_on_signals gives the signals back to the handler below
 
     def invoke(self, ctx: click.Context) -> Any:
         try:
@@ -54,3 +63,23 @@ def main() -> None:
 
 for _command in (estimate, simulate, compare, train_anne, inspect):
     main.add_command(_command)
+
+
+def after_the_command(signum: int, frame: object) -> None:
+    """The stop-signal handler of the ``stiffcli`` process outside ``main``'s own: after the command
+    has finished, ignore the signal, so that its exit status and outputs stand (Python's default
+    would end the process with a KeyboardInterrupt or a kill as it shuts down); before the command
+    started, stop with the one line of a stop."""
+    if _FINISHED.is_set():
+        return
+    click.echo(f"Error: stopped by {Interrupted(signum).name}; nothing half-written was left", err=True)
+    sys.exit(128 + signum)
+
+
+def run() -> None:
+    """The console script: ``main`` with ``after_the_command`` handling stop signals around it."""
+    _FINISHED.clear()
+    for s in STOP_SIGNALS:
+        if signal.getsignal(s) is not signal.SIG_IGN:  # nohup's ignored signals stay ignored
+            signal.signal(s, after_the_command)
+    main()

@@ -17,6 +17,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -272,3 +273,38 @@ def test_sigterm_during_inspect(logs):
         code, err = _stop(_stiffcli("inspect", logs / "long.csv", cwd=logs), after=after)
         assert "Traceback" not in err
         assert code == 0 or (code, err.splitlines()) == (128 + signal.SIGTERM, [_stopped()]), err
+
+
+def test_a_stop_signal_after_the_command_finished_changes_nothing(monkeypatch):
+    """A SIGINT that came as a finished estimate was exiting ended it with status -2 (Python's
+    KeyboardInterrupt at shutdown) after its output was committed. Once the command has finished,
+    the console script's handler ignores stop signals; before, it stops with the one line."""
+    import stiffcli.cli as cli
+
+    assert "stiffcli.cli:run" in (ROOT / "pyproject.toml").read_text()
+    monkeypatch.setattr(cli, "_FINISHED", threading.Event())
+    with pytest.raises(SystemExit) as stopped:
+        cli.after_the_command(signal.SIGTERM, None)
+    assert stopped.value.code == 128 + signal.SIGTERM
+    cli._FINISHED.set()
+    assert cli.after_the_command(signal.SIGINT, None) is None
+
+
+def test_the_console_script_leaves_no_handler_that_stops_a_finished_run(tmp_path):
+    """In the installed program, the handler left after main is the one that ignores late signals."""
+    code = (
+        "import signal, sys\n"
+        "import stiffcli.cli as cli\n"
+        "sys.argv = ['stiffcli', '--version']\n"
+        "try:\n"
+        "    cli.run()\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "h = signal.getsignal(signal.SIGINT)\n"
+        "print(h is cli.after_the_command, cli._FINISHED.is_set())\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path, env=_env()
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == "True True"
