@@ -77,9 +77,15 @@ def after_the_command(signum: int, frame: object) -> None:
 
 
 def run() -> None:
-    """The console script: ``main`` with ``after_the_command`` handling stop signals around it."""
+    """The console script: ``main`` with ``after_the_command`` handling stop signals around it,
+    and the signals ignored once it has returned: Python's finalisation, which can take a tenth of
+    a second, hands every handler it did not see ignored back to the default action."""
     _FINISHED.clear()
     for s in STOP_SIGNALS:
         if signal.getsignal(s) is not signal.SIG_IGN:  # nohup's ignored signals stay ignored
             signal.signal(s, after_the_command)
-    main()
+    try:
+        main()
+    finally:
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)

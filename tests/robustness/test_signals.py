@@ -307,4 +307,26 @@ def test_the_console_script_leaves_no_handler_that_stops_a_finished_run(tmp_path
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path, env=_env()
     )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines()[-1] == "True True"
+    assert proc.stdout.splitlines()[-1] == "False True"  # ignored (SIG_IGN) as Python shuts down
+
+
+def test_sigint_just_after_a_finished_estimate_keeps_its_status(tmp_path):
+    """SIGINT 2-100 ms after a finished estimate printed its last line ended the process with -2 (the
+    default action, restored by Python's finalisation); its status stays 0 now."""
+    sample = ROOT / "sample_logs" / "sponge_contact_ks500.csv"
+    for delay in (0.002, 0.02, 0.1):
+        proc = _stiffcli(
+            "estimate", sample, "-e", "coba", "--no-plots", "-o", tmp_path / "out", "--force", cwd=tmp_path
+        )
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        while line and not line.strip().startswith("wrote"):
+            line = proc.stdout.readline()
+        time.sleep(delay)
+        try:
+            os.kill(proc.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+        _, err = proc.communicate(timeout=HANG)
+        assert proc.returncode in (0, 128 + signal.SIGINT), (delay, proc.returncode, err)
+        assert "Traceback" not in err
