@@ -208,7 +208,7 @@ def test_estimate_outputs(logs, tmp_path):
     assert np.all(est["coba.quality"] >= 0)
     summary = json.loads((out / "summary.json").read_text())
     coba = summary["estimators"]["coba"]
-    assert {"final", "median_in_contact", "episodes", "within_5_percent_from_s"} <= set(coba)
+    assert {"final", "median_in_contact", "episodes", "time_to_band_from_contact_s"} <= set(coba)
     assert coba["final"] == est["coba"].iloc[-1]
     assert len(coba["episodes"]) == 1 and coba["episodes"][0]["start_s"] >= 1.0
     assert summary["samples"] == len(log)
@@ -229,7 +229,7 @@ def test_under_estimated_stiffness_is_found(logs, tmp_path):
     assert est["coba"].iloc[0] == 1000.0
     assert est["coba"].iloc[-1] == pytest.approx(2000.0, rel=1e-3)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert 0.2 < summary["estimators"]["coba"]["within_5_percent_from_s"] < 0.5
+    assert 0.0 < summary["estimators"]["coba"]["time_to_band_from_contact_s"] < 0.3
 
 
 def test_no_plots(logs, tmp_path):
@@ -249,7 +249,7 @@ def test_log_without_truth_has_no_settling_time(sim, tmp_path):
     ok(invoke("estimate", "-e", "coba", path, "-o", tmp_path / "out", "--no-plots"))
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["truth_known"] is False
-    assert "within_5_percent_from_s" not in summary["estimators"]["coba"]
+    assert "time_to_band_from_contact_s" not in summary["estimators"]["coba"]
     assert "final" in summary["estimators"]["coba"]
 
 
@@ -632,8 +632,9 @@ def test_compare_writes_the_report(compare_logs_dir, tmp_path, xdg_cache):
     ]
     pairs = [("contact", "coba"), ("contact", "rls"), ("step", "coba"), ("step", "rls")]
     for line, (label, name) in zip(lines[:4], pairs, strict=True):
-        (median,) = rows[(rows["log"] == label) & (rows["estimator"] == name)]["episode_medians"]
-        assert line == f"{label}: {name} {float(median):.0f} N/m"
+        row = rows[(rows["log"] == label) & (rows["estimator"] == name)].iloc[0]
+        error = f"{row['median_relative_error_pct']:.1f}".replace("-", "\u2212")  # the one percent format
+        assert line == f"{label}: {name} {float(row['episode_medians']):.0f} N/m, median error {error} %"
     assert lines[4].startswith(f"wrote {out}/ (") and "metrics.csv" in lines[4]
     assert {"metrics.csv", "summary.json", "report.html", "report.md", "contact.png", "step.png"} <= {
         p.name for p in out.iterdir()

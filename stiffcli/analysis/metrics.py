@@ -6,25 +6,37 @@ contact episodes come from :func:`stiffcli.analysis.summary.contact_episodes`; "
 the samples inside an episode, "free-space samples" all others. A NaN (or infinite) estimate is
 no estimate: it is outside every band and left out of medians, spreads and errors.
 
-Keys of the result (JSON-ready: Python floats, ints, lists and None, never NaN):
+Each key names its unit (``_s``, ``_pct``, ``_ratio``) and, for a time, its zero; docs/baselines.md
+defines each with a worked example (anchors ``metric-...``). Keys of the result (JSON-ready: Python
+floats, ints, lists and None, never NaN):
 
-- ``time_to_band_s`` [s]: from the start of the first episode until the estimate enters
-  +-band of the truth for good (it stays inside up to the end of the log). Judged on the samples
-  with K > 0 from the first episode on. None without the truth, without episodes, or if the
-  estimate is outside the band at the last judged sample.
-- ``steady_state_error`` [1]: per episode |median(K_hat) - K| / K over its last 20 % of samples
-  (at least one sample), with K the median truth over the same samples; averaged over the episodes
-  where that is defined (positive truth, a finite estimate). None if it is nowhere defined.
+- ``time_to_band_from_contact_s`` [s]: from the start of the first episode until the estimate
+  enters +-band of the truth for good (``summary.time_to_band_from_contact``, the number ``stiffcli
+  estimate`` gives too). None without the truth, without episodes, or if never.
+- ``episode_errors_pct`` [%]: per episode, 100 (median(K_hat) / K - 1) over its last 20 % of
+  samples (at least one), K the median truth over the same samples: the error the estimate has
+  settled to in that contact, signed (None where the truth there is not positive or there is no
+  finite estimate).
+- ``steady_state_error_pct`` [%]: the mean of |episode error| over the episodes where it is defined.
 - ``rmse`` [N/m]: root mean square of K_hat - K over contact samples with K > 0.
-- ``median_relative_error`` [1]: median of |K_hat - K| / K over the same samples.
+- ``median_relative_error_pct`` [%]: median of 100 |K_hat - K| / K over the same samples.
 - ``episode_medians`` [N/m]: median of K_hat in each episode (None for an episode without a finite
   estimate).
 - ``episode_spread`` [N/m]: interquartile range (75th - 25th percentile, linear interpolation) of
   K_hat in each episode, likewise.
-- ``consistency_ratio`` [1]: max / min of the episode medians, 1 when all episodes agree. None
-  with fewer than two episodes, or when a median is None or not positive.
-- ``spurious_free_space`` [1]: share of free-space samples with |K_hat| > free_space_threshold
-  (an estimator that should report nothing away from contact). None without free-space samples.
+- ``consistency_ratio`` [1]: max / min of the episode medians, 1 when all episodes agree (the
+  measure without the truth: it assumes one object). None with fewer than two episodes, or when a
+  median is None or not positive.
+- ``consistency_vs_truth_ratio`` [1]: max / min over the episodes of median(K_hat) / K on their
+  settled tails (1 + episode error / 100): 1 when every contact is off the truth by the same factor,
+  whatever the object did between contacts. None without the truth, with fewer than two episodes or
+  where an episode's error is None or the factor not positive.
+- ``free_space_false_pct`` [%]: share of free-space samples where the estimator gives a value of
+  its own above ``free_space_threshold`` in magnitude; a value held from before the free-space
+  stretch (the log's first value at its start, the last contact's estimate after a contact) is
+  not one. None without free-space samples.
+- ``free_space_held_pct`` [%]: share of free-space samples where it holds such a value above the
+  threshold (a number a reader must not take as a free-space estimate). None likewise.
 - ``episodes``: number of episodes; ``samples``: N.
 """
 
@@ -34,7 +46,8 @@ import math
 
 import numpy as np
 
-from stiffcli.analysis.summary import Episode, settling_time
+from stiffcli.analysis.percent import pct
+from stiffcli.analysis.summary import Episode, time_to_band_from_contact
 
 __all__ = ["STEADY_STATE_FRACTION", "estimator_metrics"]
 
@@ -58,6 +71,14 @@ def _iqr(values: np.ndarray) -> float | None:
     return float(q75 - q25)
 
 
+def _max_over_min(values: list[float | None]) -> float | None:
+    """max / min of two or more positive values; None with fewer, or with a None or non-positive one."""
+    if len(values) < 2 or not all(v is not None and v > 0 for v in values):
+        return None
+    positive = [v for v in values if v is not None]
+    return _float(max(positive) / min(positive))
+
+
 def estimator_metrics(
     t: np.ndarray,
     estimate: np.ndarray,
@@ -77,8 +98,9 @@ def estimator_metrics(
             what the metrics need from it).
         truth: true stiffness per sample [N/m], shape (N,), 0 in free space; None if unknown.
         episodes: contact episodes, samples start..stop-1 within 0..N-1, in order.
-        band: relative half-width of the band for ``time_to_band_s`` (0.05: +-5 %), positive.
-        free_space_threshold: |K_hat| [N/m] above which a free-space estimate is spurious, >= 0.
+        band: relative half-width of the band for ``time_to_band_from_contact_s`` (0.05: +-5 %),
+            positive.
+        free_space_threshold: |K_hat| [N/m] above which a free-space estimate is false, >= 0.
 
     Raises:
         ValueError: for arrays of different shapes, episodes outside the log or out of order,
@@ -90,24 +112,19 @@ def estimator_metrics(
     in_contact = _inside(episodes, N)
     medians = [_median(estimate[e.start : e.stop]) for e in episodes]
     out: dict[str, float | int | None | list] = {
-        "time_to_band_s": None,
-        "steady_state_error": None,
+        "time_to_band_from_contact_s": None,
+        "episode_errors_pct": [None] * len(episodes),
+        "steady_state_error_pct": None,
         "rmse": None,
-        "median_relative_error": None,
+        "median_relative_error_pct": None,
         "episode_medians": medians,
         "episode_spread": [_iqr(estimate[e.start : e.stop]) for e in episodes],
-        "consistency_ratio": None,
-        "spurious_free_space": None,
+        "consistency_ratio": _max_over_min(medians),
+        "consistency_vs_truth_ratio": None,
+        **_free_space(estimate, ~in_contact, free_space_threshold),
         "episodes": len(episodes),
         "samples": int(N),
     }
-    if len(medians) >= 2 and all(m is not None and m > 0 for m in medians):
-        positive = [m for m in medians if m is not None]
-        out["consistency_ratio"] = _float(max(positive) / min(positive))
-    free = ~in_contact
-    if free.any():
-        with np.errstate(invalid="ignore"):
-            out["spurious_free_space"] = float(np.mean(np.abs(estimate[free]) > free_space_threshold))
     if truth is None:
         return out
     K = np.asarray(truth, dtype=float)
@@ -116,7 +133,7 @@ def estimator_metrics(
     if judged.any():
         err = estimate[judged] - K[judged]
         out["rmse"] = _float(float(np.sqrt(np.mean(err**2))))
-        out["median_relative_error"] = _float(float(np.median(np.abs(err) / K[judged])))
+        out["median_relative_error_pct"] = pct(float(np.median(np.abs(err) / K[judged])))
     return out
 
 
@@ -126,6 +143,31 @@ def _inside(episodes: list[Episode], n: int) -> np.ndarray:
     for e in episodes:
         inside[e.start : e.stop] = True
     return inside
+
+
+def _free_space(estimate: np.ndarray, free: np.ndarray, threshold: float) -> dict[str, float | None]:
+    """free_space_false_pct and free_space_held_pct over the free-space samples ``free`` (shape (N,)).
+
+    Each stretch of free space carries in the estimate of the sample before it (the log's first
+    value for a stretch that starts the log); a free-space sample whose estimate equals it is held.
+    """
+    if not free.any():
+        return {"free_space_false_pct": None, "free_space_held_pct": None}
+    starts = np.flatnonzero(free & ~np.concatenate(([False], free[:-1])))
+    carried = np.full(estimate.shape[0], np.nan)
+    carried[starts] = estimate[np.maximum(starts - 1, 0)]
+    # forward-fill each stretch's carried-in value over the stretch
+    latest_start = np.zeros(estimate.shape[0], dtype=int)
+    latest_start[starts] = starts
+    carried = carried[np.maximum.accumulate(latest_start)]
+    with np.errstate(invalid="ignore"):
+        above = free & (np.abs(estimate) > threshold)
+    held = above & (estimate == carried)
+    n_free = int(free.sum())
+    return {
+        "free_space_false_pct": 100.0 * int((above & ~held).sum()) / n_free,
+        "free_space_held_pct": 100.0 * int(held.sum()) / n_free,
+    }
 
 
 def _check_inputs(
@@ -155,21 +197,26 @@ def _check_inputs(
         previous_stop = e.stop
 
 
+def _settled_factor(estimate: np.ndarray, K: np.ndarray, e: Episode) -> float | None:
+    """median(K_hat) / median(K) over the last 20 % of episode ``e``; None where undefined."""
+    n_tail = max(1, math.ceil(STEADY_STATE_FRACTION * (e.stop - e.start)))
+    tail = slice(e.stop - n_tail, e.stop)
+    K_tail, K_hat = float(np.median(K[tail])), _median(estimate[tail])
+    if not (K_tail > 0) or K_hat is None:
+        return None
+    return _float(K_hat / K_tail)
+
+
 def _truth_metrics(
     t: np.ndarray, estimate: np.ndarray, K: np.ndarray, episodes: list[Episode], band: float
-) -> dict[str, float | None]:
-    """time_to_band_s and steady_state_error, which need the true stiffness K."""
-    out: dict[str, float | None] = {}
-    if episodes:
-        first = episodes[0].start
-        settled = settling_time(t, estimate, K, band, start=first)
-        out["time_to_band_s"] = None if settled is None else float(settled - t[first])
-    errors = []
-    for e in episodes:
-        n_tail = max(1, math.ceil(STEADY_STATE_FRACTION * (e.stop - e.start)))
-        tail = slice(e.stop - n_tail, e.stop)
-        K_tail, K_hat = float(np.median(K[tail])), _median(estimate[tail])
-        if K_tail > 0 and K_hat is not None:
-            errors.append(abs(K_hat - K_tail) / K_tail)
-    out["steady_state_error"] = _float(float(np.mean(errors))) if errors else None
-    return out
+) -> dict[str, float | None | list]:
+    """The metrics that need the true stiffness K: the time to the band and the per-episode errors."""
+    factors = [_settled_factor(estimate, K, e) for e in episodes]
+    errors = [None if f is None else 100.0 * (f - 1.0) for f in factors]
+    defined = [abs(e) for e in errors if e is not None]
+    return {
+        "time_to_band_from_contact_s": time_to_band_from_contact(t, estimate, K, episodes, band),
+        "episode_errors_pct": errors,
+        "steady_state_error_pct": _float(float(np.mean(defined))) if defined else None,
+        "consistency_vs_truth_ratio": _max_over_min(factors),
+    }

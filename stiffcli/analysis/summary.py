@@ -9,6 +9,7 @@ import numpy as np
 
 from stiffcli.analysis.contact import CONTACT_ENTER, CONTACT_EXIT, MIN_EPISODE, Episode, detect_contact
 from stiffcli.analysis.convergence import Convergence
+from stiffcli.analysis.percent import pct
 
 __all__ = [
     "Episode",
@@ -18,6 +19,7 @@ __all__ = [
     "contact_episodes",
     "settling_time",
     "summarize_estimate",
+    "time_to_band_from_contact",
 ]
 
 SETTLING_BAND = 0.05  # +-5 %
@@ -58,6 +60,22 @@ def settling_time(
     return float(t[last_bad + 1 + after[0]]) if after.size else None
 
 
+def time_to_band_from_contact(
+    t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, episodes: list[Episode], band: float = SETTLING_BAND
+) -> float | None:
+    """Time [s] from the start of the first contact episode until the estimate enters +-band of the
+    truth for good (``settling_time`` judged from that start); None without episodes or if never.
+
+    The one definition behind ``estimate``'s summary and ``compare``'s metrics: its zero is the
+    contact onset, not the start of the log, so that logs with different approaches compare.
+    """
+    if not episodes:
+        return None
+    first = episodes[0].start
+    settled = settling_time(t, estimate, truth, band, start=first)
+    return None if settled is None else float(settled - t[first])
+
+
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -77,16 +95,17 @@ class TruthScore:
     """How an estimate compares with the log's true stiffness.
 
     Attributes:
-        within_5_percent_from_s: log time [s] from which the estimate stays within +-5 % of the
-            truth, judged from the first contact on; None if never.
-        median_relative_error_in_contact: median |K_hat - K| / K over contact samples with K > 0;
-            None where it is not finite.
+        time_to_band_from_contact_s: time [s] from the start of the first contact episode until
+            the estimate stays within +-5 % of the truth (``time_to_band_from_contact``); None if
+            never or without contact.
+        median_relative_error_in_contact_pct: median 100 |K_hat - K| / K [%] over contact samples
+            with K > 0; None where it is not finite.
         judged: whether the log has contact samples with a positive truth at all (if not, the
             median error is not defined and not reported).
     """
 
-    within_5_percent_from_s: float | None
-    median_relative_error_in_contact: float | None
+    time_to_band_from_contact_s: float | None
+    median_relative_error_in_contact_pct: float | None
     judged: bool
 
 
@@ -132,8 +151,7 @@ def summarize_estimate(
 
 def _truth_score(t: np.ndarray, estimate: np.ndarray, episodes: list[Episode], truth: np.ndarray) -> TruthScore:
     # judged from the first contact on: before it an estimator can only hold its initial value
-    first = episodes[0].start if episodes else 0
-    within = settling_time(t, estimate, truth, start=first)
+    within = time_to_band_from_contact(t, estimate, truth, episodes)
     # judged where the robot pushes; elsewhere an estimator can only hold a value
     judged = np.zeros(truth.shape[0], dtype=bool)
     for e in episodes:
@@ -142,5 +160,5 @@ def _truth_score(t: np.ndarray, estimate: np.ndarray, episodes: list[Episode], t
     error = None
     if judged.any():
         rel = np.abs(estimate[judged] - truth[judged]) / truth[judged]
-        error = _finite_or_none(float(np.median(rel)))
+        error = pct(float(np.median(rel)))
     return TruthScore(within, error, judged=bool(judged.any()))

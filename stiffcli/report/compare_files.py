@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from stiffcli import __version__
+from stiffcli.analysis.percent import format_pct
 from stiffcli.app.compare import Comparison
 from stiffcli.config import dump_toml
 from stiffcli.io.atomic import staged_dir
@@ -95,33 +96,54 @@ def _fmt(value: Any) -> str:
 
 
 _TABLE_KEYS = (
-    "time_to_band_s",
-    "steady_state_error",
+    "time_to_band_from_contact_s",
+    "steady_state_error_pct",
     "rmse",
-    "median_relative_error",
+    "median_relative_error_pct",
     "episodes",
     "consistency_ratio",
-    "spurious_free_space",
+    "consistency_vs_truth_ratio",
+    "free_space_false_pct",
+    "free_space_held_pct",
     "episode_medians",
 )
 _HEADERS = {
-    "time_to_band_s": "time to ±5 % [s]",
-    "steady_state_error": "steady-state error",
+    "time_to_band_from_contact_s": "time to ±5 % after contact onset [s]",
+    "steady_state_error_pct": "steady-state error",
     "rmse": "RMSE [N/m]",
-    "median_relative_error": "median rel. error",
+    "median_relative_error_pct": "median rel. error",
     "episodes": "contact episodes",
-    "consistency_ratio": "consistency (max/min)",
-    "spurious_free_space": "free space > 50 N/m",
+    "consistency_ratio": "consistency of episode medians (max/min)",
+    "consistency_vs_truth_ratio": "consistency against the truth (max/min)",
+    "free_space_false_pct": "false estimates in free space",
+    "free_space_held_pct": "held in free space",
     "episode_medians": "episode medians [N/m]",
 }
 _DEFINITIONS = (
-    ("time to ±5 %", "from the start of the first contact until the estimate enters ±5 % of the truth and stays"),
-    ("steady-state error", "|median estimate − truth| / truth over the last 20 % of each contact, averaged"),
-    ("RMSE, median rel. error", "over contact samples where the truth is known"),
-    ("consistency (max/min)", "largest over smallest episode median: 1 means every contact with the object agrees"),
     (
-        "free space > 50 N/m",
-        "share of samples outside contact whose estimate exceeds 50 N/m in magnitude (a held value counts)",
+        "time to ±5 % after contact onset",
+        "from the start of the first contact until the estimate enters ±5 % of the truth and stays "
+        "(estimate's summary gives the same number)",
+    ),
+    ("steady-state error", "|median estimate / truth − 1| over the last 20 % of each contact, averaged"),
+    ("RMSE, median rel. error", "over contact samples where the truth is known"),
+    (
+        "consistency of episode medians (max/min)",
+        "largest over smallest episode median: 1 means every contact agrees (read it on one object)",
+    ),
+    (
+        "consistency against the truth (max/min)",
+        "largest over smallest (median estimate / truth) over the last 20 % of each contact: 1 means every "
+        "contact is off the truth by the same factor, even where the object changes",
+    ),
+    (
+        "false estimates in free space",
+        "share of samples outside contact where the estimator gives a value of its own above 50 N/m in magnitude",
+    ),
+    (
+        "held in free space",
+        "share of samples outside contact where it holds a value above 50 N/m from before (its starting "
+        "value, or the last contact's estimate): not a free-space estimate, not counted as false",
     ),
     (
         "episode medians",
@@ -185,6 +207,8 @@ def _cell(row: dict[str, Any], key: str) -> str:
         text = row.get(key) or ""
         return episode_summary([float(v) if v else None for v in text.split(";")] if text else [])
     value = row.get(key)
+    if key.endswith("_pct") and not isinstance(value, str):
+        return format_pct(value)
     return value if isinstance(value, str) else _fmt(value)
 
 

@@ -50,9 +50,9 @@ def _estimator_json(s: EstimateSummary) -> dict[str, Any]:
         "episodes": [{"start_s": e.start_s, "end_s": e.end_s, "median": e.median} for e in s.episodes],
     }
     if s.truth is not None:
-        out["within_5_percent_from_s"] = s.truth.within_5_percent_from_s
+        out["time_to_band_from_contact_s"] = s.truth.time_to_band_from_contact_s
         if s.truth.judged:
-            out["median_relative_error_in_contact"] = s.truth.median_relative_error_in_contact
+            out["median_relative_error_in_contact_pct"] = s.truth.median_relative_error_in_contact_pct
     if s.convergence is not None:
         out["converged"] = s.convergence.converged
         out["convergence"] = {**dataclasses.asdict(s.convergence), "reasons": list(s.convergence.reasons)}

@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from stiffcli.analysis.percent import format_pct
 from stiffcli.estimators import registry
 from stiffcli.io import sidecar_path
 
@@ -41,8 +42,14 @@ def _estimator_line(label: str, s: EstimateSummary) -> str:
     flag = ", not converged" if s.convergence is not None and not s.convergence.converged else ""
     parts = [f"final {_nm(s.final)}{flag}", f"median in contact {_nm(s.median_in_contact)}"]
     if s.truth is not None:
-        w = s.truth.within_5_percent_from_s
-        parts.append("within 5 % of the truth from " + (f"{w:.4g} s" if w is not None else "never"))
+        w = s.truth.time_to_band_from_contact_s
+        parts.append(
+            f"within ±5 % of the truth {w:.4g} s after contact onset"
+            if w is not None
+            else "never within ±5 % of the truth"
+        )
+        if s.truth.median_relative_error_in_contact_pct is not None:
+            parts.append(f"median error in contact {format_pct(s.truth.median_relative_error_in_contact_pct)}")
     return f"  {label:<5} " + " · ".join(parts)
 
 
@@ -115,12 +122,14 @@ def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iter
                 yield f"{lc.label}: {name} not run: {lc.unavailable[name].split('; ')[0]}"
                 continue
             med = lc.metrics[name].get("episode_medians") or []
+            error = lc.metrics[name].get("median_relative_error_pct")
+            judged = "" if error is None else f", median error {format_pct(error)}"
             if not med:
                 yield f"{lc.label}: {name} no contact"
             elif len(med) == 1:
-                yield f"{lc.label}: {name} {'–' if med[0] is None else f'{med[0]:.0f}'} N/m"
+                yield f"{lc.label}: {name} {'–' if med[0] is None else f'{med[0]:.0f}'} N/m{judged}"
             else:
-                yield f"{lc.label}: {name} {_episodes_text(med)} over {len(med)} episodes"
+                yield f"{lc.label}: {name} {_episodes_text(med)} over {len(med)} episodes{judged}"
     for path, why in comp.skipped.items():
         yield f"left out {path}: {why}"
     pictures = sum(w.endswith(".png") for w in written)

@@ -187,7 +187,7 @@ def test_summarize_estimate():
         EpisodeMedian(t[episodes[1].start], t[-1], 1200.0),
     )
     assert s.truth is not None and s.truth.judged
-    assert s.truth.within_5_percent_from_s is None  # 1200 is 20 % off in the second push
+    assert s.truth.time_to_band_from_contact_s is None  # 1200 is 20 % off in the second push
 
 
 def test_summarize_estimate_without_truth_or_episodes():

@@ -132,7 +132,7 @@ def test_estimate_log_converges_to_true_stiffness(under_log):
     assert np.all(trace.estimate[t < 0.2] == 1000.0)
     coba = axis.summaries["coba"]
     assert coba.final == pytest.approx(2000.0, rel=1e-3)
-    assert coba.truth is not None and 0.2 < coba.truth.within_5_percent_from_s < 0.4
+    assert coba.truth is not None and 0.0 < coba.truth.time_to_band_from_contact_s < 0.2  # after the onset at 0.218 s
     assert axis.truth is not None
     assert [(e.start, e.stop) for e in axis.episodes] and axis.episodes[-1].stop == t.shape[0]
 
@@ -244,7 +244,7 @@ def test_without_truth_no_settling_time(tmp_path):
     result = estimate_log(path, estimators=("coba",))
     assert result.axes[0].truth is None and result.axes[0].summaries["coba"].truth is None
     assert summary_json(result)["truth_known"] is False
-    assert "within_5_percent_from_s" not in summary_json(result)["estimators"]["coba"]
+    assert "time_to_band_from_contact_s" not in summary_json(result)["estimators"]["coba"]
 
 
 def test_estimates_table_and_outputs(under_log, tmp_path):

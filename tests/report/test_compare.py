@@ -31,12 +31,12 @@ from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SCALAR_METRICS = (
-    "time_to_band_s",
-    "steady_state_error",
+    "time_to_band_from_contact_s",
+    "steady_state_error_pct",
     "rmse",
-    "median_relative_error",
+    "median_relative_error_pct",
     "consistency_ratio",
-    "spurious_free_space",
+    "free_space_false_pct",
     "episodes",
     "samples",
 )
@@ -186,9 +186,9 @@ def test_coba_finds_the_step_stiffness(comparison):
     """K_s = 2000 N/m under K_sn = 1000 N/m: within 5 % after the step, and stays there."""
     step = next(lc for lc in comparison.logs if lc.label == "step")
     coba = step.metrics["coba"]
-    assert coba["time_to_band_s"] is not None and 0.0 < coba["time_to_band_s"] < 0.7
+    assert coba["time_to_band_from_contact_s"] is not None and 0.0 < coba["time_to_band_from_contact_s"] < 0.7
     assert coba["episode_medians"][0] == pytest.approx(2000.0, rel=0.05)
-    assert coba["steady_state_error"] < 0.05
+    assert coba["steady_state_error_pct"] < 5.0
 
 
 def test_asba_bank_cache_stays_in_the_temporary_cache(comparison, xdg_cache):
@@ -339,10 +339,10 @@ def test_metrics_csv_rows_and_columns(report, comparison):
         "estimator",
         "role",
         "available",
-        "time_to_band_s",
+        "time_to_band_from_contact_s",
         "rmse",
         "consistency_ratio",
-        "spurious_free_space",
+        "free_space_false_pct",
         "episode_medians",
     ):
         assert column in rows[0], column

@@ -56,4 +56,4 @@ def test_rls_contacts_disagree_and_cobas_agree(comparison):
 
 def test_rls_with_epsilon_zero_reports_stiffness_in_free_space(comparison):
     """Fig. 7.10: with epsilon = 0, noise and bias trigger contact in free space."""
-    assert comparison.logs[0].metrics["rls"]["spurious_free_space"] > 0.3
+    assert comparison.logs[0].metrics["rls"]["free_space_false_pct"] > 30
