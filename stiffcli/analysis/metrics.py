@@ -49,9 +49,26 @@ import numpy as np
 from stiffcli.analysis.percent import pct
 from stiffcli.analysis.summary import Episode, time_to_band_from_contact
 
-__all__ = ["STEADY_STATE_FRACTION", "estimator_metrics"]
+__all__ = ["METRIC_ANCHORS", "STEADY_STATE_FRACTION", "estimator_metrics"]
 
 STEADY_STATE_FRACTION = 0.2  # the last 20 % of an episode
+
+# each key's definition in docs/baselines.md, for links from the report (``baselines.md#<anchor>``)
+METRIC_ANCHORS = {
+    "time_to_band_from_contact_s": "metric-time-to-band",
+    "episode_errors_pct": "metric-episode-errors",
+    "steady_state_error_pct": "metric-steady-state-error",
+    "rmse": "metric-rmse",
+    "median_relative_error_pct": "metric-median-relative-error",
+    "episode_medians": "metric-episode-medians",
+    "episode_spread": "metric-episode-spread",
+    "consistency_ratio": "metric-consistency",
+    "consistency_vs_truth_ratio": "metric-consistency-vs-truth",
+    "free_space_false_pct": "metric-free-space-false",
+    "free_space_held_pct": "metric-free-space-held",
+    "episodes": "metric-episodes",
+    "samples": "metric-samples",
+}
 
 
 def _float(x: float) -> float | None:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from stiffcli.analysis.metrics import estimator_metrics
+from stiffcli.analysis.metrics import METRIC_ANCHORS, estimator_metrics
 from stiffcli.analysis.summary import Episode, contact_episodes
 
 TS = 0.01
@@ -71,6 +71,18 @@ def test_perfect_estimate():
     assert m["free_space_false_pct"] == 0.0 and m["free_space_held_pct"] == 0.0
     assert m["episodes"] == 2 and m["samples"] == 400
     _json_clean(m)
+
+
+def test_every_metric_has_its_anchor_in_the_docs():
+    """The report links each metric to its definition: one anchor per key, each in baselines.md
+    exactly once, beside the key's own name."""
+    from pathlib import Path
+
+    assert set(METRIC_ANCHORS) == KEYS
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "baselines.md").read_text()
+    for key, anchor in METRIC_ANCHORS.items():
+        assert doc.count(f'<a id="{anchor}"></a>') == 1, anchor
+        assert f'<a id="{anchor}"></a>`{key}`' in doc, key
 
 
 def test_time_to_band_from_the_first_contact():
