@@ -25,7 +25,8 @@ is when some estimator's error on it is defined; on a judged log an estimator wi
   free-space samples with an estimate above the free-space threshold.
 
 Rank: by the median error over the judged logs, a miss counting as the largest error, then by the
-larger ``within_5pct_share``; estimators without any judged log come last, in their order.
+larger ``within_5pct_share``; estimators without any judged log come last, in their order of
+first appearance (so do ties).
 """
 
 from __future__ import annotations
@@ -177,7 +178,7 @@ def _mark_best(ranked: list[dict[str, Any]]) -> None:
 
 
 def aggregate_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """One row per estimator (in the order they first appear, the reference last) from the per-log
+    """One row per estimator (by rank, the reference last) from the per-log
     metric rows; see the module docstring for every key. The rows are not modified.
 
     Raises:
@@ -197,4 +198,4 @@ def aggregate_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     _mark_best(ranked)
     for row in out:
         del row["_judged_errors"]
-    return sorted(out, key=lambda row: row["role"] == "reference")
+    return sorted(ranked, key=lambda row: row["rank"]) + [row for row in out if row["role"] == "reference"]

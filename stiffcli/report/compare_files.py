@@ -1,5 +1,6 @@
-"""The files of ``stiffcli compare``: metrics.csv, tracking.csv, summary.json, the pictures and a
-self-contained report.html with report.md beside it, written whole or not at all.
+"""The files of ``stiffcli compare``: metrics.csv, aggregate.csv, tracking.csv, summary.json, the
+pictures and a self-contained report.html with report.md beside it (stiffcli.report.document),
+written whole or not at all.
 
 The report grows with the logs and the estimators, not with a log's episodes or samples: the
 episode medians are summarised (count, median, quartiles, range) and listed in full in
@@ -8,8 +9,8 @@ metrics.csv and summary.json; every picture has a fixed size in pixels.
 
 from __future__ import annotations
 
-import base64
-import html
+import csv
+import io
 import json
 import platform
 from importlib import metadata
@@ -19,14 +20,15 @@ from typing import Any
 import numpy as np
 
 from stiffcli import __version__
+from stiffcli.analysis.aggregate import AGGREGATE_COLUMNS, aggregate_rows
 from stiffcli.app.compare import Comparison
-from stiffcli.config import dump_toml
 from stiffcli.io.atomic import staged_dir
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
+from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
 
 __all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "episode_summary", "write_comparison"]
 
-COMPARE_FILES = ("metrics.csv", "tracking.csv", "summary.json", "report.html", "report.md")
+COMPARE_FILES = ("metrics.csv", "aggregate.csv", "tracking.csv", "summary.json", "report.html", "report.md")
 # report.html (without its pictures) and report.md of five logs with four estimators each stay
 # well within this, however long the logs (docs/baselines.md, "Long logs")
 REPORT_BUDGET_BYTES = 200_000
@@ -72,128 +74,30 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def episode_summary(medians: list[float | None] | None) -> str:
-    """The episode medians [N/m] in a few numbers: the one median, or ``median (IQR q1–q3, range
-    lo–hi)`` of several; "–" for none."""
-    values = np.array([m for m in medians or [] if m is not None], dtype=float)
-    if values.size == 0:
-        return "–"
-    if values.size == 1:
-        return f"{values[0]:.4g}"
-    q1, q2, q3 = np.percentile(values, [25, 50, 75])
-    return f"{q2:.4g} (IQR {q1:.4g}–{q3:.4g}, range {values.min():.4g}–{values.max():.4g})"
+def _aggregate_csv(aggregate: list[dict[str, Any]]) -> str:
+    """aggregate.csv: one row per estimator, "" for none, ``best`` joined by ";", floats exact."""
+
+    def text(value: Any) -> str:
+        if value is None:
+            return ""
+        if isinstance(value, list):
+            return ";".join(value)
+        return repr(value) if isinstance(value, float) else str(value)
+
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(AGGREGATE_COLUMNS)
+    writer.writerows([text(row[c]) for c in AGGREGATE_COLUMNS] for row in aggregate)
+    return out.getvalue()
 
 
-def _fmt(value: Any) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    if isinstance(value, list):
-        return ", ".join("–" if v is None else f"{v:.4g}" for v in value)
-    return str(value)
-
-
-_TABLE_KEYS = (
-    "time_to_band_s",
-    "steady_state_error",
-    "rmse",
-    "median_relative_error",
-    "episodes",
-    "consistency_ratio",
-    "spurious_free_space",
-    "episode_medians",
-)
-_HEADERS = {
-    "time_to_band_s": "time to ±5 % [s]",
-    "steady_state_error": "steady-state error",
-    "rmse": "RMSE [N/m]",
-    "median_relative_error": "median rel. error",
-    "episodes": "contact episodes",
-    "consistency_ratio": "consistency (max/min)",
-    "spurious_free_space": "free space > 50 N/m",
-    "episode_medians": "episode medians [N/m]",
-}
-_DEFINITIONS = (
-    ("time to ±5 %", "from the start of the first contact until the estimate enters ±5 % of the truth and stays"),
-    ("steady-state error", "|median estimate − truth| / truth over the last 20 % of each contact, averaged"),
-    ("RMSE, median rel. error", "over contact samples where the truth is known"),
-    ("consistency (max/min)", "largest over smallest episode median: 1 means every contact with the object agrees"),
-    (
-        "free space > 50 N/m",
-        "share of samples outside contact whose estimate exceeds 50 N/m in magnitude (a held value counts)",
-    ),
-    (
-        "episode medians",
-        "median estimate in each contact episode (contact: |force − free-space force| above [contact] enter, "
-        "0.5 N by default, with hysteresis); with several episodes their median (IQR, range), "
-        "each episode's in metrics.csv",
-    ),
-)
-
-
-_TRACKING_NOTE = (
-    "RMS and largest difference between the measured force and the designed critically damped response "
-    "to the input force (the force a matched K_sn would give); tracking.csv has the numbers."
-)
-
-
-def _tracking_table(comp: Comparison) -> tuple[list[str], list[list[str]]] | None:
-    rows = [(lc.label, lc.tracking) for lc in comp.logs if lc.tracking is not None]
-    if not rows:
-        return None
-    head = ["log", "K_sn adapted by", "retunes", "K_sn start → end [N/m]", "RMS error [N]", "max error [N]"]
-    body = [
-        [
-            label,
-            str(t["adapted_by"]),
-            str(t["n_retunes"]),
-            f"{t['K_sn_start']:.4g} → {t['K_sn_end']:.4g}",
-            _fmt(t["rms_error_N"]),
-            _fmt(t["max_error_N"]),
-        ]
-        for label, t in rows
-    ]
-    return head, body
-
-
-def _intro(comp: Comparison) -> str:
-    compared = [e for e in comp.estimators if e != comp.baseline]
-    text = f"{len(comp.logs)} log(s); estimators: {', '.join(compared)}"
-    return text + (f"; position-based baseline: {comp.baseline}." if comp.baseline else ".")
-
-
-def _table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
-    head = ["log", "estimator", *(_HEADERS[k] for k in _TABLE_KEYS)]
-    body = []
-    for r in rows:
-        if not r["available"]:
-            body.append([r["log"], r["estimator"], f"not run: {r['reason']}", *[""] * (len(_TABLE_KEYS) - 1)])
-        else:
-            body.append(
-                [
-                    r["log"],
-                    r["estimator"] + (" (baseline)" if r["role"] == "baseline" else ""),
-                    *[_cell(r, k) for k in _TABLE_KEYS],
-                ]
-            )
-    return head, body
-
-
-def _cell(row: dict[str, Any], key: str) -> str:
-    if key == "episode_medians":  # joined by ";" for metrics.csv
-        text = row.get(key) or ""
-        return episode_summary([float(v) if v else None for v in text.split(";")] if text else [])
-    value = row.get(key)
-    return value if isinstance(value, str) else _fmt(value)
-
-
-def _summary(comp: Comparison, versions: dict[str, str]) -> dict[str, Any]:
+def _summary(comp: Comparison, versions: dict[str, str], aggregate: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "stiffcli_version": __version__,
         "versions": versions,
         "estimators": comp.estimators,
         "baseline": comp.baseline,
+        "aggregate": aggregate,
         "logs": [
             {
                 "log": lc.label,
@@ -228,11 +132,13 @@ def _pictures(comp: Comparison, folder: Path) -> list[tuple[str, str]]:
 
 
 def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plots: bool = True) -> list[str]:
-    """Write metrics.csv, summary.json, report.html (images embedded) and report.md with its images.
+    """Write metrics.csv, aggregate.csv, summary.json, report.html (images embedded) and report.md
+    with its images.
 
     Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
     """
     rows = _metric_rows(comp)
+    aggregate = aggregate_rows(rows)
     versions = _versions()
     pictures = tuple(f"{lc.label}.png" for lc in comp.logs)
     owned = (
@@ -244,15 +150,17 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
     tracked = [lc for lc in comp.logs if lc.tracking is not None]
     with staged_dir(outdir, force=force, owned=owned) as tmp:
         (tmp / "metrics.csv").write_text(_metrics_csv(rows))
+        (tmp / "aggregate.csv").write_text(_aggregate_csv(aggregate))
         if tracked:
             (tmp / "tracking.csv").write_text(
                 _metrics_csv([{"log": lc.label, **(lc.tracking or {})} for lc in tracked])
             )
-        summary = _summary(comp, versions)
+        summary = _summary(comp, versions, aggregate)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
         images = _pictures(comp, tmp) if plots else []
-        (tmp / "report.md").write_text(_markdown(comp, rows, images, versions))
-        (tmp / "report.html").write_text(_html(comp, rows, images, versions, tmp))
+        document = report_document(comp, rows, aggregate, images, versions)
+        (tmp / "report.md").write_text(render_markdown(comp, document))
+        (tmp / "report.html").write_text(render_html(comp, document, tmp))
         return sorted(p.name for p in tmp.iterdir())
 
 
@@ -270,140 +178,3 @@ def _json(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
-
-
-def _config_text(comp: Comparison) -> str:
-    first = comp.logs[0].config if comp.logs else {}
-    return dump_toml(first) if first else ""
-
-
-def _markdown(
-    comp: Comparison, rows: list[dict[str, Any]], images: list[tuple[str, str]], versions: dict[str, str]
-) -> str:
-    head, body = _table(rows)
-    lines = [
-        "# stiffcli comparison",
-        "",
-        _intro(comp),
-        "",
-        "## Metrics",
-        "",
-        "| " + " | ".join(head) + " |",
-        "|" + "---|" * len(head),
-        *("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in body),
-        "",
-        *(f"- **{name}**: {text}" for name, text in _DEFINITIONS),
-        "",
-        "The numbers behind every picture are in metrics.csv (definitions: docs/baselines.md).",
-        "",
-    ]
-    tracking = _tracking_table(comp)
-    if tracking:
-        head_t, body_t = tracking
-        lines += [
-            "## Force tracking against the designed response",
-            "",
-            "| " + " | ".join(head_t) + " |",
-            "|" + "---|" * len(head_t),
-            *("| " + " | ".join(row) + " |" for row in body_t),
-            "",
-            _TRACKING_NOTE,
-            "",
-        ]
-    if comp.skipped:
-        lines += ["## Logs left out", "", *(f"- {p}: {why}" for p, why in comp.skipped.items()), ""]
-    for name, title in images:
-        lines += [f"## {title}", "", f"![{title}]({name})", ""]
-    lines += [
-        "## Configuration (first log)",
-        "",
-        "```toml",
-        _config_text(comp).rstrip(),
-        "```",
-        "",
-        "## Versions",
-        "",
-        *(f"- {k} {v}" for k, v in versions.items()),
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def _html_table(head: list[str], body: list[list[str]]) -> str:
-    esc = html.escape
-    return (
-        "<table><thead><tr>"
-        + "".join(f"<th>{esc(h)}</th>" for h in head)
-        + "</tr></thead><tbody>"
-        + "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in body)
-        + "</tbody></table>"
-    )
-
-
-def _html_figures(images: list[tuple[str, str]], folder: Path) -> str:
-    esc = html.escape
-    figures = ""
-    for name, title in images:
-        data = base64.b64encode((folder / name).read_bytes()).decode()
-        figures += (
-            f'<figure><img alt="{esc(title)}" src="data:image/png;base64,{data}">'
-            f"<figcaption>{esc(title)}</figcaption></figure>\n"
-        )
-    return figures
-
-
-def _html_sections(comp: Comparison) -> tuple[str, str, str]:
-    """The tracking table, the logs left out and the notes, as HTML."""
-    esc = html.escape
-    skipped = ""
-    if comp.skipped:
-        skipped = (
-            "<h2>Logs left out</h2><ul>"
-            + "".join(f"<li>{esc(p)}: {esc(why)}</li>" for p, why in comp.skipped.items())
-            + "</ul>"
-        )
-    notes = "".join(f"<li><b>{esc(lc.label)}</b>: {esc('; '.join(lc.notes))}</li>" for lc in comp.logs if lc.notes)
-    tracking_html = ""
-    tracking = _tracking_table(comp)
-    if tracking:
-        tracking_html = (
-            "<h2>Force tracking against the designed response</h2>"
-            + _html_table(*tracking)
-            + f"<p>{esc(_TRACKING_NOTE)}</p>"
-        )
-    return tracking_html, skipped, notes
-
-
-_STYLE = """body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
-table { border-collapse: collapse; font-size: 13px; } th, td { border: 1px solid #ccc; padding: 3px 6px; }
-th { background: #f3f3f3; } td { text-align: right; } td:first-child, td:nth-child(2) { text-align: left; }
-figure { margin: 1.5em 0; } img { max-width: 100%; } pre { background: #f7f7f7; padding: 1em; }"""
-
-
-def _html(
-    comp: Comparison, rows: list[dict[str, Any]], images: list[tuple[str, str]], versions: dict[str, str], folder: Path
-) -> str:
-    esc = html.escape
-    tracking_html, skipped, notes = _html_sections(comp)
-    vers = ", ".join(f"{esc(k)} {esc(v)}" for k, v in versions.items())
-    definitions = "".join(f"<li><b>{esc(name)}</b>: {esc(text)}</li>" for name, text in _DEFINITIONS)
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>stiffcli comparison</title>
-<style>
-{_STYLE}
-</style></head><body>
-<h1>stiffcli comparison</h1>
-<p>{esc(_intro(comp))}</p>
-<h2>Metrics</h2>
-{_html_table(*_table(rows))}
-<ul>{definitions}</ul>
-<p>The numbers behind every picture are in <a href="metrics.csv">metrics.csv</a> (definitions: docs/baselines.md).</p>
-{tracking_html}
-{skipped}
-<h2>Pictures</h2>
-{_html_figures(images, folder)}
-<h2>Notes</h2><ul>{notes or "<li>none</li>"}</ul>
-<h2>Configuration (first log)</h2><pre>{esc(_config_text(comp))}</pre>
-<h2>Versions</h2><p>{vers}</p>
-</body></html>
-"""

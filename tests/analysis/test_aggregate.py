@@ -102,7 +102,7 @@ def test_rank_by_median_error_then_share_and_the_baseline_is_the_reference():
         rows.append(row(log, "anne", 0.2))
         rows.append(row(log, "rls", 0.001, role="baseline"))
     out = aggregate_rows(rows)
-    assert [r["estimator"] for r in out] == ["coba", "asba", "anne", "rls"]  # the reference last
+    assert [r["estimator"] for r in out] == ["asba", "coba", "anne", "rls"]  # by rank, the reference last
     agg = {r["estimator"]: r for r in out}
     assert (agg["asba"]["rank"], agg["coba"]["rank"], agg["anne"]["rank"]) == (1, 2, 3)
     assert agg["rls"]["role"] == "reference" and agg["rls"]["rank"] is None

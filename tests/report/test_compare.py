@@ -308,7 +308,7 @@ def test_report_files(report, comparison):
     out, written = report
     assert written == sorted(p.name for p in out.iterdir())
     labels = [lc.label for lc in comparison.logs]
-    expected = {"metrics.csv", "summary.json", "report.html", "report.md", "estimated_vs_true.png"}
+    expected = {"metrics.csv", "aggregate.csv", "summary.json", "report.html", "report.md", "estimated_vs_true.png"}
     expected |= {f"{label}.png" for label in labels}
     expected |= {"tracking.csv", "tracking.png"}  # the simulated logs have the input force
     # one contact episode per log: no consistency picture
@@ -386,8 +386,11 @@ def test_html_is_self_contained(report):
     sources = re.findall(r"""\bsrc\s*=\s*["']([^"']*)""", html, flags=re.IGNORECASE)
     assert len(sources) == len(pngs)
     assert all(s.startswith("data:image/png;base64,") for s in sources)
-    # the only link is to the full table written beside the report (the page shows without it)
-    assert re.findall(r"""\bhref\s*=\s*["']([^"']*)""", html, flags=re.IGNORECASE) == ["metrics.csv"]
+    # the links: within the page, to the full table written beside it and to the metric definitions
+    # in the docs (the page shows without them)
+    links = re.findall(r"""\bhref\s*=\s*["']([^"']*)""", html, flags=re.IGNORECASE)
+    outside = {h for h in links if not h.startswith("#")}
+    assert outside == {"metrics.csv", "docs/baselines.md"} | {h for h in outside if h.startswith("docs/baselines.md#")}
     assert len(re.findall(r"<img\b", html)) == len(pngs)
     assert "<link" not in html and "<script" not in html and "url(" not in html
     for lc_label in ("contact-csv", "contact-mcap", "step"):
