@@ -39,6 +39,8 @@ __all__ = [
     "ContactParams",
     "LogOptions",
     "Reading",
+    "PICTURE_FORMATS",
+    "PlotOptions",
     "Resolver",
     "UserConfig",
     "config_from_tables",
@@ -48,7 +50,71 @@ __all__ = [
 ]
 
 # Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", *PARAMETER_TABLES, "contact", "signals", "log", "simulate")
+_TABLES = ("model", *PARAMETER_TABLES, "contact", "signals", "log", "plots", "simulate")
+
+PICTURE_FORMATS = ("png", "pdf", "svg")
+
+
+@dataclass(frozen=True)
+class PlotOptions:
+    """How the pictures are written, the ``[plots]`` table (``-c`` only) and ``--plot-format``,
+    ``--dpi``.
+
+    Attributes:
+        formats: the formats each picture is written in, each once, from ``PICTURE_FORMATS``
+            (``stiffness.png``, ``stiffness.pdf``, ...).
+        dpi: dots per inch of the raster format (PNG), 20 to 1200; None: each picture's own
+            (130 for stiffness.png, 110 for compare's).
+
+    Raises:
+        ConfigError: for an unknown format, none, one given twice, or a dpi out of range.
+    """
+
+    TABLE: ClassVar[str] = "plots"
+
+    formats: tuple[str, ...] = ("png",)
+    dpi: int | None = None
+
+    def __post_init__(self) -> None:
+        for fmt in self.formats:
+            if fmt not in PICTURE_FORMATS:
+                raise ConfigError(
+                    f"[plots] format: unknown picture format {fmt!r}{did_you_mean(fmt, PICTURE_FORMATS)}; "
+                    f"use {', '.join(PICTURE_FORMATS[:-1])} or {PICTURE_FORMATS[-1]}"
+                )
+        if not self.formats or len(set(self.formats)) != len(self.formats):
+            raise ConfigError(
+                f'[plots] format must name each format once, e.g. ["png", "pdf"], got {list(self.formats)!r}'
+            )
+        if self.dpi is not None:
+            if isinstance(self.dpi, bool) or not isinstance(self.dpi, int):
+                raise ConfigError(f"[plots] dpi must be a whole number, got {self.dpi!r}")
+            check_range("[plots] dpi", self.dpi, 20, 1200, "dots per inch")
+
+    @classmethod
+    def resolve(
+        cls, user: UserConfig, *, formats: tuple[str, ...] | None = None, dpi: int | None = None
+    ) -> PlotOptions:
+        """The ``[plots]`` table of the ``-c`` file under the command line's ``--plot-format`` and
+        ``--dpi`` (None: not given).
+
+        Raises:
+            ConfigError: naming the bad key.
+        """
+        table = dict(user.tables.get(cls.TABLE, {}))
+        known = ("format", "dpi")
+        for key in table:
+            if key not in known:
+                raise ConfigError(f"unknown key {key!r} in [plots]{did_you_mean(key, known)}; known keys: format, dpi")
+        given = table.get("format", ["png"])
+        if isinstance(given, str):
+            given = [given]
+        if not isinstance(given, list) or not all(isinstance(f, str) for f in given):
+            raise ConfigError(f'[plots] format must be a list of formats such as ["png", "pdf"], got {given!r}')
+        return cls(
+            formats=formats if formats is not None else tuple(given),
+            dpi=dpi if dpi is not None else table.get("dpi"),
+        )
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ class LogComparison:
     config: dict[str, Any] = field(default_factory=dict)
     designed: np.ndarray | None = None
     tracking: dict[str, Any] | None = None
+    nominal: np.ndarray | None = None  # the controller's K_sn per sample [N/m], on force_t
 
 
 @dataclass
@@ -137,6 +138,7 @@ def _take_axis(out: LogComparison, on_axis: AxisEstimate) -> None:
     if out.force is None:
         out.force_t, out.force = log.t, log.signals["force"]
         out.reference = log.signals.get("reference")
+        out.nominal = log.signals.get("nominal_stiffness")
         out.truth = truth
         out.episodes = [(float(log.t[e.start]), float(log.t[e.stop - 1])) for e in on_axis.episodes]
         out.notes = list(log.notes)

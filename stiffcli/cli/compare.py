@@ -12,6 +12,7 @@ from stiffcli.cli.options import (
     command_line,
     config_option,
     estimator_options,
+    plot_options,
     reading_options,
     setup_logging,
     verbosity,
@@ -50,6 +51,7 @@ __all__ = ["compare"]
 @reading_options
 @click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
 @click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
+@plot_options
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @verbosity
 def compare(
@@ -66,6 +68,8 @@ def compare(
     resample: bool | None,
     skip_bad: bool,
     no_plots: bool,
+    plot_formats: tuple[str, ...] | None,
+    dpi: int | None,
     force: bool,
     quiet: bool,
     verbose: int,
@@ -76,7 +80,7 @@ def compare(
     cli = command_line(signals, axis, time_source, resample, anne_model)
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.compare import compare_logs
-    from stiffcli.config import UserConfig
+    from stiffcli.config import PlotOptions, UserConfig
     from stiffcli.io import find_logs
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.compare_files import COMPARE_FILES, write_comparison
@@ -84,6 +88,8 @@ def compare(
 
     found = find_logs(logs)
     check_output_dir(outdir, force=force, owned=COMPARE_FILES, inputs=found)
+    user = UserConfig.load(config_path)
+    pictures = PlotOptions.resolve(user, formats=plot_formats, dpi=dpi)
     n_logs = len(found)
     show_bar = sys.stderr.isatty() and not quiet
     with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
@@ -91,13 +97,13 @@ def compare(
             logs,
             estimators=estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION),
             baseline=baseline,
-            user=UserConfig.load(config_path),
+            user=user,
             cli=cli,
             jobs=jobs,
             skip_bad=skip_bad,
             progress=lambda _label: bar.update(1),
         )
-    written = write_comparison(comparison, outdir, force=force, plots=not no_plots)
+    written = write_comparison(comparison, outdir, force=force, plots=not no_plots, pictures=pictures)
     if not quiet:
         for line in comparison_lines(comparison, outdir, written):
             click.echo(line)

@@ -12,6 +12,7 @@ from stiffcli.cli.options import (
     command_line,
     config_option,
     estimator_options,
+    plot_options,
     reading_options,
     setup_logging,
     verbosity,
@@ -64,6 +65,7 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
     "sample against the log's period, and check the estimates equal the batch path's.",
 )
 @click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
+@plot_options
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @verbosity
 def estimate(
@@ -78,6 +80,8 @@ def estimate(
     resample: bool | None,
     online: bool,
     no_plots: bool,
+    plot_formats: tuple[str, ...] | None,
+    dpi: int | None,
     force: bool,
     quiet: bool,
     verbose: int,
@@ -88,7 +92,7 @@ def estimate(
     cli = command_line(signals, axis, time_source, resample, anne_model)
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.estimate import estimate_log
-    from stiffcli.config import UserConfig
+    from stiffcli.config import PlotOptions, UserConfig
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
     from stiffcli.report.text import estimate_lines, source_lines, warning_lines
@@ -97,6 +101,7 @@ def estimate(
     for target in targets:
         check_output_dir(target, force=force, owned=OUTPUT_FILES, inputs=logs)
     user = UserConfig.load(config_path)
+    pictures = PlotOptions.resolve(user, formats=plot_formats, dpi=dpi)
     big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
     show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)
     results = []
@@ -107,7 +112,7 @@ def estimate(
             bar.update(1)
         for result, target in zip(results, targets, strict=True):
             bar.label = f"writing {target}"
-            write_estimate_outputs(result, target, plots=not no_plots, force=force)
+            write_estimate_outputs(result, target, plots=not no_plots, pictures=pictures, force=force)
             bar.update(1)
     if quiet:
         return

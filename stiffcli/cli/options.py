@@ -20,6 +20,7 @@ __all__ = [
     "config_option",
     "estimator_options",
     "pairs",
+    "plot_options",
     "reading_options",
     "setup_logging",
     "signal_overrides",
@@ -72,6 +73,42 @@ def _axes(_ctx: click.Context, _param: click.Parameter, value: str | None) -> st
     except StiffcliError as err:
         raise click.BadParameter(str(err).removeprefix("[log] axis "), param_hint="--axis") from None
     return ",".join(axes)
+
+
+def _plot_formats(_ctx: click.Context, _param: click.Parameter, value: str | None) -> tuple[str, ...] | None:
+    if value is None:
+        return None
+    from stiffcli.config import PlotOptions  # the config module loads numpy: not for --help
+
+    formats = tuple(f.strip().lower() for f in value.split(","))
+    try:
+        PlotOptions(formats=formats)
+    except StiffcliError as err:
+        message = str(err).removeprefix("[plots] format: ").removeprefix("[plots] format ")
+        raise click.BadParameter(message, param_hint="--plot-format") from None
+    return formats
+
+
+def plot_options(command: F) -> F:
+    """--plot-format FORMATS and --dpi N: how the pictures are written (over the config's [plots])."""
+    return apply_options(
+        [
+            click.option(
+                "--plot-format",
+                "plot_formats",
+                callback=_plot_formats,
+                metavar="FORMAT[,FORMAT...]",
+                help="Write each picture in these formats: png, pdf, svg, e.g. png,pdf,svg (default png, or the "
+                "config's [plots] format).",
+            ),
+            click.option(
+                "--dpi",
+                type=click.IntRange(20, 1200),
+                help="Resolution of the PNG pictures in dots per inch (default: each picture's own, or [plots] dpi).",
+            ),
+        ],
+        command,
+    )
 
 
 def reading_options(command: F) -> F:

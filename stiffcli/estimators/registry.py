@@ -54,7 +54,9 @@ class EstimatorSpec:
         build: makes the estimator from its parameters and the controller's model.
         online: True when it needs only what the controller has (force, command, K_sn), so it can
             run inside the loop (``simulate --adapt``); False for the position-based baselines.
-        colour: its colour in every picture.
+        colour: its colour in every picture, from the Okabe–Ito palette (colour-blind safe; no
+            two estimators' colours are alike under protanopia, deuteranopia or tritanopia, and
+            none is the black or grey of the force, the truth and K_sn).
         uniform_period: True when it runs the controller's model, so it needs a sample every
             ``[model] ts``; False when it runs on the log's own stamps, however irregular (rls and
             rls-joint: no model, a memory in seconds).
@@ -85,14 +87,14 @@ def _anne(params: AnneParams, model: ModelParams) -> Estimator:
 ESTIMATORS: dict[str, EstimatorSpec] = {
     s.name: s
     for s in (
-        EstimatorSpec(Coba, CobaParams, Coba, online=True, colour="#1f77b4"),
-        EstimatorSpec(CobaWindow, CobaWindowParams, CobaWindow, online=True, colour="#17becf"),
-        EstimatorSpec(Asba, AsbaParams, Asba, online=True, colour="#d62728"),
-        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#9467bd", uniform_period=False),
+        EstimatorSpec(Coba, CobaParams, Coba, online=True, colour="#0072B2"),
+        EstimatorSpec(CobaWindow, CobaWindowParams, CobaWindow, online=True, colour="#D55E00"),
+        EstimatorSpec(Asba, AsbaParams, Asba, online=True, colour="#009E73"),
+        EstimatorSpec(Rls, RlsParams, lambda p, _m: Rls(p), online=False, colour="#CC79A7", uniform_period=False),
         EstimatorSpec(
-            RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#8c564b", uniform_period=False
+            RlsJoint, RlsParams, lambda p, _m: RlsJoint(p), online=False, colour="#E69F00", uniform_period=False
         ),
-        EstimatorSpec(Anne, AnneParams, _anne, online=True, colour="#2ca02c"),
+        EstimatorSpec(Anne, AnneParams, _anne, online=True, colour="#56B4E9"),
     )
 }
 

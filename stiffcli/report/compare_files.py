@@ -20,7 +20,7 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.app.compare import Comparison
-from stiffcli.config import dump_toml
+from stiffcli.config import PICTURE_FORMATS, PlotOptions, dump_toml
 from stiffcli.io.atomic import staged_dir
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 
@@ -210,37 +210,48 @@ def _summary(comp: Comparison, versions: dict[str, str]) -> dict[str, Any]:
     }
 
 
-def _pictures(comp: Comparison, folder: Path) -> list[tuple[str, str]]:
-    """Draw every picture into ``folder``; (file name, title) of each, in report order."""
+def _pictures(comp: Comparison, folder: Path, pictures: PlotOptions) -> list[tuple[str, str]]:
+    """Draw every picture into ``folder`` in each format of ``pictures``; (file name, title) of
+    each, in report order, the file being the one the report shows: the PNG, else the SVG, else
+    the PDF."""
+    shown = next(f for f in ("png", "svg", "pdf") if f in pictures.formats)
+    formats, dpi = pictures.formats, pictures.dpi
     images: list[tuple[str, str]] = []
-    if plot_scatter(folder / "estimated_vs_true.png", comp):
-        images.append(("estimated_vs_true.png", "Estimated against true stiffness"))
-    if plot_consistency(folder / "consistency.png", comp):
-        images.append(("consistency.png", "Consistency across contact episodes"))
+    if plot_scatter(folder / "estimated_vs_true.png", comp, formats=formats, dpi=dpi):
+        images.append((f"estimated_vs_true.{shown}", "Estimated against true stiffness"))
+    if plot_consistency(folder / "consistency.png", comp, formats=formats, dpi=dpi):
+        images.append((f"consistency.{shown}", "Consistency across contact episodes"))
     tracked = [lc for lc in comp.logs if lc.tracking is not None]
     if tracked:
-        plot_tracking(folder / "tracking.png", tracked)
-        images.append(("tracking.png", "Force tracking against the designed response"))
+        plot_tracking(folder / "tracking.png", tracked, formats=formats, dpi=dpi)
+        images.append((f"tracking.{shown}", "Force tracking against the designed response"))
     for lc in comp.logs:
-        plot_log(folder / f"{lc.label}.png", lc)
-        images.append((f"{lc.label}.png", f"{lc.label}"))
+        plot_log(folder / f"{lc.label}.png", lc, formats=formats, dpi=dpi)
+        images.append((f"{lc.label}.{shown}", f"{lc.label}"))
     return images
 
 
-def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plots: bool = True) -> list[str]:
-    """Write metrics.csv, summary.json, report.html (images embedded) and report.md with its images.
+def _every_format(stems: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(f"{stem}.{fmt}" for stem in stems for fmt in PICTURE_FORMATS)
+
+
+def write_comparison(
+    comp: Comparison,
+    outdir: Path,
+    *,
+    force: bool = False,
+    plots: bool = True,
+    pictures: PlotOptions | None = None,
+) -> list[str]:
+    """Write metrics.csv, summary.json, report.html (images embedded) and report.md with its images
+    (each in the formats of ``pictures``, PNG by default).
 
     Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
     """
     rows = _metric_rows(comp)
     versions = _versions()
-    pictures = tuple(f"{lc.label}.png" for lc in comp.logs)
-    owned = (
-        COMPARE_FILES
-        + ("estimated_vs_true.png", "consistency.png", "tracking.png")
-        + pictures
-        + _previous_pictures(outdir)
-    )
+    stems = ("estimated_vs_true", "consistency", "tracking", *(lc.label for lc in comp.logs))
+    owned = COMPARE_FILES + _every_format(stems) + _every_format(_previous_pictures(outdir))
     tracked = [lc for lc in comp.logs if lc.tracking is not None]
     with staged_dir(outdir, force=force, owned=owned) as tmp:
         (tmp / "metrics.csv").write_text(_metrics_csv(rows))
@@ -250,18 +261,18 @@ def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plo
             )
         summary = _summary(comp, versions)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
-        images = _pictures(comp, tmp) if plots else []
+        images = _pictures(comp, tmp, pictures or PlotOptions()) if plots else []
         (tmp / "report.md").write_text(_markdown(comp, rows, images, versions))
         (tmp / "report.html").write_text(_html(comp, rows, images, versions, tmp))
         return sorted(p.name for p in tmp.iterdir())
 
 
 def _previous_pictures(outdir: Path) -> tuple[str, ...]:
-    """Per-log pictures of an earlier comparison in ``outdir`` (from its summary.json), so that a
-    forced rerun does not leave them beside the new ones."""
+    """The names (without suffix) of the per-log pictures of an earlier comparison in ``outdir``
+    (from its summary.json), so that a forced rerun does not leave them beside the new ones."""
     try:
         old = json.loads((outdir / "summary.json").read_text())
-        return tuple(f"{entry['log']}.png" for entry in old.get("logs", []))
+        return tuple(str(entry["log"]) for entry in old.get("logs", []))
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return ()
 
@@ -313,7 +324,8 @@ def _markdown(
     if comp.skipped:
         lines += ["## Logs left out", "", *(f"- {p}: {why}" for p, why in comp.skipped.items()), ""]
     for name, title in images:
-        lines += [f"## {title}", "", f"![{title}]({name})", ""]
+        shown = f"[{title} (PDF)]({name})" if name.endswith(".pdf") else f"![{title}]({name})"
+        lines += [f"## {title}", "", shown, ""]
     lines += [
         "## Configuration (first log)",
         "",
@@ -344,9 +356,13 @@ def _html_figures(images: list[tuple[str, str]], folder: Path) -> str:
     esc = html.escape
     figures = ""
     for name, title in images:
+        if name.endswith(".pdf"):  # a browser shows no PDF in an <img>: the file beside the report
+            figures += f'<figure><a href="{esc(name)}">{esc(name)}</a><figcaption>{esc(title)}</figcaption></figure>\n'
+            continue
         data = base64.b64encode((folder / name).read_bytes()).decode()
+        mime = "image/svg+xml" if name.endswith(".svg") else "image/png"
         figures += (
-            f'<figure><img alt="{esc(title)}" src="data:image/png;base64,{data}">'
+            f'<figure><img alt="{esc(title)}" src="data:{mime};base64,{data}">'
             f"<figcaption>{esc(title)}</figcaption></figure>\n"
         )
     return figures

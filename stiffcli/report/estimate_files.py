@@ -15,6 +15,7 @@ import numpy as np
 from stiffcli import __version__
 from stiffcli.analysis.summary import EstimateSummary
 from stiffcli.app.estimate import AxisEstimate, EstimateResult
+from stiffcli.config import PICTURE_FORMATS, PlotOptions
 from stiffcli.io import csv_text
 from stiffcli.io.atomic import staged_dir
 from stiffcli.io.csv import write_csv_columns
@@ -22,7 +23,8 @@ from stiffcli.io.timebase import TimeInfo
 
 __all__ = ["OUTPUT_FILES", "estimate_columns", "estimates_table", "summary_json", "write_estimate_outputs"]
 
-OUTPUT_FILES = ("estimates.csv", "summary.json", "stiffness.png")
+# every format stiffness.* can be written in: a rerun with other formats (or --no-plots) leaves no stale one
+OUTPUT_FILES = ("estimates.csv", "summary.json", *(f"stiffness.{fmt}" for fmt in PICTURE_FORMATS))
 
 
 def estimate_columns(result: EstimateResult) -> dict[str, np.ndarray]:
@@ -128,9 +130,16 @@ def summary_json(result: EstimateResult) -> dict[str, Any]:
     return out
 
 
-def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool = True, force: bool = False) -> None:
-    """Write estimates.csv, summary.json and (with ``plots``) stiffness.png into ``outdir``, whole
-    or not at all.
+def write_estimate_outputs(
+    result: EstimateResult,
+    outdir: Path,
+    *,
+    plots: bool = True,
+    pictures: PlotOptions | None = None,
+    force: bool = False,
+) -> None:
+    """Write estimates.csv, summary.json and (with ``plots``) stiffness.png (or the formats and
+    dpi ``pictures`` asks for: stiffness.pdf, ...) into ``outdir``, whole or not at all.
 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
@@ -141,12 +150,24 @@ def write_estimate_outputs(result: EstimateResult, outdir: Path, *, plots: bool 
         (tmp / "summary.json").write_text(json.dumps(summary_json(result), indent=2, allow_nan=False) + "\n")
         if plots:
             title = f"{result.axes[0].log.path.name} — stiffness estimate"
-            draw_stiffness(result.axes, tmp / "stiffness.png", title=title)
+            draw_stiffness(result.axes, tmp / "stiffness.png", title=title, pictures=pictures)
         table.result()
 
 
-def draw_stiffness(axes: Sequence[AxisEstimate], path: Path, *, title: str) -> None:
-    """stiffness.png: force and estimates per axis (see ``stiffcli.report.plot``)."""
+def _settled(a: AxisEstimate) -> dict[str, float]:
+    """The log time [s] from which each estimate stays within ±5 % of the truth, where it does."""
+    out = {}
+    for name, s in a.summaries.items():
+        if s.truth is not None and s.truth.within_5_percent_from_s is not None:
+            out[name] = float(s.truth.within_5_percent_from_s)
+    return out
+
+
+def draw_stiffness(
+    axes: Sequence[AxisEstimate], path: Path, *, title: str, pictures: PlotOptions | None = None
+) -> None:
+    """stiffness.png (``path``; and the other formats of ``pictures`` beside it): force and
+    estimates per axis (see ``stiffcli.report.plot``)."""
     from stiffcli.report.plot import AxisPanel, draw_figure, prepare_figure
 
     panels = [
@@ -156,7 +177,10 @@ def draw_stiffness(axes: Sequence[AxisEstimate], path: Path, *, title: str) -> N
             {tr.name: tr.estimate for tr in a.traces},
             a.episodes,
             contact_rule=a.contact.legend if a.contact is not None else "",
+            settled=_settled(a),
         )
         for a in axes
     ]
-    draw_figure(prepare_figure(title=title, t=axes[0].log.t, panels=panels), path)
+    pictures = pictures or PlotOptions()
+    spec = prepare_figure(title=title, t=axes[0].log.t, panels=panels, dpi=pictures.dpi)
+    draw_figure(spec, path, formats=pictures.formats)

@@ -123,8 +123,9 @@ def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iter
                 yield f"{lc.label}: {name} {_episodes_text(med)} over {len(med)} episodes"
     for path, why in comp.skipped.items():
         yield f"left out {path}: {why}"
-    pictures = sum(w.endswith(".png") for w in written)
-    yield f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith('.png'))} and {pictures} picture(s))"
+    drawn = (".png", ".pdf", ".svg")
+    pictures = len({w.rsplit(".", 1)[0] for w in written if w.endswith(drawn)})  # each picture once, in any formats
+    yield f"wrote {outdir}/ ({', '.join(w for w in written if not w.endswith(drawn))} and {pictures} picture(s))"
 
 
 def _episodes_text(medians: list[float | None]) -> str:

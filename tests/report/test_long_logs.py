@@ -200,9 +200,8 @@ def test_report_with_pictures_does_not_grow_with_episodes(tmp_path):
     few, _ = _report_sizes(tmp_path, "few", long_log("log", samples=20_000, episodes=10), plots=True)
     many, _ = _report_sizes(tmp_path, "many", long_log("log", samples=20_000, episodes=1000), plots=True)
     assert abs(many - few) < 0.3 * few, (few, many)
-    assert (tmp_path / "many" / "log.png").stat().st_size == pytest.approx(
-        (tmp_path / "few" / "log.png").stat().st_size, rel=0.1
-    )
+    # no larger: a thousand presses blur into solid blocks, which compress better than ten do
+    assert (tmp_path / "many" / "log.png").stat().st_size <= 1.1 * (tmp_path / "few" / "log.png").stat().st_size
 
 
 def test_five_long_logs_with_four_estimators_stay_within_the_report_budget(tmp_path):
