@@ -277,14 +277,16 @@ def _tracking_section(comp: Comparison, pictures: set[str]) -> Section | None:
         for label, t in tracked
     )
     blocks: list[Block] = [Table(head, body), Para(((_TRACKING_NOTE, None),))]
-    if "tracking.png" in pictures:
-        blocks.append(Picture("tracking.png", "Measured force against the designed response, per log"))
+    shown = [name for name in pictures if Path(name).stem == "tracking"]
+    if shown:
+        blocks.append(Picture(shown[0], "Measured force against the designed response, per log"))
     return Section("Force tracking against the designed response", blocks=blocks)
 
 
 def _picture_sections(comp: Comparison, images: Sequence[tuple[str, str]]) -> list[Section]:
-    per_log = {f"{lc.label}.png": lc.label for lc in comp.logs}
-    shown = [(name, title) for name, title in images if name != "tracking.png"]
+    labels = {lc.label for lc in comp.logs}
+    per_log = {name: Path(name).stem for name, _ in images if Path(name).stem in labels}
+    shown = [(name, title) for name, title in images if Path(name).stem != "tracking"]
     if not shown:
         return []
     out = [Section("Pictures")]
@@ -406,6 +408,8 @@ def _md_block(block: Block) -> list[str]:
         return [f"- **{_md_link(name, href)}**: {text}" for name, text, href in block.items]
     if isinstance(block, Code):
         return ["```toml", block.text, "```"]
+    if block.name.endswith(".pdf"):  # no Markdown viewer shows a PDF inline: a link to the file
+        return [f"[{block.alt} (PDF)]({block.name})"]
     return [f"![{block.alt}]({block.name})"]
 
 
@@ -452,8 +456,11 @@ def _html_block(block: Block, folder: Path) -> str:
         return f"<ul>{items}</ul>"
     if isinstance(block, Code):
         return f"<pre>{html.escape(block.text)}</pre>"
+    if block.name.endswith(".pdf"):  # a browser shows no PDF in an <img>: the file beside the report
+        return f'<figure><a href="{html.escape(block.name)}">{html.escape(block.alt)} (PDF)</a></figure>'
     data = base64.b64encode((folder / block.name).read_bytes()).decode()
-    return f'<figure><img alt="{html.escape(block.alt)}" src="data:image/png;base64,{data}"></figure>'
+    mime = "image/svg+xml" if block.name.endswith(".svg") else "image/png"
+    return f'<figure><img alt="{html.escape(block.alt)}" src="data:{mime};base64,{data}"></figure>'
 
 
 _STYLE = """body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1300px; padding: 0 1em;
