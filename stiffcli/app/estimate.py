@@ -40,7 +40,7 @@ from stiffcli.config import CommandLine, Config, Resolver, UserConfig
 from stiffcli.errors import StiffcliError, TimeStampError
 from stiffcli.estimators import registry
 from stiffcli.estimators.base import Estimator, EstimatorTrace, replay
-from stiffcli.io import Log, TimeInfo, read_log_axes
+from stiffcli.io import Log, TimeInfo, on_local_copy, read_log_axes
 
 __all__ = ["AxisEstimate", "EstimateResult", "OnlineReplay", "estimate_log", "estimator_names"]
 
@@ -126,6 +126,7 @@ def estimator_names(names: Sequence[str]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
+@on_local_copy  # a log at a URL: read from its local copy
 def estimate_log(
     path: Path,
     *,

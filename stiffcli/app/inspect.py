@@ -11,7 +11,7 @@ import numpy as np
 from stiffcli.app.normal import read_three_axes
 from stiffcli.config import CANONICAL_SIGNALS, CommandLine, Resolver, UserConfig
 from stiffcli.errors import MissingSignalError, StiffcliError
-from stiffcli.io import AXES, Log, LogOptions, open_message_log, read_log, sidecar_path, sniff
+from stiffcli.io import AXES, Log, LogOptions, on_local_copy, open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.messages.topics import TopicData, numeric_fields
@@ -78,6 +78,7 @@ def _rate(dt: np.ndarray) -> float | None:
     return float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None
 
 
+@on_local_copy  # a log at a URL: read from its local copy
 def inspect_log(
     path: Path, *, user: UserConfig | None = None, cli: CommandLine | None = None
 ) -> CsvInspection | MessageLogInspection:

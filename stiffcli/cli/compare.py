@@ -9,6 +9,7 @@ import click
 
 from stiffcli.cli.options import (
     EstimatorChoice,
+    PathOrUrl,
     command_line,
     config_option,
     estimator_options,
@@ -29,7 +30,7 @@ __all__ = ["compare"]
   stiffcli compare sample_logs/matched_ks1000.csv sample_logs/under_ks2000_ksn1000.csv -o out/compare
   stiffcli compare sample_logs -e coba -e coba-window --baseline rls-joint -o out/all""",
 )
-@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="LOG_OR_DIR...")
+@click.argument("logs", nargs=-1, required=True, type=PathOrUrl(), metavar="LOG_OR_DIR...")
 @estimator_options("compare", f"{DEFAULT_ESTIMATOR} and {DEFAULT_WITHOUT_POSITION}")
 @click.option(
     "--baseline",
@@ -41,7 +42,7 @@ __all__ = ["compare"]
     "-o",
     "--output",
     "outdir",
-    type=click.Path(path_type=Path),
+    type=PathOrUrl(),
     default=Path("stiffcli-compare"),
     show_default=True,
     help="Output folder.",

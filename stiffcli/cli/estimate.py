@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from stiffcli.cli.options import (
+    PathOrUrl,
     command_line,
     config_option,
     estimator_options,
@@ -46,14 +47,14 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
   stiffcli estimate sample_logs/sponge_contact_ks500.mcap -e coba -e asba -o out/sponge
   stiffcli estimate sample_logs/matched_ks1000.csv sample_logs/under_ks2000_ksn1000.csv -o out/two""",
 )
-@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.argument("logs", nargs=-1, required=True, type=PathOrUrl())
 @estimator_options("run", f"{DEFAULT_ESTIMATOR}, or {DEFAULT_WITHOUT_POSITION} on a log without position")
 @config_option("TOML config with [model], [coba], [signals] and [log] tables.")
 @click.option(
     "-o",
     "--output",
     "outdir",
-    type=click.Path(path_type=Path),
+    type=PathOrUrl(),
     help="Output folder (default ./stiffcli-out/<log name>/; with several logs, one folder per log inside).",
 )
 @reading_options
@@ -89,10 +90,12 @@ def estimate(
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.estimate import estimate_log
     from stiffcli.config import UserConfig
+    from stiffcli.io import log_arguments
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
     from stiffcli.report.text import estimate_lines, source_lines, warning_lines
 
+    logs = tuple(log_arguments(logs))  # a URL glob stands for its matches
     targets = _targets(logs, outdir)
     for target in targets:
         check_output_dir(target, force=force, owned=OUTPUT_FILES, inputs=logs)

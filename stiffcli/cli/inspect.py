@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from stiffcli.cli.options import command_line, config_option, reading_options, setup_logging, verbosity
+from stiffcli.cli.options import PathOrUrl, command_line, config_option, reading_options, setup_logging, verbosity
 
 __all__ = ["inspect"]
 
@@ -21,7 +21,7 @@ __all__ = ["inspect"]
   stiffcli inspect sample_logs/sponge_contact_ks500.mcap
   stiffcli inspect sample_logs/sponge_contact_ks500_ros2 --json""",
 )
-@click.argument("log_path", metavar="LOG", type=click.Path(path_type=Path))
+@click.argument("log_path", metavar="LOG", type=PathOrUrl())
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for scripts.")
 @reading_options
 @config_option("TOML config ([signals], [log]).")
@@ -44,8 +44,10 @@ def inspect(
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.inspect import inspect_log
     from stiffcli.config import UserConfig
+    from stiffcli.io import log_arguments
     from stiffcli.report.text import inspect_text
 
+    (log_path,) = log_arguments([log_path], most=1)  # a URL glob must match one log
     info = inspect_log(log_path, user=UserConfig.load(config_path), cli=cli)
     if quiet:
         return

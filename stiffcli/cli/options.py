@@ -15,6 +15,7 @@ from stiffcli.estimators.registry import ESTIMATORS
 
 __all__ = [
     "EstimatorChoice",
+    "PathOrUrl",
     "apply_options",
     "command_line",
     "config_option",
@@ -28,6 +29,20 @@ __all__ = [
 ]
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+class PathOrUrl(click.ParamType):
+    """A log or an output folder: a path, or a URL (``s3://bucket/runs/*.mcap``; ``file://`` is a
+    path), kept whole (a ``click.Path`` would fold its ``//``)."""
+
+    name = "path"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Path:
+        if isinstance(value, Path):
+            return value
+        from stiffcli.io.remote import as_path  # the readers load with it: not for --help
+
+        return as_path(str(value))
 
 
 class EstimatorChoice(click.Choice):

@@ -14,11 +14,12 @@ from pathlib import Path
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
 from stiffcli.io.detect import sniff, source
-from stiffcli.io.discover import find_logs
+from stiffcli.io.discover import find_logs, log_arguments
 from stiffcli.io.log import Log
 from stiffcli.io.mcap import read_mcap
 from stiffcli.io.messages import MessageLog, TopicData, assemble_axes
 from stiffcli.io.options import AXES, CANONICAL_SIGNALS, LogOptions
+from stiffcli.io.remote import on_local_copy
 from stiffcli.io.rosbag1 import read_rosbag1
 from stiffcli.io.rosbag2 import read_rosbag2
 from stiffcli.io.streams import named
@@ -34,6 +35,8 @@ __all__ = [
     "check_timebase",
     "csv_text",
     "find_logs",
+    "log_arguments",
+    "on_local_copy",
     "open_message_log",
     "read_log",
     "read_log_axes",

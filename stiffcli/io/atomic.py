@@ -26,6 +26,7 @@ from pathlib import Path
 from types import FrameType
 
 from stiffcli.errors import OutputError
+from stiffcli.io.remote import RemotePath, check_remote_output, put_folder
 
 __all__ = [
     "STOP_SIGNALS",
@@ -277,7 +278,7 @@ def _staging(targets: Sequence[Path], cannot: str) -> Iterator[Path]:
 def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), inputs: Sequence[Path] = ()) -> None:
     """Raise OutputError if ``outdir`` is a file, or a non-empty folder and ``force`` is False, or
     if one of the files it would write (``owned``) is one of the ``inputs``: an output never
-    replaces an input, even with ``force``."""
+    replaces an input, even with ``force``. A folder at a URL is checked there."""
     sources = {p.resolve() for p in inputs}
     for name in owned:
         if (outdir / name).resolve() in sources:
@@ -285,6 +286,9 @@ def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), 
                 f"{outdir / name} is an input log, and this command writes {name} there; "
                 "outputs never replace an input: choose another folder with -o"
             )
+    if isinstance(outdir, RemotePath):
+        check_remote_output(outdir, force=force)
+        return
     if outdir.exists() and not outdir.is_dir():
         raise OutputError(f"output path {outdir} is a file, not a folder; choose another with -o")
     if outdir.is_dir() and any(outdir.iterdir()) and not force:
@@ -302,8 +306,15 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
     was. The final step holds ``outdir``'s lock and checks again, without ``force``, that
     ``outdir`` is still missing or empty: of two runs into one new folder one wins, the other
     raises OutputError; with ``force`` the folder holds the whole output of one of them.
+
+    An ``outdir`` at a URL is staged in the temporary folder and uploaded file by file in the final
+    step (``stiffcli.io.remote.put_folder``: summary.json last).
     """
     check_output_dir(outdir, force=force)
+    if isinstance(outdir, RemotePath):
+        with _staged_upload(outdir, force=force, owned=owned) as tmp:
+            yield tmp
+        return
     with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
         try:
             yield tmp
@@ -313,6 +324,27 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
             raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
         with _signals_deferred(), _locked([outdir]):
             _commit_dir(tmp, outdir, force=force, owned=owned)
+
+
+@contextlib.contextmanager
+def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...]) -> Iterator[Path]:
+    """``staged_dir`` for a folder at a URL: a local temporary folder, uploaded in the final step
+    (a stop signal waits for its end), removed however the block ends."""
+    tmp = None
+    try:
+        with _signals_deferred():  # a folder made is a folder removed
+            tmp = Path(tempfile.mkdtemp(prefix="stiffcli-upload-"))
+        try:
+            yield tmp
+        except OutputError:
+            raise
+        except OSError as err:
+            raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
+        with _signals_deferred():
+            put_folder(tmp, outdir, force=force, owned=owned)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _commit_dir(tmp: Path, outdir: Path, *, force: bool, owned: tuple[str, ...]) -> None:

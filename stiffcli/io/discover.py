@@ -1,27 +1,34 @@
-"""Finding the logs that paths name: files with a log suffix and ROS 2 bag folders."""
+"""Finding the logs that paths and URLs name: files with a log suffix and ROS 2 bag folders."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
 
-from stiffcli.errors import LogNotFoundError
+from stiffcli.errors import LogNotFoundError, StiffcliError
+from stiffcli.io.remote import RemotePath, find_remote_logs
 from stiffcli.io.streams import is_stream
 
-__all__ = ["LOG_SUFFIXES", "find_logs"]
+__all__ = ["LOG_SUFFIXES", "find_logs", "log_arguments"]
 
 LOG_SUFFIXES = (".csv", ".mcap", ".bag", ".db3")
 
 
 def find_logs(paths: Sequence[Path]) -> list[Path]:
     """Logs named on the command line; a folder stands for the logs directly inside it (files with a
-    log suffix and ROS 2 bag folders); a stream (FIFO, pipe, ``-``) for itself.
+    log suffix and ROS 2 bag folders); a stream (FIFO, pipe, ``-``) for itself; a URL (a
+    ``RemotePath``) as a path does, and a URL glob for the logs it matches (``find_remote_logs``).
 
     Raises:
-        LogNotFoundError: a path that does not exist, or a folder without logs.
+        LogNotFoundError: a path that does not exist, or a folder without logs; a URL glob that
+            matches no log.
+        RemoteError: a URL that cannot be reached (see ``stiffcli.io.remote``).
     """
     out: list[Path] = []
     for path in paths:
+        if isinstance(path, RemotePath):
+            out.extend(find_remote_logs(path, folders=True))
+            continue
         if is_stream(path):  # a FIFO, a pipe, '-' for standard input: read once by the readers
             out.append(path)
         elif not path.exists():
@@ -41,3 +48,22 @@ def find_logs(paths: Sequence[Path]) -> list[Path]:
         else:
             out.append(path)
     return list(dict.fromkeys(out))
+
+
+def log_arguments(paths: Sequence[Path], *, most: int | None = None) -> list[Path]:
+    """The logs of a command that takes logs, not folders of logs: a URL glob stands for the logs it
+    matches, a URL is checked to be there, a local path stays as it is (its reader checks it).
+    With ``most``, at most that many logs (``inspect`` takes one).
+
+    Raises:
+        LogNotFoundError: a URL that names nothing, a URL glob that matches no log.
+        RemoteError: a URL that cannot be reached.
+        StiffcliError: more logs than ``most``.
+    """
+    out: list[Path] = []
+    for path in paths:
+        found = find_remote_logs(path, folders=False) if isinstance(path, RemotePath) else [path]
+        if most is not None and len(found) > most:
+            raise StiffcliError(f"{path} matches {len(found)} logs, and this command reads {most}; name one")
+        out.extend(found)
+    return out

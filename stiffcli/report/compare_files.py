@@ -22,6 +22,7 @@ from stiffcli import __version__
 from stiffcli.app.compare import Comparison
 from stiffcli.config import dump_toml
 from stiffcli.io.atomic import staged_dir
+from stiffcli.io.remote import read_bytes
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 
 __all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "episode_summary", "write_comparison"]
@@ -260,9 +261,9 @@ def _previous_pictures(outdir: Path) -> tuple[str, ...]:
     """Per-log pictures of an earlier comparison in ``outdir`` (from its summary.json), so that a
     forced rerun does not leave them beside the new ones."""
     try:
-        old = json.loads((outdir / "summary.json").read_text())
+        old = json.loads(read_bytes(outdir / "summary.json"))  # local or at a URL
         return tuple(f"{entry['log']}.png" for entry in old.get("logs", []))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):  # RemoteError is an OSError
         return ()
 
 
