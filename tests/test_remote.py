@@ -211,3 +211,21 @@ def test_url_errors_are_one_line(runs, s3, monkeypatch):
     one_line_error(invoke("estimate", "gs://bucket/run.mcap"), "gs://", "gcsfs")
     monkeypatch.setenv("AWS_ENDPOINT_URL", f"http://127.0.0.1:{_free_port()}")  # nothing listens there
     one_line_error(invoke("estimate", s3.url("runs/matched_ks1000.csv")), "cannot reach", s3.url("runs"))
+
+
+@pytest.mark.parametrize("name", ["sim.mcap", "sim_ros2"])
+def test_simulate_to_a_url_then_estimate_it(s3, tmp_path, name):
+    fmt = ["--format", "rosbag2"] if name == "sim_ros2" else ["--format", "mcap"]
+    args = ["--scenario", "contact", "--ks", "500", "--duration", "0.5", "--seed", "3", *fmt]
+    ok(invoke("simulate", tmp_path / "l" / name, *args))
+    ok(invoke("simulate", s3.url(f"sim/{name}"), *args))
+    # the same files (a bag folder's, its sidecar), with the same content
+    written = sorted(p.relative_to(tmp_path / "l").as_posix() for p in (tmp_path / "l").rglob("*") if p.is_file())
+    assert s3.keys("sim") == written
+    for key in written:
+        if key.endswith(".toml"):
+            assert s3.read(f"sim/{key}") == (tmp_path / "l" / key).read_bytes()
+    one_line_error(invoke("simulate", s3.url(f"sim/{name}"), *args), "exists", "--force")
+    ok(invoke("estimate", tmp_path / "l" / name, "-o", tmp_path / "local", "--no-plots"))
+    ok(invoke("estimate", s3.url(f"sim/{name}"), "-o", tmp_path / "remote", "--no-plots"))
+    assert (tmp_path / "remote" / "estimates.csv").read_bytes() == (tmp_path / "local" / "estimates.csv").read_bytes()

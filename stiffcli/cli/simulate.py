@@ -10,7 +10,16 @@ from typing import Any, TypeVar, cast
 
 import click
 
-from stiffcli.cli.options import EstimatorChoice, apply_options, config_option, pairs, setup_logging, triple, verbosity
+from stiffcli.cli.options import (
+    EstimatorChoice,
+    PathOrUrl,
+    apply_options,
+    config_option,
+    pairs,
+    setup_logging,
+    triple,
+    verbosity,
+)
 from stiffcli.errors import StiffcliError
 from stiffcli.estimators.anne import Anne
 from stiffcli.estimators.registry import online_names
@@ -217,7 +226,7 @@ _adaptation_options = _collect(
   stiffcli simulate out/adapted.csv --scenario hetero --adapt coba-window
   stiffcli simulate out/suite --suite anne-train""",
 )
-@click.argument("out", type=click.Path(path_type=Path))
+@click.argument("out", type=PathOrUrl())
 @click.option(
     "--scenario",
     type=click.Choice(["step", "sine", "teleop", "contact", "hetero", "palpation"]),

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from stiffcli.anne.train import LABELS, TrainOptions
-from stiffcli.cli.options import config_option, setup_logging, verbosity
+from stiffcli.cli.options import PathOrUrl, config_option, setup_logging, verbosity
 from stiffcli.estimators.anne import REPRESENTATIONS
 
 __all__ = ["train_anne"]
@@ -26,8 +26,8 @@ _DEFAULTS = TrainOptions()  # the options' defaults are the library's
   stiffcli train-anne out/suite/train -o out/anne.pt
   stiffcli estimate sample_logs/matched_ks1000.csv -e anne --model out/anne.pt -o out/anne""",
 )
-@click.argument("runs", nargs=-1, required=True, type=click.Path(path_type=Path), metavar="RUN_OR_DIR...")
-@click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Model file to write.")
+@click.argument("runs", nargs=-1, required=True, type=PathOrUrl(), metavar="RUN_OR_DIR...")
+@click.option("-o", "--output", "out", type=PathOrUrl(), required=True, help="Model file to write.")
 @click.option(
     "--labels",
     type=click.Choice(LABELS),

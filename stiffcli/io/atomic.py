@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 
 from stiffcli.errors import OutputError
-from stiffcli.io.remote import RemotePath, check_remote_output, put_folder
+from stiffcli.io.remote import RemotePath, check_remote_file, check_remote_output, put_entry, put_folder
 
 __all__ = [
     "STOP_SIGNALS",
@@ -420,6 +420,10 @@ def staged_files(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
             step: another run may have written it meanwhile), or the files cannot be written.
     """
     targets = list(targets)
+    if any(isinstance(p, RemotePath) for p in targets):
+        with _staged_puts(targets, force=force) as uploads:
+            yield uploads
+        return
     for path in targets:
         if os.path.lexists(path) and not force:
             raise OutputError(f"{path} exists; pass --force to overwrite it")
@@ -437,6 +441,39 @@ def staged_files(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
             raise OutputError(f"cannot write {targets[0]}: {err.strerror or err}") from err
         with _signals_deferred(), _locked(targets):
             _commit_files([(tmps[p.parent] / p.name, p) for p in targets], force=force)
+
+
+@contextlib.contextmanager
+def _staged_puts(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]]:
+    """``staged_files`` for targets at URLs: staged in a temporary folder, then uploaded one by one
+    (object stores have no rename), the first target last, so that the log appears after its
+    sidecar."""
+    remote = [p for p in targets if isinstance(p, RemotePath)]
+    if len(remote) != len(targets):
+        raise OutputError(f"cannot write {remote[0]} together with local files; write them in separate runs")
+    for path in remote:
+        check_remote_file(path, force=force, folder=None)
+    tmp = None
+    try:
+        with _signals_deferred():
+            tmp = Path(tempfile.mkdtemp(prefix="stiffcli-upload-"))
+        tmps = [tmp / str(i) / p.name for i, p in enumerate(remote)]
+        for t in tmps:
+            t.parent.mkdir()
+        try:
+            yield tmps
+        except OutputError:
+            raise
+        except OSError as err:
+            raise OutputError(f"cannot write {remote[0]}: {err.strerror or err}") from err
+        with _signals_deferred():
+            for path in remote:
+                check_remote_file(path, force=force, folder=None)  # again: another run may have written it
+            for local, path in reversed(list(zip(tmps, remote, strict=True))):
+                put_entry(local, path)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _commit_files(pairs: Sequence[tuple[Path, Path]], *, force: bool) -> None:
@@ -511,7 +548,10 @@ def check_output_file(path: Path, *, force: bool, folder: bool = False, example:
     a folder where a file goes (or a file where a folder goes), a device, pipe or socket, or a
     parent that is a file are refused even with ``force``; an existing output without ``force``.
     ``example`` names a file the message suggests inside a folder given by mistake. ``path``
-    itself is not touched."""
+    itself is not touched. A ``path`` at a URL is checked there."""
+    if isinstance(path, RemotePath):
+        check_remote_file(path, force=force, folder=folder)
+        return
     if path.is_dir() and not folder:
         hint = f", e.g. {path / example}" if example else ""
         raise OutputError(f"{path} is a folder; name the file to write{hint}")

@@ -40,12 +40,14 @@ __all__ = [
     "RemoteError",
     "RemotePath",
     "as_path",
+    "check_remote_file",
     "check_remote_output",
     "fetched",
     "find_remote_logs",
     "is_remote",
     "list_under",
     "on_local_copy",
+    "put_entry",
     "put_file",
     "put_folder",
     "read_bytes",
@@ -392,6 +394,40 @@ def check_remote_output(outdir: RemotePath, *, force: bool) -> None:
             raise OutputError(
                 f"output folder {outdir} is not empty; pass --force to overwrite or choose another with -o"
             )
+
+
+def check_remote_file(path: RemotePath, *, force: bool, folder: bool | None = False) -> None:
+    """Raise OutputError unless ``path`` may be written as a new file (a folder with ``folder``,
+    either with None): a folder where a file goes (or a file where a folder goes) even with
+    ``force``, an existing output without ``force``, a bucket that does not exist."""
+    fs, inner = _filesystem(path)
+    with _said(path, "write", output=True):
+        bucket = inner.partition("/")[0]
+        if path.protocol in ("s3", "s3a", "gs", "gcs") and not fs.exists(bucket):
+            raise OutputError(f"cannot write {path}: the bucket {bucket} does not exist; create it or choose another")
+        if not fs.exists(inner):
+            return
+        is_dir = fs.isdir(inner)
+        if is_dir and folder is False:
+            raise OutputError(f"{path} is a folder; name the file to write")
+        if not is_dir and folder is True:
+            raise OutputError(f"{path} is a file, and this output is a folder; choose another path")
+        if not force:
+            raise OutputError(f"{path} exists; pass --force to overwrite it")
+
+
+def put_entry(local: Path, url: RemotePath) -> None:
+    """Upload the file or folder ``local`` as ``url``, replacing what is there (a folder whole: the
+    old one is removed first, then the new one uploaded file by file).
+
+    Raises:
+        OutputError: it cannot be written; RemoteError.
+    """
+    fs, inner = _filesystem(url)
+    with _said(url, "write", output=True):
+        if local.is_dir():
+            _remove(fs, inner)
+        _put_entry(fs, local, inner)
 
 
 def put_folder(local: Path, outdir: RemotePath, *, force: bool, owned: Sequence[str] = ()) -> None:

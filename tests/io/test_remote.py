@@ -98,3 +98,4 @@ def test_put_folder_refuses_a_non_empty_folder_and_forced_keeps_foreign_files(s3
         put_folder(out, url, force=False)
     put_folder(out, url, force=True, owned=("a.csv", "b.png", "summary.json"))
     assert s3.keys("o") == ["a.csv", "mine.txt", "summary.json"]
+
