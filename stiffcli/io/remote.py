@@ -32,7 +32,7 @@ from pathlib import Path, PosixPath
 from typing import Any, Concatenate, ParamSpec, TypeVar
 from urllib.parse import unquote, urlparse
 
-from stiffcli.errors import LogNotFoundError, OutputError, StiffcliError
+from stiffcli.errors import LogFormatError, LogNotFoundError, OutputError, StiffcliError
 
 __all__ = [
     "CONNECT_TIMEOUT_S",
@@ -198,12 +198,12 @@ def _url(fs: Any, inner: str) -> RemotePath:
 def find_remote_logs(path: RemotePath, *, folders: bool) -> list[RemotePath]:
     """The logs a URL names: every match of a glob (``*``, ``?``, ``[...]``) that is a file with a
     log suffix or a ROS 2 bag folder (a prefix with ``metadata.yaml``); a file or a bag folder named
-    directly; with ``folders``, the logs directly inside a folder named directly (else the folder
-    itself, which its reader refuses).
+    directly; with ``folders``, the logs directly inside a folder named directly.
 
     Raises:
         LogNotFoundError: nothing there, a bucket that does not exist, a glob without a log, a
             folder without logs.
+        LogFormatError: a folder that is not a ROS 2 bag, without ``folders``.
         RemoteError: see ``_filesystem``; the endpoint does not answer.
     """
     fs, inner = _filesystem(path)
@@ -216,8 +216,10 @@ def find_remote_logs(path: RemotePath, *, folders: bool) -> list[RemotePath]:
                 )
             return found
         info = fs.info(inner)
-        if info["type"] != "directory" or fs.exists(f"{inner.rstrip('/')}/metadata.yaml") or not folders:
+        if info["type"] != "directory" or fs.exists(f"{inner.rstrip('/')}/metadata.yaml"):
             return [path]
+        if not folders:  # refused before a whole prefix is copied
+            raise LogFormatError(f"{path} is a folder without metadata.yaml, not a ROS 2 bag")
         found = _logs_among(fs, fs.ls(inner, detail=True))
         if not found:
             raise LogNotFoundError(f"no logs in {path} (looked for {', '.join(_LOG_SUFFIXES)} and ROS 2 bag folders)")

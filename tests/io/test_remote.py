@@ -99,3 +99,13 @@ def test_put_folder_refuses_a_non_empty_folder_and_forced_keeps_foreign_files(s3
     put_folder(out, url, force=True, owned=("a.csv", "b.png", "summary.json"))
     assert s3.keys("o") == ["a.csv", "mine.txt", "summary.json"]
 
+
+def test_a_folder_url_is_not_a_log_and_is_not_copied(s3, tmp_path, monkeypatch):
+    from stiffcli.errors import LogFormatError
+    from stiffcli.io import log_arguments, remote
+
+    (tmp_path / "a.csv").write_text("t,force\n")
+    s3.put(tmp_path / "a.csv", "runs/a.csv")
+    monkeypatch.setattr(remote, "_download", lambda *a: pytest.fail("a folder of logs was copied"))
+    with pytest.raises(LogFormatError, match="is a folder without metadata.yaml, not a ROS 2 bag"):
+        log_arguments([as_path(s3.url("runs"))])
