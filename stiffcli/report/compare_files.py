@@ -24,6 +24,7 @@ from stiffcli.analysis.aggregate import AGGREGATE_COLUMNS, aggregate_rows
 from stiffcli.app.compare import Comparison
 from stiffcli.config import PICTURE_FORMATS, PlotOptions
 from stiffcli.io.atomic import staged_dir
+from stiffcli.io.remote import read_bytes
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
 
@@ -179,9 +180,9 @@ def _previous_pictures(outdir: Path) -> tuple[str, ...]:
     """The names (without suffix) of the per-log pictures of an earlier comparison in ``outdir``
     (from its summary.json), so that a forced rerun does not leave them beside the new ones."""
     try:
-        old = json.loads((outdir / "summary.json").read_text())
+        old = json.loads(read_bytes(outdir / "summary.json"))  # local or at a URL
         return tuple(str(entry["log"]) for entry in old.get("logs", []))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):  # RemoteError is an OSError
         return ()
 
 
