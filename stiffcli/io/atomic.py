@@ -274,10 +274,18 @@ def _staging(targets: Sequence[Path], cannot: str) -> Iterator[Path]:
                         p.rmdir()
 
 
-def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), inputs: Sequence[Path] = ()) -> None:
+def check_output_dir(
+    outdir: Path,
+    *,
+    force: bool,
+    owned: tuple[str, ...] = (),
+    inputs: Sequence[Path] = (),
+    ours: tuple[str, ...] = (),
+) -> None:
     """Raise OutputError if ``outdir`` is a file, or a non-empty folder and ``force`` is False, or
     if one of the files it would write (``owned``) is one of the ``inputs``: an output never
-    replaces an input, even with ``force``."""
+    replaces an input, even with ``force``. Entries named in ``ours`` (written there by this very
+    run, such as compare's results store) do not make the folder non-empty."""
     sources = {p.resolve() for p in inputs}
     for name in owned:
         if (outdir / name).resolve() in sources:
@@ -287,12 +295,17 @@ def check_output_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), 
             )
     if outdir.exists() and not outdir.is_dir():
         raise OutputError(f"output path {outdir} is a file, not a folder; choose another with -o")
-    if outdir.is_dir() and any(outdir.iterdir()) and not force:
+    if not force and _holds_more(outdir, ours):
         raise OutputError(f"output folder {outdir} is not empty; pass --force to overwrite or choose another with -o")
 
 
+def _holds_more(outdir: Path, ours: tuple[str, ...]) -> bool:
+    """Whether ``outdir`` is a file, or a folder with an entry not named in ``ours``."""
+    return outdir.is_file() or (outdir.is_dir() and any(p.name not in ours for p in outdir.iterdir()))
+
+
 @contextlib.contextmanager
-def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Iterator[Path]:
+def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: tuple[str, ...] = ()) -> Iterator[Path]:
     """Yield a staging folder beside ``outdir``; on success its entries move into ``outdir``.
 
     Entries may be files or folders; a folder replaces the old entry of its name whole. Entries
@@ -301,9 +314,10 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
     staging folder, and any parent folder made for it, are removed and ``outdir`` is left as it
     was. The final step holds ``outdir``'s lock and checks again, without ``force``, that
     ``outdir`` is still missing or empty: of two runs into one new folder one wins, the other
-    raises OutputError; with ``force`` the folder holds the whole output of one of them.
+    raises OutputError; with ``force`` the folder holds the whole output of one of them. Entries
+    named in ``ours`` (this run's own, written there meanwhile) count in neither check and stay.
     """
-    check_output_dir(outdir, force=force)
+    check_output_dir(outdir, force=force, ours=ours)
     with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
         try:
             yield tmp
@@ -312,11 +326,11 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = ()) -> Ite
         except OSError as err:
             raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
         with _signals_deferred(), _locked([outdir]):
-            _commit_dir(tmp, outdir, force=force, owned=owned)
+            _commit_dir(tmp, outdir, force=force, owned=owned, ours=ours)
 
 
-def _commit_dir(tmp: Path, outdir: Path, *, force: bool, owned: tuple[str, ...]) -> None:
-    if not force and (outdir.is_file() or (outdir.is_dir() and any(outdir.iterdir()))):
+def _commit_dir(tmp: Path, outdir: Path, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...]) -> None:
+    if not force and _holds_more(outdir, ours):
         raise OutputError(
             f"output folder {outdir} was written by another run meanwhile; its results are kept: "
             "pass --force to replace them or choose another with -o"
