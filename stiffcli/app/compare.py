@@ -28,7 +28,7 @@ from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import find_logs
 
-__all__ = ["Comparison", "LogComparison", "compare_logs"]
+__all__ = ["Comparison", "LogComparison", "compare_logs", "log_entries"]
 
 
 @dataclass
@@ -51,16 +51,27 @@ class LogComparison:
     config: dict[str, Any] = field(default_factory=dict)
     designed: np.ndarray | None = None
     tracking: dict[str, Any] | None = None
+    axis: str = "z"
+    summary: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def without_traces(self) -> LogComparison:
+        """This entry without its per-sample arrays: what stays held once a log is written."""
+        return replace(self, t={}, estimates={}, force=None, force_t=None, truth=None, reference=None, designed=None)
 
 
 @dataclass
 class Comparison:
-    """Every log compared, in the order given; the estimators (baseline last) and the logs left out."""
+    """Every log compared, in the order given; the estimators (baseline last) and the logs left out.
+    ``labels`` names every log found (path -> label, in the order given); ``resumed`` (the same)
+    those not estimated again because the caller's ``done`` said their results are kept
+    (``compare --resume``)."""
 
     logs: list[LogComparison]
     estimators: list[str]
     baseline: str | None
     skipped: dict[str, str] = field(default_factory=dict)
+    resumed: dict[str, str] = field(default_factory=dict)
+    labels: dict[str, str] = field(default_factory=dict)
 
 
 _RESERVED = {"estimated_vs_true", "consistency", "report", "metrics", "summary", "tracking"}
@@ -116,14 +127,26 @@ def _estimate_each(task: _Task) -> tuple[list[EstimateResult], dict[str, str]]:
 def _compare_one(task: _Task) -> list[LogComparison]:
     """One log's comparison; with several axes one entry per axis, labelled ``<log>-<axis>``."""
     results, unavailable = _estimate_each(task)
-    if results:
-        axes = [a.axis for a in results[0].axes]
-    else:
-        axes = [a.strip() for a in str(task.cli.axis or "z").split(",")]
+    axes = None if results else [a.strip() for a in str(task.cli.axis or "z").split(",")]
+    return log_entries(task.path, task.label, results, unavailable, axes=axes)
+
+
+def log_entries(
+    path: Path,
+    label: str,
+    results: Sequence[EstimateResult],
+    unavailable: dict[str, str] | None = None,
+    *,
+    axes: Sequence[str] | None = None,
+) -> list[LogComparison]:
+    """The comparison entries of one log from its estimates (each estimator's metrics against
+    the log's truth): one per axis, labelled ``<label>-<axis>`` with several; ``unavailable``
+    names the estimators that could not run on it, ``axes`` the axes when none could."""
+    axes = [a.axis for a in results[0].axes] if results else list(axes or ["z"])
     several = len(axes) > 1
-    outs = {ax: LogComparison(path=task.path, label=f"{task.label}-{ax}" if several else task.label) for ax in axes}
+    outs = {ax: LogComparison(path=path, label=f"{label}-{ax}" if several else label, axis=ax) for ax in axes}
     for out in outs.values():
-        out.unavailable.update(unavailable)
+        out.unavailable.update(unavailable or {})
     for result in results:
         for on_axis in result.axes:
             _take_axis(outs[on_axis.axis], on_axis)
@@ -148,6 +171,8 @@ def _take_axis(out: LogComparison, on_axis: AxisEstimate) -> None:
         out.metrics[trace.name] = estimator_metrics(
             log.t, trace.estimate, force=log.signals["force"], truth=truth, episodes=on_axis.episodes
         )
+        summary = on_axis.summaries[trace.name]
+        out.summary[trace.name] = {"final": summary.final, "median_in_contact": summary.median_in_contact}
 
 
 def _tracking(signals: dict[str, np.ndarray], meta: dict[str, Any], config: Config) -> tuple[Any, Any]:
@@ -179,48 +204,74 @@ def compare_logs(
     jobs: int = 1,
     skip_bad: bool = False,
     progress: Callable[[str], None] | None = None,
+    on_log: Callable[[list[LogComparison]], None] | None = None,
+    keep_traces: bool = True,
+    done: Callable[[Path, str], bool] | None = None,
 ) -> Comparison:
     """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes.
 
     An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
     read stops the comparison, or with ``skip_bad`` is left out and reported.
 
+    The logs stream: ``on_log`` gets each log's entries as soon as they are complete, in the order
+    given, and without ``keep_traces`` the comparison keeps them without their traces, so that one
+    log at a time (per worker) is held whole. A log for which ``done(path, label)`` is true is not
+    estimated: it is listed in ``Comparison.resumed``.
+
     Raises:
         StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
     """
-    names = estimator_names([*estimators, *([baseline] if baseline else [])])
-    if jobs < 1:
-        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
     user, cli = user or UserConfig(), cli or CommandLine()
-    _check_estimators(names, user, cli)
+    names = _checked_names([*estimators, *([baseline] if baseline else [])], user, cli, jobs=jobs)
     logs = find_logs(paths)
-    tasks = [_Task(p, label, names, user, cli) for p, label in zip(logs, _labels(logs), strict=True)]
+    every = [_Task(p, label, names, user, cli) for p, label in zip(logs, _labels(logs), strict=True)]
+    resumed = {str(t.path): t.label for t in every if done is not None and done(t.path, t.label)}
+    tasks = [t for t in every if str(t.path) not in resumed]
     results: list[LogComparison] = []
     skipped: dict[str, str] = {}
 
     def take(task: _Task, run: Callable[[], list[LogComparison]]) -> None:
         try:
-            results.extend(run())
+            entries = run()
         except StiffcliError as err:
             if not skip_bad:
-                if len(tasks) == 1:
+                if len(every) == 1:
                     raise
                 named = str(err) if str(task.path) in str(err) else f"{task.path}: {err}"
                 raise type(err)(f"{named}; pass --skip-bad to compare the other logs without it") from err
             skipped[str(task.path)] = str(err)
+        else:
+            if on_log:
+                on_log(entries)
+            results.extend(entries if keep_traces else [e.without_traces() for e in entries])
         if progress:
             progress(task.label)
 
-    if jobs == 1 or len(tasks) == 1:
+    _run_tasks(tasks, jobs, take)
+    if not results and not resumed:
+        raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
+    labels = {str(t.path): t.label for t in every}
+    return Comparison(list(results), list(names), baseline, skipped=skipped, resumed=resumed, labels=labels)
+
+
+def _checked_names(names: Sequence[str], user: UserConfig, cli: CommandLine, *, jobs: int) -> tuple[str, ...]:
+    """The estimators to run, each known and buildable from the config, and ``jobs`` checked."""
+    checked = estimator_names(names)
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    _check_estimators(checked, user, cli)
+    return checked
+
+
+def _run_tasks(
+    tasks: Sequence[_Task], jobs: int, take: Callable[[_Task, Callable[[], list[LogComparison]]], None]
+) -> None:
+    """Compare every log, in this process or in ``jobs`` workers, taking each result in order."""
+    if jobs == 1 or len(tasks) <= 1:
         for task in tasks:
             take(task, lambda task=task: _compare_one(task))  # type: ignore[misc]
     else:
         _in_workers(tasks, jobs, take)
-    order = {str(t.path): i for i, t in enumerate(tasks)}
-    results.sort(key=lambda r: order[str(r.path)])
-    if not results:
-        raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
-    return Comparison(logs=results, estimators=list(names), baseline=baseline, skipped=skipped)
 
 
 def _in_workers(

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -17,6 +19,10 @@ from stiffcli.cli.options import (
     verbosity,
 )
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
+
+if TYPE_CHECKING:
+    from stiffcli.config import CommandLine, UserConfig
+    from stiffcli.report.store import ResultsStore, RunInfo
 
 __all__ = ["compare"]
 
@@ -51,6 +57,17 @@ __all__ = ["compare"]
 @click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
 @click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@click.option(
+    "--store",
+    type=click.Path(path_type=Path),
+    help="Results store (a folder of Parquet parts, one per log) to append to; default: results/ in the output folder.",
+)
+@click.option(
+    "--resume",
+    is_flag=True,
+    help="Go on with an earlier run into the same output folder and store: skip the logs already in the store "
+    "with this configuration, estimate the others and rebuild the report.",
+)
 @verbosity
 def compare(
     logs: tuple[Path, ...],
@@ -67,37 +84,82 @@ def compare(
     skip_bad: bool,
     no_plots: bool,
     force: bool,
+    store: Path | None,
+    resume: bool,
     quiet: bool,
     verbose: int,
 ) -> None:
     """Run every estimator and a baseline on every log (a folder stands for the logs in it) and write
-    metrics.csv, summary.json, pictures, report.html and report.md."""
+    metrics.csv, summary.json, pictures, report.html and report.md, and each log's rows to a
+    results store (docs/store.md)."""
     setup_logging(quiet, verbose)
     cli = command_line(signals, axis, time_source, resample, anne_model)
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.compare import compare_logs
+    from stiffcli.app.estimate import estimator_names
     from stiffcli.config import UserConfig
     from stiffcli.io import find_logs
-    from stiffcli.io.atomic import check_output_dir
-    from stiffcli.report.compare_files import COMPARE_FILES, write_comparison
+    from stiffcli.report.compare_files import ComparisonWriter
+    from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo
     from stiffcli.report.text import comparison_lines
 
     found = find_logs(logs)
-    check_output_dir(outdir, force=force, owned=COMPARE_FILES, inputs=found)
-    n_logs = len(found)
+    names = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION)
+    user = UserConfig.load(config_path)
+    results = ResultsStore(store or outdir / RESULTS_DIR)
+    _check_outputs(outdir, results, found, force=force, resume=resume, default_store=store is None)
+    run = RunInfo(estimator_names([*names, *([baseline] if baseline else [])]), baseline)
+    writer = ComparisonWriter(outdir, results, run, _keys(run, user, cli), force=force or resume, plots=not no_plots)
     show_bar = sys.stderr.isatty() and not quiet
-    with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
+    with click.progressbar(length=len(found), label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
         comparison = compare_logs(
             logs,
-            estimators=estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION),
+            estimators=names,
             baseline=baseline,
-            user=UserConfig.load(config_path),
+            user=user,
             cli=cli,
             jobs=jobs,
             skip_bad=skip_bad,
             progress=lambda _label: bar.update(1),
+            on_log=writer.take,
+            keep_traces=False,
+            done=writer.done if resume else None,
         )
-    written = write_comparison(comparison, outdir, force=force, plots=not no_plots)
+    written = writer.finish(comparison)
     if not quiet:
         for line in comparison_lines(comparison, outdir, written):
             click.echo(line)
+
+
+def _check_outputs(
+    outdir: Path, results: ResultsStore, found: list[Path], *, force: bool, resume: bool, default_store: bool
+) -> None:
+    """Refuse an output folder that the run may not write into before any log is read: with
+    ``--resume``, one without a results store to go on with."""
+    from stiffcli.errors import OutputError
+    from stiffcli.io.atomic import check_output_dir
+    from stiffcli.report.compare_files import COMPARE_FILES
+
+    if resume and not results.path.is_dir():
+        raise OutputError(f"no results store at {results.path} to resume from; run without --resume")
+    if not resume and not force and default_store and results.path.is_dir():
+        raise OutputError(
+            f"output folder {outdir} holds the results store of an earlier run; pass --resume to go on with it, "
+            "--force to start again, or choose another folder with -o"
+        )
+    check_output_dir(outdir, force=force or resume, owned=COMPARE_FILES, inputs=found)
+
+
+def _keys(run: RunInfo, user: UserConfig, cli: CommandLine) -> Callable[[Path], tuple[str, str]]:
+    """A log's (content hash, config hash) in the store, each found once per log."""
+    from stiffcli.report.store import config_hash, content_hash
+
+    cache: dict[Path, tuple[str, str]] = {}
+
+    def keys(path: Path) -> tuple[str, str]:
+        if path not in cache:
+            config = config_hash(path, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
+            cache[path] = (content_hash(path), config)
+        return cache[path]
+
+    return keys

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -18,6 +21,10 @@ from stiffcli.cli.options import (
 )
 from stiffcli.errors import StiffcliError
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
+
+if TYPE_CHECKING:
+    from stiffcli.app.estimate import EstimateResult
+    from stiffcli.config import CommandLine, UserConfig
 
 __all__ = ["estimate"]
 
@@ -35,6 +42,28 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
     if outdir is None:
         return [Path("stiffcli-out") / n for n in names]
     return [outdir] if len(logs) == 1 else [outdir / n for n in names]
+
+
+def _store_writer(
+    store: Path | None, estimators: tuple[str, ...], user: UserConfig, cli: CommandLine
+) -> Callable[[EstimateResult, str], None]:
+    """What appends a log's rows to the results store ``store`` (nothing without one)."""
+    if store is None:
+        return lambda result, label: None
+    from stiffcli.app.compare import log_entries
+    from stiffcli.report.store import ResultsStore, RunInfo, config_hash, content_hash, log_rows
+
+    results, run = ResultsStore(store), RunInfo((), None)
+
+    def keep(result: EstimateResult, label: str) -> None:
+        names = tuple(tr.name for tr in result.axes[0].traces)
+        entries = log_entries(result.path, label, [result])
+        config = config_hash(result.path, estimators=estimators or None, baseline=None, user=user, cli=cli)
+        content = content_hash(result.path)
+        rows = log_rows(entries, content=content, config=config, run=replace(run, estimators=names))
+        results.write(rows, content, config)
+
+    return keep
 
 
 @click.command(
@@ -65,6 +94,11 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
 )
 @click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@click.option(
+    "--store",
+    type=click.Path(path_type=Path),
+    help="Also append each log's rows to this results store (a folder of Parquet parts, docs/store.md).",
+)
 @verbosity
 def estimate(
     logs: tuple[Path, ...],
@@ -79,6 +113,7 @@ def estimate(
     online: bool,
     no_plots: bool,
     force: bool,
+    store: Path | None,
     quiet: bool,
     verbose: int,
 ) -> None:
@@ -94,9 +129,11 @@ def estimate(
     from stiffcli.report.text import estimate_lines, source_lines, warning_lines
 
     targets = _targets(logs, outdir)
+    target_of = dict(zip(logs, targets, strict=True))
     for target in targets:
         check_output_dir(target, force=force, owned=OUTPUT_FILES, inputs=logs)
     user = UserConfig.load(config_path)
+    keep = _store_writer(store, estimators, user, cli)
     big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
     show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)
     results = []
@@ -104,6 +141,7 @@ def estimate(
         for path in logs:
             bar.label = f"estimating {path.name}"
             results.append(estimate_log(path, estimators=estimators or None, user=user, cli=cli, online=online))
+            keep(results[-1], target_of[path].name)
             bar.update(1)
         for result, target in zip(results, targets, strict=True):
             bar.label = f"writing {target}"

@@ -9,9 +9,14 @@ metrics.csv and summary.json; every picture has a fixed size in pixels.
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import json
+import os
 import platform
+import shutil
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -19,12 +24,13 @@ from typing import Any
 import numpy as np
 
 from stiffcli import __version__
-from stiffcli.app.compare import Comparison
+from stiffcli.app.compare import Comparison, LogComparison
 from stiffcli.config import dump_toml
 from stiffcli.io.atomic import staged_dir
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
+from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
 
-__all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "episode_summary", "write_comparison"]
+__all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "ComparisonWriter", "episode_summary", "write_comparison"]
 
 COMPARE_FILES = ("metrics.csv", "tracking.csv", "summary.json", "report.html", "report.md")
 # report.html (without its pictures) and report.md of five logs with four estimators each stay
@@ -210,50 +216,145 @@ def _summary(comp: Comparison, versions: dict[str, str]) -> dict[str, Any]:
     }
 
 
-def _pictures(comp: Comparison, folder: Path) -> list[tuple[str, str]]:
-    """Draw every picture into ``folder``; (file name, title) of each, in report order."""
+def _cross_pictures(
+    folder: Path, scatter: Comparison, consistency: Comparison, tracked: list[LogComparison]
+) -> list[tuple[str, str]]:
+    """Draw the pictures across logs into ``folder``; (file name, title) of each, in report order."""
     images: list[tuple[str, str]] = []
-    if plot_scatter(folder / "estimated_vs_true.png", comp):
+    if plot_scatter(folder / "estimated_vs_true.png", scatter):
         images.append(("estimated_vs_true.png", "Estimated against true stiffness"))
-    if plot_consistency(folder / "consistency.png", comp):
+    if plot_consistency(folder / "consistency.png", consistency):
         images.append(("consistency.png", "Consistency across contact episodes"))
-    tracked = [lc for lc in comp.logs if lc.tracking is not None]
     if tracked:
         plot_tracking(folder / "tracking.png", tracked)
         images.append(("tracking.png", "Force tracking against the designed response"))
-    for lc in comp.logs:
-        plot_log(folder / f"{lc.label}.png", lc)
-        images.append((f"{lc.label}.png", f"{lc.label}"))
     return images
 
 
 def write_comparison(comp: Comparison, outdir: Path, *, force: bool = False, plots: bool = True) -> list[str]:
-    """Write metrics.csv, summary.json, report.html (images embedded) and report.md with its images.
+    """Write metrics.csv, summary.json, report.html (images embedded) and report.md with its images,
+    from a comparison held whole (``ComparisonWriter`` streams one into a results store instead).
 
     Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
     """
-    rows = _metric_rows(comp)
-    versions = _versions()
-    pictures = tuple(f"{lc.label}.png" for lc in comp.logs)
+    run = RunInfo(tuple(comp.estimators), comp.baseline)
+    stored = [s for lc in comp.logs for s in stored_logs(log_rows([lc], content="", config="", run=run))]
+    with _staged(outdir, force=force, labels=[lc.label for lc in comp.logs], ours=()) as tmp:
+        if plots:
+            for lc in comp.logs:
+                plot_log(tmp / f"{lc.label}.png", lc)
+        return _write_report(tmp, comp, stored, plots=plots)
+
+
+@contextlib.contextmanager
+def _staged(outdir: Path, *, force: bool, labels: Sequence[str], ours: tuple[str, ...]) -> Iterator[Path]:
+    """The staging folder of compare's files in ``outdir``: every file it owns there is replaced
+    (those of an earlier comparison too), ``ours`` (the results store inside) is left alone."""
+    pictures = tuple(f"{label}.png" for label in labels)
     owned = (
         COMPARE_FILES
         + ("estimated_vs_true.png", "consistency.png", "tracking.png")
         + pictures
         + _previous_pictures(outdir)
     )
-    tracked = [lc for lc in comp.logs if lc.tracking is not None]
-    with staged_dir(outdir, force=force, owned=owned) as tmp:
-        (tmp / "metrics.csv").write_text(_metrics_csv(rows))
-        if tracked:
-            (tmp / "tracking.csv").write_text(
-                _metrics_csv([{"log": lc.label, **(lc.tracking or {})} for lc in tracked])
-            )
-        summary = _summary(comp, versions)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
-        images = _pictures(comp, tmp) if plots else []
-        (tmp / "report.md").write_text(_markdown(comp, rows, images, versions))
-        (tmp / "report.html").write_text(_html(comp, rows, images, versions, tmp))
-        return sorted(p.name for p in tmp.iterdir())
+    with staged_dir(outdir, force=force, owned=owned, ours=ours) as tmp:
+        yield tmp
+
+
+def _write_report(tmp: Path, comp: Comparison, stored: list[StoredLog], *, plots: bool) -> list[str]:
+    """Everything but the per-log pictures (already in ``tmp``), from the logs' stored rows."""
+    light = Comparison(
+        logs=[s.entry for s in stored], estimators=comp.estimators, baseline=comp.baseline, skipped=comp.skipped
+    )
+    rows = _metric_rows(light)
+    versions = _versions()
+    tracked = [s.entry for s in stored if s.entry.tracking is not None]
+    (tmp / "metrics.csv").write_text(_metrics_csv(rows))
+    if tracked:
+        (tmp / "tracking.csv").write_text(_metrics_csv([{"log": lc.label, **(lc.tracking or {})} for lc in tracked]))
+    summary = _summary(light, versions)
+    (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
+    images: list[tuple[str, str]] = []
+    if plots:
+        scatter = replace(light, logs=[s.scatter for s in stored])
+        images = _cross_pictures(tmp, scatter, light, [s.tracking for s in stored if s.tracking is not None])
+        images += [(f"{lc.label}.png", lc.label) for lc in light.logs]
+    (tmp / "report.md").write_text(_markdown(light, rows, images, versions))
+    (tmp / "report.html").write_text(_html(light, rows, images, versions, tmp))
+    return sorted(p.name for p in tmp.iterdir())
+
+
+class ComparisonWriter:
+    """compare's outputs, streamed: ``take`` gets each log's entries as they are complete, draws
+    their pictures and appends their rows to the results store (each part whole); ``finish``
+    builds the report of the run's logs from the store's rows and pictures in a staging folder
+    and moves it into ``outdir`` in one step. The store may live inside ``outdir`` (``results/``,
+    left alone by the final step) or anywhere else."""
+
+    def __init__(
+        self,
+        outdir: Path,
+        store: ResultsStore,
+        run: RunInfo,
+        keys: Callable[[Path], tuple[str, str]],
+        *,
+        force: bool = False,
+        plots: bool = True,
+    ) -> None:
+        self.outdir, self.store, self.run, self.keys = outdir, store, run, keys
+        self.force, self.plots = force, plots
+
+    def take(self, entries: list[LogComparison]) -> None:
+        """Draw the per-log pictures of one log's entries, then write its part of the store."""
+        if not entries:
+            return
+        content, config = self.keys(entries[0].path)
+        if self.plots:
+            for lc in entries:
+                with self.store.new_picture(content, config, lc.label) as tmp:
+                    plot_log(tmp, lc)
+        self.store.write(log_rows(entries, content=content, config=config, run=self.run), content, config)
+
+    def done(self, path: Path, label: str) -> bool:
+        """Whether the store has this log's results under this run's configuration (and, with
+        pictures, its per-log pictures): ``compare --resume`` skips it."""
+        return self.store.has(*self.keys(path), label, pictures=self.plots)
+
+    def finish(self, comp: Comparison) -> list[str]:
+        """Write the report of the run's logs (``comp.labels``, in order, but those left out).
+
+        Returns the names of the files written. Raises OutputError as ``staged_dir`` does, or for
+        a part of the store that cannot be read.
+        """
+        stored = []
+        for path, label in comp.labels.items():
+            if path in comp.skipped:
+                continue
+            content, config = self.keys(Path(path))
+            entries = stored_logs(self.store.read([(content, config)]))
+            for s in entries:  # the part may have been written under other names (by an identical log)
+                _relabel(s, Path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
+            stored.extend(entries)
+        ours = (self.store.path.name,) if self.store.path.parent.resolve() == self.outdir.resolve() else ()
+        with _staged(self.outdir, force=self.force, labels=[s.entry.label for s in stored], ours=ours) as tmp:
+            if self.plots:
+                for s in stored:
+                    _link(self.store.picture(s.content, s.config, s.entry.label), tmp / f"{s.entry.label}.png")
+            return _write_report(tmp, comp, stored, plots=self.plots)
+
+
+def _relabel(stored: StoredLog, path: Path, label: str) -> None:
+    for entry in (stored.entry, stored.scatter, stored.tracking):
+        if entry is not None:
+            entry.path, entry.label = path, label
+
+
+def _link(source: Path, target: Path) -> None:
+    """``source`` at ``target`` too: a hard link where the file system allows, else a copy."""
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)
 
 
 def _previous_pictures(outdir: Path) -> tuple[str, ...]:

@@ -82,9 +82,22 @@ COMMANDS: tuple[tuple[str, ...], ...] = (
 )
 
 
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes; of a results-store part, of its rows without the columns that name
+    the run (its id and time differ from run to run by design)."""
+    if path.suffix != ".parquet":
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    import json
+
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(path).drop_columns(["run_id", "run_time"]).to_pylist()
+    return hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()
+
+
 def _digest(root: Path, skip: set[Path]) -> dict[str, str]:
     return {
-        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        p.relative_to(root).as_posix(): file_digest(p)
         for p in sorted(root.rglob("*"))
         if p.is_file() and not any(p.is_relative_to(s) for s in skip)
     }

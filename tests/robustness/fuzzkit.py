@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 from hypothesis import settings
@@ -15,9 +14,8 @@ SAMPLES = REPO / "sample_logs"
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    """Relative path -> sha256 of every file under ``root``."""
-    return {
-        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(root.rglob("*"))
-        if p.is_file()
-    }
+    """Relative path -> sha256 of every file under ``root`` (of a results-store part, of its rows
+    without the run's id and time: ``tests.golden.commands.file_digest``)."""
+    from tests.golden.commands import file_digest
+
+    return {str(p.relative_to(root)): file_digest(p) for p in sorted(root.rglob("*")) if p.is_file()}

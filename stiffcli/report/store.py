@@ -1,0 +1,418 @@
+"""The results store: every log's rows of ``compare`` (and ``estimate --store``) as a Parquet dataset.
+
+A store is a folder of part files ``part-<content hash>-<config hash>.parquet``, one per log and
+configuration, each holding one row per estimator and axis (``SCHEMA``: the same columns, in the
+same order and types, in every part). A part is written to a hidden temporary file in the folder
+and renamed into place, so a reader (``pyarrow.dataset``, ``pandas.read_parquet``, DuckDB's
+``read_parquet('STORE/*.parquet')``) sees whole parts only, and a run stopped after some logs
+leaves a store that reads and resumes. Per-log pictures are kept beside the parts, under
+``_pictures/`` (a name the Parquet readers skip), so that a report can be built from the store
+alone: ``stored_logs`` turns its rows back into the comparison entries the report draws from.
+
+The columns are documented in docs/store.md.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import tempfile
+import uuid
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from stiffcli import __version__
+from stiffcli.app.compare import LogComparison
+from stiffcli.config import CommandLine, UserConfig
+from stiffcli.errors import OutputError
+from stiffcli.estimators.anne import AnneParams
+from stiffcli.io import sidecar_path
+from stiffcli.report.plot import envelope
+
+__all__ = [
+    "RESULTS_DIR",
+    "SCHEMA",
+    "TRACKING_COLUMNS",
+    "ResultsStore",
+    "RunInfo",
+    "StoredLog",
+    "config_hash",
+    "content_hash",
+    "log_rows",
+    "stored_logs",
+]
+
+RESULTS_DIR = "results"  # the store's folder inside compare's output folder, unless --store says
+# the pixel columns of one panel of compare's tracking picture (9 in at 110 dpi): its lines are kept
+# as their envelope over as many buckets, which draws the same as every sample
+TRACKING_COLUMNS = 990
+
+_FLOATS = (
+    "time_to_band_s",
+    "steady_state_error",
+    "rmse",
+    "median_relative_error",
+    "consistency_ratio",
+    "spurious_free_space",
+)
+_INTS = ("episodes", "samples")
+_LISTS = ("episode_medians", "episode_spread")
+_TRACK = ("track_t", "track_reference", "track_designed", "track_force")
+_F64, _LIST = pa.float64(), pa.list_(pa.float64())
+
+SCHEMA = pa.schema(
+    [
+        pa.field("run_id", pa.string(), nullable=False),
+        pa.field("run_time", pa.timestamp("us", tz="UTC"), nullable=False),
+        pa.field("stiffcli_version", pa.string(), nullable=False),
+        pa.field("path", pa.string(), nullable=False),
+        pa.field("label", pa.string(), nullable=False),
+        pa.field("axis", pa.string(), nullable=False),
+        pa.field("estimator", pa.string(), nullable=False),
+        pa.field("role", pa.string(), nullable=False),
+        pa.field("available", pa.bool_(), nullable=False),
+        pa.field("reason", pa.string()),
+        pa.field("content_hash", pa.string(), nullable=False),
+        pa.field("config_hash", pa.string(), nullable=False),
+        pa.field("config_json", pa.string()),
+        *(pa.field(name, _F64) for name in _FLOATS),
+        *(pa.field(name, pa.int64()) for name in _INTS),
+        *(pa.field(name, _LIST) for name in _LISTS),
+        pa.field("final", _F64),
+        pa.field("median_in_contact", _F64),
+        pa.field("metrics_json", pa.string()),
+        pa.field("notes", pa.list_(pa.string())),
+        pa.field("tracking_json", pa.string()),
+        pa.field("estimators", pa.list_(pa.string())),
+        pa.field("baseline", pa.string()),
+        pa.field("scatter_truth", _LIST),
+        pa.field("scatter_median", _LIST),
+        *(pa.field(name, _LIST) for name in _TRACK),
+    ]
+)
+
+
+def content_hash(path: Path) -> str:
+    """sha256 (hex) of a log's bytes; of a folder (a ROS 2 bag), of its files' relative names and
+    bytes in sorted order.
+
+    Raises:
+        OutputError: the log cannot be read.
+    """
+    digest = hashlib.sha256()
+    try:
+        if path.is_dir():
+            for file in sorted(p for p in path.rglob("*") if p.is_file()):
+                digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+                _feed(digest, file)
+        else:
+            _feed(digest, path)
+    except OSError as err:
+        raise OutputError(f"cannot read {path} to find its content hash: {err.strerror or err}") from err
+    return digest.hexdigest()
+
+
+def _feed(digest: Any, path: Path) -> None:
+    with path.open("rb") as fh:
+        while chunk := fh.read(1 << 20):
+            digest.update(chunk)
+
+
+def config_hash(
+    path: Path, *, estimators: Sequence[str] | None, baseline: str | None, user: UserConfig, cli: CommandLine
+) -> str:
+    """sha256 (hex) of what a log's resolved configuration is made of besides the log itself: the
+    ``-c`` tables, the command line's options, the log's sidecar, the estimators and baseline, the
+    ANNE model file's bytes, and the stiffcli version. With the content hash it names a result."""
+    sidecar = sidecar_path(path)
+    model = cli.anne_model or user.tables.get(AnneParams.TABLE, {}).get("model")
+    what = {
+        "stiffcli": __version__,
+        "estimators": list(estimators) if estimators is not None else None,
+        "baseline": baseline,
+        "user": user.tables,
+        "cli": cli.tables(),
+        "sidecar": sidecar.read_text(errors="replace") if sidecar.is_file() else None,
+        "model_file": content_hash(Path(model)) if model and Path(model).is_file() else None,
+    }
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a run writes in every row: its id and start time, the estimators and the baseline."""
+
+    estimators: tuple[str, ...]
+    baseline: str | None
+    run_id: str = field(default_factory=lambda: uuid.uuid4().hex)
+    run_time: datetime = field(default_factory=lambda: datetime.now(UTC))
+
+
+def _number(value: Any) -> float | None:
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, default=_json_value)
+
+
+def log_rows(entries: Sequence[LogComparison], *, content: str, config: str, run: RunInfo) -> pa.Table:
+    """One log's rows (one per entry, i.e. axis, and estimator of ``run``), as a table of ``SCHEMA``."""
+    rows = []
+    for lc in entries:
+        points = scatter_points(lc)
+        track = _tracking_lines(lc)
+        for i, name in enumerate(run.estimators):
+            row = _row(lc, name, run, content=content, config=config)
+            row["scatter_truth"] = [x for x, _ in points.get(name, [])]
+            row["scatter_median"] = [y for _, y in points.get(name, [])]
+            if i == 0 and track is not None:  # once per log and axis: the lines are the log's
+                row.update(zip(_TRACK, track, strict=True))
+            rows.append(row)
+    return pa.Table.from_pylist(rows, schema=SCHEMA)
+
+
+def _row(lc: LogComparison, name: str, run: RunInfo, *, content: str, config: str) -> dict[str, Any]:
+    metrics = lc.metrics.get(name)
+    row: dict[str, Any] = {
+        "run_id": run.run_id,
+        "run_time": run.run_time,
+        "stiffcli_version": __version__,
+        "path": str(lc.path),
+        "label": lc.label,
+        "axis": lc.axis,
+        "estimator": name,
+        "role": "baseline" if name == run.baseline else "estimator",
+        "available": name not in lc.unavailable,
+        "reason": lc.unavailable.get(name),
+        "content_hash": content,
+        "config_hash": config,
+        "config_json": _dumps(lc.config),
+        "metrics_json": _dumps(metrics) if metrics is not None else None,
+        "notes": list(lc.notes),
+        "tracking_json": _dumps(lc.tracking) if lc.tracking is not None else None,
+        "estimators": list(run.estimators),
+        "baseline": run.baseline,
+    }
+    if metrics is not None:
+        row.update({key: _number(metrics.get(key)) for key in _FLOATS})
+        row.update({key: metrics.get(key) for key in _INTS})
+        row.update({key: [_number(v) for v in metrics.get(key) or []] for key in _LISTS})
+    summary = lc.summary.get(name, {})
+    row.update({key: _number(summary.get(key)) for key in ("final", "median_in_contact")})
+    return row
+
+
+def scatter_points(lc: LogComparison) -> dict[str, list[tuple[float, float]]]:
+    """Per estimator, (truth, median estimate) of each stretch of constant true stiffness of at
+    least 10 samples in each contact episode: what compare's picture of estimated against true
+    stiffness draws of a log (``compare_figures.scatter_figure``)."""
+    if lc.truth is None or lc.force_t is None:
+        return {}
+    out = {}
+    for name, k in lc.estimates.items():
+        t = lc.t[name]
+        truth_here = np.interp(t, lc.force_t, lc.truth)
+        points = []
+        for a, b in lc.episodes:
+            inside = np.arange(np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right"))
+            for part in np.split(inside, np.flatnonzero(np.diff(truth_here[inside]) != 0) + 1):
+                if part.size >= 10 and truth_here[part[0]] > 0:
+                    points.append((float(truth_here[part[0]]), float(np.median(k[part]))))
+        out[name] = points
+    return out
+
+
+def _tracking_lines(lc: LogComparison) -> tuple[list[float], ...] | None:
+    """The lines of the tracking picture (time, input force, designed response, measured force) as
+    their envelopes over ``TRACKING_COLUMNS`` buckets; None for a log without tracking."""
+    if lc.tracking is None or lc.force_t is None:
+        return None
+    t = np.asarray(lc.force_t, dtype=float)
+    lines = [lc.reference, lc.designed, lc.force]
+    enveloped = [envelope(t, np.asarray(y, dtype=float), TRACKING_COLUMNS) if y is not None else None for y in lines]
+    tt = next((e[0] for e in enveloped if e is not None), envelope(t, t, TRACKING_COLUMNS)[0])
+    return (tt.tolist(), *([] if e is None else e[1].tolist() for e in enveloped))
+
+
+@dataclass
+class StoredLog:
+    """One entry (log and axis) read back from the store: ``entry`` has its metrics, reasons,
+    notes, configuration and tracking summary but no traces; ``scatter`` and ``tracking`` carry
+    what the cross-log pictures draw of it, as small stand-in traces."""
+
+    entry: LogComparison
+    scatter: LogComparison
+    tracking: LogComparison | None
+    content: str
+    config: str
+
+
+def stored_logs(table: pa.Table) -> list[StoredLog]:
+    """The entries of ``table`` (rows of ``SCHEMA``), in the order of their first rows."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for row in table.to_pylist():
+        groups.setdefault((row["content_hash"], row["config_hash"], row["label"]), []).append(row)
+    return [_stored(rows) for rows in groups.values()]
+
+
+def _stored(rows: list[dict[str, Any]]) -> StoredLog:
+    first = rows[0]
+    entry = LogComparison(path=Path(first["path"]), label=first["label"], axis=first["axis"])
+    entry.metrics = {r["estimator"]: json.loads(r["metrics_json"]) for r in rows if r["available"]}
+    entry.unavailable = {r["estimator"]: r["reason"] or "" for r in rows if not r["available"]}
+    entry.notes = list(first["notes"] or [])
+    entry.config = json.loads(first["config_json"]) if first["config_json"] else {}
+    entry.tracking = json.loads(first["tracking_json"]) if first["tracking_json"] else None
+    entry.summary = {r["estimator"]: {"final": r["final"], "median_in_contact": r["median_in_contact"]} for r in rows}
+    tracking = None
+    if entry.tracking is not None and first["track_t"] is not None:
+        t, ref, designed, force = (np.asarray(first[k] or [], dtype=float) for k in _TRACK)
+        tracking = LogComparison(path=entry.path, label=entry.label, axis=entry.axis, tracking=entry.tracking)
+        tracking.force_t, tracking.force = t, force if force.size else None
+        tracking.reference, tracking.designed = (ref if ref.size else None), (designed if designed.size else None)
+    points = {
+        r["estimator"]: list(zip(r["scatter_truth"] or [], r["scatter_median"] or [], strict=True))
+        for r in rows
+        if r["available"]
+    }
+    scatter = _scatter_stand_in(entry, points)
+    return StoredLog(entry, scatter, tracking, first["content_hash"], first["config_hash"])
+
+
+def _scatter_stand_in(entry: LogComparison, points: dict[str, list[tuple[float, float]]]) -> LogComparison:
+    """A trace-less entry whose traces are 10 samples of each point (truth, median) in an episode of
+    its own, one block of episodes per estimator: ``scatter_points`` of it gives ``points`` again."""
+    out = LogComparison(path=entry.path, label=entry.label, axis=entry.axis)
+    times, truths = [], []
+    start = 0.0
+    for name, pts in points.items():  # every estimator, with points or not: the picture's order is theirs
+        t = start + np.arange(20 * len(pts), dtype=float)
+        k, truth = np.zeros_like(t), np.zeros_like(t)
+        for i, (x, y) in enumerate(pts):
+            k[20 * i : 20 * i + 10], truth[20 * i : 20 * i + 10] = y, x
+            out.episodes.append((float(t[20 * i]), float(t[20 * i + 9])))
+        out.t[name], out.estimates[name] = t, k
+        times.append(t)
+        truths.append(truth)
+        start += 20 * len(pts) + 20
+    if out.episodes:
+        out.force_t, out.truth = np.concatenate(times), np.concatenate(truths)
+    return out
+
+
+class ResultsStore:
+    """A store folder (made when the first part is written): its parts, their pictures, writing
+    and reading them."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def part(self, content: str, config: str) -> Path:
+        return self.path / f"part-{content}-{config}.parquet"
+
+    def pictures(self, content: str, config: str) -> Path:
+        """The folder of a part's per-log pictures, ``<label>.png`` each."""
+        return self.path / "_pictures" / f"{content}-{config}"
+
+    def axes(self, content: str, config: str) -> list[str] | None:
+        """The axes of a part's entries, in order; None if there is no such part or it cannot be read."""
+        try:
+            table = pq.read_table(self.part(content, config), columns=["axis"])
+        except (OSError, pa.ArrowException):
+            return None
+        return list(dict.fromkeys(table.column("axis").to_pylist()))
+
+    def has(self, content: str, config: str, label: str, *, pictures: bool) -> bool:
+        """Whether the store has the part of a log (labelled ``label`` in this run) and, with
+        ``pictures``, the per-log picture of each of its entries under this run's labels."""
+        axes = self.axes(content, config)
+        if not axes:
+            return False
+        if not pictures:
+            return True
+        labels = [f"{label}-{ax}" for ax in axes] if len(axes) > 1 else [label]
+        return all(self.picture(content, config, lab).is_file() for lab in labels)
+
+    def write(self, table: pa.Table, content: str, config: str) -> Path:
+        """Write a part whole: into a hidden temporary file, then renamed onto its name.
+
+        Raises:
+            OutputError: the store cannot be written.
+        """
+        target = self.part(content, config)
+        with self._atomic(target, suffix=".parquet.tmp") as tmp:
+            pq.write_table(table, tmp)
+        return target
+
+    @contextlib.contextmanager
+    def _atomic(self, target: Path, *, suffix: str) -> Iterator[Path]:
+        """A hidden temporary path beside ``target``, renamed onto it if the block succeeds and
+        removed otherwise (a stop signal too)."""
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+            os.close(fd)
+        except OSError as err:
+            raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
+        try:
+            yield Path(name)
+            os.chmod(name, 0o666 & ~_umask())
+            os.replace(name, target)
+        except OSError as err:
+            raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(name)
+
+    def picture(self, content: str, config: str, label: str) -> Path:
+        return self.pictures(content, config) / f"{label}.png"
+
+    @contextlib.contextmanager
+    def new_picture(self, content: str, config: str, label: str) -> Iterator[Path]:
+        """A temporary PNG path for a per-log picture, renamed onto ``picture(...)`` when the block
+        succeeds."""
+        with self._atomic(self.picture(content, config, label), suffix=".png") as tmp:
+            yield tmp
+
+    def read(self, keys: Sequence[tuple[str, str]]) -> pa.Table:
+        """The rows of the parts ``keys`` (content hash, config hash), in that order.
+
+        Raises:
+            OutputError: a part is missing or cannot be read.
+        """
+        tables = []
+        for content, config in keys:
+            part = self.part(content, config)
+            try:
+                tables.append(pq.read_table(part, schema=SCHEMA))
+            except (OSError, pa.ArrowException) as err:
+                raise OutputError(f"cannot read {part} of the results store: {err}") from err
+        return pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
