@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import itertools
 import os
 import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -274,16 +276,26 @@ def _run_tasks(
         _in_workers(tasks, jobs, take)
 
 
+_AHEAD = 2  # logs submitted per worker ahead of the one being taken
+
+
 def _in_workers(
     tasks: Sequence[_Task], jobs: int, take: Callable[[_Task, Callable[[], list[LogComparison]]], None]
 ) -> None:
     """Compare the logs in ``jobs`` worker processes, taking each result in the order of ``tasks``.
+    At most ``_AHEAD`` logs per worker are submitted ahead of the one taken: the results of a
+    log done early wait for it in memory, so a slow log must not make every later one wait.
     On an error or a stop signal (``Interrupted``) the workers are ended at once, not waited for."""
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_start_worker, initargs=(os.getpid(),))
     try:
-        futures = [pool.submit(_compare_one, task) for task in tasks]
-        for task, future in zip(tasks, futures, strict=True):
-            take(task, future.result)
+        pending: deque[Future[list[LogComparison]]] = deque()
+        ahead = iter(tasks)
+        for task in itertools.islice(ahead, _AHEAD * jobs):
+            pending.append(pool.submit(_compare_one, task))
+        for task in tasks:
+            take(task, pending.popleft().result)
+            for later in itertools.islice(ahead, 1):
+                pending.append(pool.submit(_compare_one, later))
     except BaseException:
         _stop_workers(pool)
         raise

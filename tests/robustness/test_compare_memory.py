@@ -41,3 +41,46 @@ def test_compare_memory_does_not_grow_with_the_logs(tmp_path: Path) -> None:
     many = _peak_of_compare(_logs(tmp_path / "many", 40), tmp_path / "out-many")
     assert many < 1.5 * few + 40 * PER_LOG_ALLOWANCE, (few, many)
 
+
+class _InlinePool:
+    """A stand-in for the worker pool that runs each log when it is submitted and records how many
+    logs were submitted but not yet taken: the results a real pool would hold meanwhile."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        self.submitted = 0
+        self.taken = 0
+        self.most_ahead = 0
+        _InlinePool.last = self
+
+    def submit(self, fn, task):  # type: ignore[no-untyped-def]
+        from concurrent.futures import Future
+
+        self.submitted += 1
+        self.most_ahead = max(self.most_ahead, self.submitted - self.taken)
+        future: Future = Future()
+        future.set_result(fn(task))
+        return future
+
+    def shutdown(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        pass
+
+
+def test_compare_jobs_holds_a_few_results_ahead_not_every_log(tmp_path: Path, monkeypatch) -> None:
+    """With --jobs, a log that takes long must not make every later log's whole result wait in
+    memory: only a few logs per worker are submitted ahead of the one being taken."""
+    from stiffcli.app import compare as compare_app
+
+    monkeypatch.setattr(compare_app, "ProcessPoolExecutor", _InlinePool)
+    taken = []
+
+    def on_log(entries):  # type: ignore[no-untyped-def]
+        _InlinePool.last.taken += 1
+        taken.append(entries[0].label)
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(12):
+        press_log(logs / f"press{i:02d}.csv", seed=i, duration=2.0)
+    compare_app.compare_logs([logs], estimators=["rls"], baseline=None, jobs=2, on_log=on_log, keep_traces=False)
+    assert taken == [f"press{i:02d}" for i in range(12)]  # in the order given
+    assert _InlinePool.last.most_ahead <= 2 * 2, _InlinePool.last.most_ahead
