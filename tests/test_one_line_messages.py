@@ -141,9 +141,13 @@ def test_compare_refusing_a_corrupt_log_among_good_ones_mentions_skip_bad(tmp_pa
     line = one_line_error(
         invoke("compare", logs, "-o", tmp_path / "out", "--no-plots"), f"{logs / 'cut.mcap'}", "--skip-bad"
     )
-    assert not (tmp_path / "out").exists()
-    assert line.endswith("pass --skip-bad to compare the other logs without it"), line
-    ok(invoke("compare", logs, "-o", tmp_path / "out", "--no-plots", "--skip-bad"))
+    # no report; the logs done before it (a and b, one part: the same bytes) are kept, each part whole
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["results"]
+    assert len(list((tmp_path / "out" / "results").glob("*.parquet"))) == 1
+    assert "pass --skip-bad to compare the other logs without it; the 2 log(s) done are kept" in line, line
+    assert line.endswith("add --resume to go on without estimating them again"), line
+    ok(invoke("compare", logs, "-o", tmp_path / "out", "--no-plots", "--skip-bad", "--resume"))
+    assert (tmp_path / "out" / "metrics.csv").is_file()
 
 
 def test_compare_of_one_corrupt_log_does_not_suggest_skip_bad(tmp_path):

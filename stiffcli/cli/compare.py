@@ -111,7 +111,8 @@ def compare(
     run = RunInfo(estimator_names([*names, *([baseline] if baseline else [])]), baseline)
     writer = ComparisonWriter(outdir, results, run, _keys(run, user, cli), force=force or resume, plots=not no_plots)
     show_bar = sys.stderr.isatty() and not quiet
-    with click.progressbar(length=len(found), label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
+    bar = click.progressbar(length=len(found), label="comparing", file=sys.stderr, hidden=not show_bar)
+    with bar, writer.keeping():
         comparison = compare_logs(
             logs,
             estimators=names,

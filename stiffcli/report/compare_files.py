@@ -26,6 +26,7 @@ import numpy as np
 from stiffcli import __version__
 from stiffcli.app.compare import Comparison, LogComparison
 from stiffcli.config import dump_toml
+from stiffcli.errors import StiffcliError
 from stiffcli.io.atomic import staged_dir
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
@@ -303,6 +304,21 @@ class ComparisonWriter:
     ) -> None:
         self.outdir, self.store, self.run, self.keys = outdir, store, run, keys
         self.force, self.plots = force, plots
+        self.taken = 0
+
+    @contextlib.contextmanager
+    def keeping(self) -> Iterator[None]:
+        """Within, an error that stops the run after some logs were taken says that their results
+        are kept in the store, and how to go on."""
+        try:
+            yield
+        except StiffcliError as err:
+            if not self.taken:
+                raise
+            raise type(err)(
+                f"{err}; the {self.taken} log(s) done are kept in the results store {self.store.path}: "
+                "add --resume to go on without estimating them again"
+            ) from err
 
     def take(self, entries: list[LogComparison]) -> None:
         """Draw the per-log pictures of one log's entries, then write its part of the store."""
@@ -314,6 +330,7 @@ class ComparisonWriter:
                 with self.store.new_picture(content, config, lc.label) as tmp:
                     plot_log(tmp, lc)
         self.store.write(log_rows(entries, content=content, config=config, run=self.run), content, config)
+        self.taken += 1
 
     def done(self, path: Path, label: str) -> bool:
         """Whether the store has this log's results under this run's configuration (and, with
