@@ -13,6 +13,14 @@ file (parsed in one go, since it is below 1 GiB: pandas' fastest path, about 3 x
 its peak), and as it reads a log above 1 GiB (parsed in chunks of rows). The design needs the log
 once, the traces and a bounded read buffer: about 2 x the log's arrays, the bound of the second run
 (tests/robustness/test_memory.py holds it too). Figures: docs/performance.md.
+
+With ``--fleet`` it measures instead how the peak grows with the number of logs: ``compare`` and
+``estimate`` over 1, 100 and 1000 short logs (a 20 s press of a spring surface at 833 Hz, force and
+position, estimated with rls; ``--counts 1,100,1000``, ``--seconds 20``), each count in a fresh
+process. compare streams (one log held at a time, its rows appended to the results store), so its
+peak stays flat; tests/robustness/test_compare_memory.py holds that too:
+
+    python benchmarks/bench_memory.py --fleet [--counts 1,100,1000] [--no-plots]
 """
 
 from __future__ import annotations
@@ -55,11 +63,49 @@ def _peak_rss(args: list[str], cwd: Path, *, chunked: bool = False) -> tuple[int
     return int(out.strip().splitlines()[-1]) * 1024, time.perf_counter() - t0
 
 
+def _press_logs(folder: Path, n: int, seconds: float) -> list[Path]:
+    """``n`` seeded CSV logs of a 0.5 Hz press into a 500 N/m surface (force and position)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    t = np.arange(0.0, seconds, TS)
+    x = -(0.003 + 0.005 * np.sin(2 * np.pi * 0.5 * t + np.pi / 2))
+    paths = []
+    for i in range(n):
+        force = 500.0 * np.minimum(x, 0.0) + np.random.default_rng(i).normal(0.0, 0.04, t.size)
+        path = folder / f"press{i:04d}.csv"
+        path.write_text(csv_text(t, {"force": force, "position": x}))
+        paths.append(path)
+    return paths
+
+
+def fleet(counts: list[int], seconds: float, *, plots: bool) -> None:
+    """Peak resident size of compare and estimate over ``counts`` logs, each in a fresh process."""
+    extra = [] if plots else ["--no-plots"]
+    print(f"logs of {seconds:g} s at {1 / TS:.0f} Hz (force, position), estimator rls{'' if plots else ', --no-plots'}")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        logs = _press_logs(root / "logs", max(counts), seconds)
+        for n in counts:
+            some = [str(p) for p in logs[:n]]
+            for command, args in (
+                ("compare", ["compare", *some, "-e", "rls", "-q", *extra, "-o", str(root / f"cmp{n}")]),
+                ("estimate", ["estimate", *some, "-e", "rls", "-q", *extra, "-o", str(root / f"est{n}")]),
+            ):
+                peak, wall = _peak_rss(args, root)
+                print(f"{command} over {n:4d} log(s): peak {peak / 1e6:6.0f} MB, {wall:6.0f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", type=int, default=3_000_000)
     ap.add_argument("-e", "--estimator", default="coba")
+    ap.add_argument("--fleet", action="store_true", help="peak memory against the number of logs")
+    ap.add_argument("--counts", default="1,100,1000")
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args()
+    if args.fleet:
+        fleet([int(c) for c in args.counts.split(",")], args.seconds, plots=not args.no_plots)
+        return
     rng = np.random.default_rng(0)
     n = args.rows
     t = np.arange(n) * TS
