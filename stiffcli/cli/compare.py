@@ -104,15 +104,14 @@ def compare(
     from stiffcli.report.text import comparison_lines
 
     found = find_logs(logs)
-    names = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION)
-    user = UserConfig.load(config_path)
+    names, user = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION), UserConfig.load(config_path)
     results = ResultsStore(store or outdir / RESULTS_DIR)
     _check_outputs(outdir, results, found, force=force, resume=resume, default_store=store is None)
     run = RunInfo(estimator_names([*names, *([baseline] if baseline else [])]), baseline)
     writer = ComparisonWriter(outdir, results, run, _keys(run, user, cli), force=force or resume, plots=not no_plots)
-    show_bar = sys.stderr.isatty() and not quiet
-    bar = click.progressbar(length=len(found), label="comparing", file=sys.stderr, hidden=not show_bar)
-    with bar, writer.keeping():
+    hidden = not sys.stderr.isatty() or quiet
+    progress = click.progressbar(length=len(found), label="comparing", file=sys.stderr, hidden=hidden)
+    with writer.keeping(), progress as bar:
         comparison = compare_logs(
             logs,
             estimators=names,
