@@ -230,3 +230,28 @@ def test_a_ros2_bag_folder_hashes_its_files_in_order(tmp_path: Path) -> None:
     (bag / "bag_0.db3").write_bytes(b"c")
     assert store_module.content_hash(bag) != first
     assert store_module.content_hash(tmp_path / "bag") == store_module.content_hash(bag)
+
+
+def test_the_pictures_across_logs_drawn_from_the_store_are_those_of_the_whole_logs(tmp_path: Path) -> None:
+    """The store keeps of each log only what the cross-log pictures draw (the stretch points, the
+    tracking lines' envelopes): drawn from those, the pictures are byte for byte the same."""
+    from stiffcli.app.compare import Comparison, compare_logs
+    from stiffcli.report.compare_figures import plot_scatter, plot_tracking
+    from stiffcli.report.store import RunInfo, log_rows, stored_logs
+
+    samples = Path(__file__).resolve().parents[2] / "sample_logs"
+    logs = [samples / "hetero_ks3000_to_300.csv", samples / "under_ks2000_ksn1000.csv"]
+    whole = compare_logs(logs, estimators=["coba", "asba"], baseline="rls")
+    run = RunInfo(tuple(whole.estimators), whole.baseline)
+    stored = [s for lc in whole.logs for s in stored_logs(log_rows([lc], content="c", config="k", run=run))]
+    assert plot_scatter(tmp_path / "whole.png", whole)
+    light = Comparison([s.scatter for s in stored], whole.estimators, whole.baseline)
+    assert plot_scatter(tmp_path / "stored.png", light)
+    assert (tmp_path / "whole.png").read_bytes() == (tmp_path / "stored.png").read_bytes()
+    tracked = [lc for lc in whole.logs if lc.tracking is not None]
+    assert tracked and all(s.tracking is not None for s in stored)
+    plot_tracking(tmp_path / "track-whole.png", tracked)
+    plot_tracking(tmp_path / "track-stored.png", [s.tracking for s in stored if s.tracking is not None])
+    assert (tmp_path / "track-whole.png").read_bytes() == (tmp_path / "track-stored.png").read_bytes()
+    # and the stand-ins are small: no log's samples
+    assert all(s.scatter.force_t is None or s.scatter.force_t.size < 2000 for s in stored)
