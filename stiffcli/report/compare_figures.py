@@ -286,7 +286,7 @@ def _keep(x: np.ndarray, y: np.ndarray, x_step: float, y_step: float) -> np.ndar
     return np.sort(first)
 
 
-def _stretch_points(lc: LogComparison, name: str) -> np.ndarray:
+def stretch_points(lc: LogComparison, name: str) -> np.ndarray:
     """(truth, median, 25th and 75th percentile of the estimate) of each stretch of constant true
     stiffness of at least 10 samples in each contact episode (a heterogeneous object gives several
     per episode), shape (n, 4); for an episode of one truth, its median and interquartile range are
@@ -339,7 +339,7 @@ def scatter_figure(comp: Comparison, *, dpi: int | None = None) -> Figure | None
     points: dict[str, dict[str, np.ndarray]] = {}
     for lc in comp.logs:
         for name in lc.estimates:
-            pts = _stretch_points(lc, name)
+            pts = stretch_points(lc, name)
             if pts.size:
                 points.setdefault(name, {})[lc.label] = pts
     if not points:

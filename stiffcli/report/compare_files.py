@@ -9,10 +9,15 @@ metrics.csv and summary.json; every picture has a fixed size in pixels.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
+import os
 import platform
+import shutil
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -21,14 +26,16 @@ import numpy as np
 
 from stiffcli import __version__
 from stiffcli.analysis.aggregate import AGGREGATE_COLUMNS, aggregate_rows
-from stiffcli.app.compare import Comparison
+from stiffcli.app.compare import Comparison, LogComparison
 from stiffcli.config import PICTURE_FORMATS, PlotOptions
+from stiffcli.errors import StiffcliError
 from stiffcli.io.atomic import staged_dir
 from stiffcli.io.remote import read_bytes
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
+from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
 
-__all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "episode_summary", "write_comparison"]
+__all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "ComparisonWriter", "episode_summary", "write_comparison"]
 
 COMPARE_FILES = ("metrics.csv", "aggregate.csv", "tracking.csv", "summary.json", "report.html", "report.md")
 # report.html (without its pictures) and report.md of five logs with four estimators each stay
@@ -116,28 +123,29 @@ def _summary(comp: Comparison, versions: dict[str, str], aggregate: list[dict[st
     }
 
 
-def _pictures(comp: Comparison, folder: Path, pictures: PlotOptions) -> list[tuple[str, str]]:
-    """Draw every picture into ``folder`` in each format of ``pictures``; (file name, title) of
-    each, in report order, the file being the one the report shows: the PNG, else the SVG, else
-    the PDF."""
-    shown = next(f for f in ("png", "svg", "pdf") if f in pictures.formats)
-    formats, dpi = pictures.formats, pictures.dpi
+def _shown(pictures: PlotOptions) -> str:
+    """The format the report shows: the PNG, else the SVG, else the PDF."""
+    return next(f for f in ("png", "svg", "pdf") if f in pictures.formats)
+
+
+def _cross_pictures(
+    folder: Path, scatter: Comparison, consistency: Comparison, tracked: list[LogComparison], pictures: PlotOptions
+) -> list[tuple[str, str]]:
+    """Draw the pictures across logs into ``folder`` in each format of ``pictures``; (file name,
+    title) of each, in report order, the file being the one the report shows."""
+    shown, formats, dpi = _shown(pictures), pictures.formats, pictures.dpi
     images: list[tuple[str, str]] = []
-    if plot_scatter(folder / "estimated_vs_true.png", comp, formats=formats, dpi=dpi):
+    if plot_scatter(folder / "estimated_vs_true.png", scatter, formats=formats, dpi=dpi):
         images.append((f"estimated_vs_true.{shown}", "Estimated against true stiffness"))
-    if plot_consistency(folder / "consistency.png", comp, formats=formats, dpi=dpi):
+    if plot_consistency(folder / "consistency.png", consistency, formats=formats, dpi=dpi):
         images.append((f"consistency.{shown}", "Consistency across contact episodes"))
-    tracked = [lc for lc in comp.logs if lc.tracking is not None]
     if tracked:
         plot_tracking(folder / "tracking.png", tracked, formats=formats, dpi=dpi)
         images.append((f"tracking.{shown}", "Force tracking against the designed response"))
-    for lc in comp.logs:
-        plot_log(folder / f"{lc.label}.png", lc, formats=formats, dpi=dpi)
-        images.append((f"{lc.label}.{shown}", f"{lc.label}"))
     return images
 
 
-def _every_format(stems: tuple[str, ...]) -> tuple[str, ...]:
+def _every_format(stems: Sequence[str]) -> tuple[str, ...]:
     return tuple(f"{stem}.{fmt}" for stem in stems for fmt in PICTURE_FORMATS)
 
 
@@ -150,30 +158,151 @@ def write_comparison(
     pictures: PlotOptions | None = None,
 ) -> list[str]:
     """Write metrics.csv, aggregate.csv, summary.json, report.html (images embedded) and report.md
-    with its images (each in the formats of ``pictures``, PNG by default).
+    with its images (each in the formats of ``pictures``, PNG by default), from a comparison held
+    whole (``ComparisonWriter`` streams one into a results store instead).
 
     Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
     """
-    rows = _metric_rows(comp)
+    pictures = pictures or PlotOptions()
+    run = RunInfo(tuple(comp.estimators), comp.baseline)
+    stored = [s for lc in comp.logs for s in stored_logs(log_rows([lc], content="", config="", run=run))]
+    with _staged(outdir, force=force, labels=[lc.label for lc in comp.logs], ours=()) as tmp:
+        if plots:
+            for lc in comp.logs:
+                plot_log(tmp / f"{lc.label}.png", lc, formats=pictures.formats, dpi=pictures.dpi)
+        return _write_report(tmp, comp, stored, plots=plots, pictures=pictures)
+
+
+@contextlib.contextmanager
+def _staged(outdir: Path, *, force: bool, labels: Sequence[str], ours: tuple[str, ...]) -> Iterator[Path]:
+    """The staging folder of compare's files in ``outdir``: every file it owns there is replaced
+    (those of an earlier comparison too), ``ours`` (the results store inside) is left alone."""
+    stems = ("estimated_vs_true", "consistency", "tracking", *labels)
+    owned = COMPARE_FILES + _every_format(stems) + _every_format(_previous_pictures(outdir))
+    with staged_dir(outdir, force=force, owned=owned, ours=ours) as tmp:
+        yield tmp
+
+
+def _write_report(
+    tmp: Path, comp: Comparison, stored: list[StoredLog], *, plots: bool, pictures: PlotOptions
+) -> list[str]:
+    """Everything but the per-log pictures (already in ``tmp``), from the logs' stored rows."""
+    light = Comparison(
+        logs=[s.entry for s in stored], estimators=comp.estimators, baseline=comp.baseline, skipped=comp.skipped
+    )
+    rows = _metric_rows(light)
     aggregate = aggregate_rows(rows)
     versions = _versions()
-    stems = ("estimated_vs_true", "consistency", "tracking", *(lc.label for lc in comp.logs))
-    owned = COMPARE_FILES + _every_format(stems) + _every_format(_previous_pictures(outdir))
-    tracked = [lc for lc in comp.logs if lc.tracking is not None]
-    with staged_dir(outdir, force=force, owned=owned) as tmp:
-        (tmp / "metrics.csv").write_text(_metrics_csv(rows))
-        (tmp / "aggregate.csv").write_text(_aggregate_csv(aggregate))
-        if tracked:
-            (tmp / "tracking.csv").write_text(
-                _metrics_csv([{"log": lc.label, **(lc.tracking or {})} for lc in tracked])
-            )
-        summary = _summary(comp, versions, aggregate)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
-        images = _pictures(comp, tmp, pictures or PlotOptions()) if plots else []
-        document = report_document(comp, rows, aggregate, images, versions)
-        (tmp / "report.md").write_text(render_markdown(comp, document))
-        (tmp / "report.html").write_text(render_html(comp, document, tmp))
-        return sorted(p.name for p in tmp.iterdir())
+    tracked = [s.entry for s in stored if s.entry.tracking is not None]
+    (tmp / "metrics.csv").write_text(_metrics_csv(rows))
+    (tmp / "aggregate.csv").write_text(_aggregate_csv(aggregate))
+    if tracked:
+        (tmp / "tracking.csv").write_text(_metrics_csv([{"log": lc.label, **(lc.tracking or {})} for lc in tracked]))
+    summary = _summary(light, versions, aggregate)
+    (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json) + "\n")
+    images: list[tuple[str, str]] = []
+    if plots:
+        scatter = replace(light, logs=[s.scatter for s in stored])
+        trackings = [s.tracking for s in stored if s.tracking is not None]
+        images = _cross_pictures(tmp, scatter, light, trackings, pictures)
+        images += [(f"{lc.label}.{_shown(pictures)}", lc.label) for lc in light.logs]
+    document = report_document(light, rows, aggregate, images, versions)
+    (tmp / "report.md").write_text(render_markdown(light, document))
+    (tmp / "report.html").write_text(render_html(light, document, tmp))
+    return sorted(p.name for p in tmp.iterdir())
+
+
+class ComparisonWriter:
+    """compare's outputs, streamed: ``take`` gets each log's entries as they are complete, draws
+    their pictures and appends their rows to the results store (each part whole); ``finish``
+    builds the report of the run's logs from the store's rows and pictures in a staging folder
+    and moves it into ``outdir`` in one step. The store may live inside ``outdir`` (``results/``,
+    left alone by the final step) or anywhere else."""
+
+    def __init__(
+        self,
+        outdir: Path,
+        store: ResultsStore,
+        run: RunInfo,
+        keys: Callable[[Path], tuple[str, str]],
+        *,
+        force: bool = False,
+        plots: bool = True,
+        pictures: PlotOptions | None = None,
+    ) -> None:
+        self.outdir, self.store, self.run, self.keys = outdir, store, run, keys
+        self.force, self.plots, self.pictures = force, plots, pictures or PlotOptions()
+        self.taken = 0
+
+    @contextlib.contextmanager
+    def keeping(self) -> Iterator[None]:
+        """Within, an error that stops the run after some logs were taken says that their results
+        are kept in the store, and how to go on."""
+        try:
+            yield
+        except StiffcliError as err:
+            if not self.taken:
+                raise
+            raise type(err)(
+                f"{err}; the {self.taken} log(s) done are kept in the results store {self.store.path}: "
+                "add --resume to go on without estimating them again"
+            ) from err
+
+    def take(self, entries: list[LogComparison]) -> None:
+        """Draw the per-log pictures of one log's entries, then write its part of the store."""
+        if not entries:
+            return
+        content, config = self.keys(entries[0].path)
+        if self.plots:
+            formats, dpi = self.pictures.formats, self.pictures.dpi
+            for lc in entries:
+                with self.store.new_pictures(content, config, lc.label, formats) as tmp:
+                    plot_log(tmp, lc, formats=formats, dpi=dpi)
+        self.store.write(log_rows(entries, content=content, config=config, run=self.run), content, config)
+        self.taken += 1
+
+    def done(self, path: Path, label: str) -> bool:
+        """Whether the store has this log's results under this run's configuration (and, with
+        pictures, its per-log pictures): ``compare --resume`` skips it."""
+        return self.store.has(*self.keys(path), label, pictures=self.pictures.formats if self.plots else ())
+
+    def finish(self, comp: Comparison) -> list[str]:
+        """Write the report of the run's logs (``comp.labels``, in order, but those left out).
+
+        Returns the names of the files written. Raises OutputError as ``staged_dir`` does, or for
+        a part of the store that cannot be read.
+        """
+        stored = []
+        for path, label in comp.labels.items():
+            if path in comp.skipped:
+                continue
+            content, config = self.keys(Path(path))
+            entries = stored_logs(self.store.read([(content, config)]))
+            for s in entries:  # the part may have been written under other names (by an identical log)
+                _relabel(s, Path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
+            stored.extend(entries)
+        ours = (self.store.path.name,) if self.store.path.parent.resolve() == self.outdir.resolve() else ()
+        with _staged(self.outdir, force=self.force, labels=[s.entry.label for s in stored], ours=ours) as tmp:
+            if self.plots:
+                for s in stored:
+                    for fmt in self.pictures.formats:
+                        picture = self.store.picture(s.content, s.config, s.entry.label, fmt)
+                        _link(picture, tmp / picture.name)
+            return _write_report(tmp, comp, stored, plots=self.plots, pictures=self.pictures)
+
+
+def _relabel(stored: StoredLog, path: Path, label: str) -> None:
+    for entry in (stored.entry, stored.scatter, stored.tracking):
+        if entry is not None:
+            entry.path, entry.label = path, label
+
+
+def _link(source: Path, target: Path) -> None:
+    """``source`` at ``target`` too: a hard link where the file system allows, else a copy."""
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)
 
 
 def _previous_pictures(outdir: Path) -> tuple[str, ...]:

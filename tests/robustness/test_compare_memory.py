@@ -1,0 +1,86 @@
+"""``compare`` holds one log at a time: its memory does not grow with the number of logs.
+
+Each log is estimated, turned into its rows (and the small data the report's cross-log pictures
+need), appended to the results store and dropped, so that what stays held per log is a few
+kilobytes of rows, not its traces. tracemalloc sees numpy's arrays, which are what a held log
+would keep; the peak of 40 logs must stay within 1.5 times the peak of 4 plus a small allowance
+per log, which holding every log's traces (about 1 MB each here) breaks many times over.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+from pathlib import Path
+
+from tests.cli_helpers import invoke, ok
+from tests.press_logs import press_log
+
+PER_LOG_ALLOWANCE = 64_000  # bytes: a log's rows, metrics and labels, far below its traces
+
+
+def _logs(folder: Path, n: int) -> Path:
+    folder.mkdir()
+    for i in range(n):
+        press_log(folder / f"press{i:03d}.csv", seed=i, duration=30.0)  # 25 000 samples each
+    return folder
+
+
+def _peak_of_compare(logs: Path, out: Path) -> int:
+    tracemalloc.start()
+    try:
+        ok(invoke("compare", logs, "-e", "rls", "--no-plots", "-q", "-o", out))
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_compare_memory_does_not_grow_with_the_logs(tmp_path: Path) -> None:
+    # the first run imports the libraries, whose allocations would count in the first peak
+    ok(invoke("compare", _logs(tmp_path / "warm-up", 1), "-e", "rls", "--no-plots", "-q", "-o", tmp_path / "out-0"))
+    few = _peak_of_compare(_logs(tmp_path / "few", 4), tmp_path / "out-few")
+    many = _peak_of_compare(_logs(tmp_path / "many", 40), tmp_path / "out-many")
+    assert many < 1.5 * few + 40 * PER_LOG_ALLOWANCE, (few, many)
+
+
+class _InlinePool:
+    """A stand-in for the worker pool that runs each log when it is submitted and records how many
+    logs were submitted but not yet taken: the results a real pool would hold meanwhile."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        self.submitted = 0
+        self.taken = 0
+        self.most_ahead = 0
+        _InlinePool.last = self
+
+    def submit(self, fn, task):  # type: ignore[no-untyped-def]
+        from concurrent.futures import Future
+
+        self.submitted += 1
+        self.most_ahead = max(self.most_ahead, self.submitted - self.taken)
+        future: Future = Future()
+        future.set_result(fn(task))
+        return future
+
+    def shutdown(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        pass
+
+
+def test_compare_jobs_holds_a_few_results_ahead_not_every_log(tmp_path: Path, monkeypatch) -> None:
+    """With --jobs, a log that takes long must not make every later log's whole result wait in
+    memory: only a few logs per worker are submitted ahead of the one being taken."""
+    from stiffcli.app import compare as compare_app
+
+    monkeypatch.setattr(compare_app, "ProcessPoolExecutor", _InlinePool)
+    taken = []
+
+    def on_log(entries):  # type: ignore[no-untyped-def]
+        _InlinePool.last.taken += 1
+        taken.append(entries[0].label)
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(12):
+        press_log(logs / f"press{i:02d}.csv", seed=i, duration=2.0)
+    compare_app.compare_logs([logs], estimators=["rls"], baseline=None, jobs=2, on_log=on_log, keep_traces=False)
+    assert taken == [f"press{i:02d}" for i in range(12)]  # in the order given
+    assert _InlinePool.last.most_ahead <= 2 * 2, _InlinePool.last.most_ahead
