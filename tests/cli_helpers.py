@@ -1,5 +1,6 @@
 """Running the real command line in the tests: ``invoke`` it, and check that it succeeded (``ok``)
-or failed with one error line (``one_line_error``)."""
+or failed with one error line (``one_line_error``; ``error_after_progress`` where lines of progress
+come before it)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from click.testing import CliRunner, Result
 
 from stiffcli.cli import main
 
-__all__ = ["invoke", "ok", "one_line_error"]
+__all__ = ["error_after_progress", "invoke", "ok", "one_line_error"]
 
 
 def invoke(*args: Any) -> Result:
@@ -37,3 +38,16 @@ def one_line_error(result: Result, *parts: str) -> str:
     for part in parts:
         assert part in lines[0], (part, lines[0])
     return lines[0]
+
+
+def error_after_progress(result: Result, *parts: str) -> str:
+    """Exit 1 with one 'Error: ...' line, the last on stderr, after the lines of progress of what
+    was finished before (none of them an error or a traceback); return that line."""
+    assert result.exit_code == 1, (result.output, result.exception)
+    assert isinstance(result.exception, SystemExit), result.exception
+    lines = result.stderr.splitlines()
+    assert lines and [line for line in lines if line.startswith("Error: ")] == lines[-1:], result.stderr
+    assert "Traceback" not in result.output
+    for part in parts:
+        assert part in lines[-1], (part, lines[-1])
+    return lines[-1]

@@ -13,7 +13,7 @@ import pytest
 
 from stiffcli.estimators.anne import AnneModel
 from stiffcli.sim.suites import write_anne_suite
-from tests.cli_helpers import invoke, ok, one_line_error
+from tests.cli_helpers import error_after_progress, invoke, ok, one_line_error
 
 pytest.importorskip("torch")
 
@@ -125,7 +125,7 @@ def test_a_full_disk_after_training_keeps_the_old_model_and_the_training_aside(r
     (out_dir / "m.pt").write_bytes(b"old model")
     monkeypatch.setattr(tempfile, "tempdir", str(aside))
     _full_disk_in(out_dir, monkeypatch)
-    line = one_line_error(
+    line = error_after_progress(  # after the lines of the runs read and the epochs
         invoke("train-anne", runs, "-o", out_dir / "m.pt", "--force", *SMALL),
         f"cannot write {out_dir / 'm.pt'}: No space left on device",
         "the trained model was saved to",
@@ -149,7 +149,7 @@ def test_a_full_disk_everywhere_says_the_training_could_not_be_kept_and_leaves_n
     # not tempfile.tempdir = a missing folder: torch's first import makes its cache folder there
     monkeypatch.setattr(tempfile, "mkstemp", full_tmpdir)
     _full_disk_in(out_dir, monkeypatch)
-    one_line_error(
+    error_after_progress(
         invoke("train-anne", runs, "-o", out_dir / "m.pt", *SMALL), "No space left on device", "could not be saved"
     )
     assert _listing(out_dir) == [] and _listing(tmp_path) == ["out"]

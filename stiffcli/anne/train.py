@@ -11,6 +11,7 @@ network is fitted full-batch with L-BFGS (a quasi-Newton method) in float64, sto
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -184,7 +185,7 @@ def _fit_network(
     options: TrainOptions,
     j: int,
     member: int,
-    progress: Callable[[float, int, float], None] | None,
+    progress: Callable[[float, int, int, float], None] | None,
 ) -> tuple[AnneNetwork, int]:
     """One network: its split, scaling, full-batch L-BFGS epochs until validation stops improving."""
     tr, val = _split(y.shape[0], options, j, k_t)
@@ -192,7 +193,8 @@ def _fit_network(
     x_std = np.where(x_std > 0, x_std, 1.0)
     y_mean, y_std = float(y[tr].mean()), float(y[tr].std()) or 1.0
     Z, T = (X - x_mean) / x_std, (y - y_mean) / y_std
-    state, epoch = _lbfgs_fit(Z, T, tr, val, options, _torch_seed(options.seed, j, member), k_t, y_std, progress)
+    each_epoch = functools.partial(progress, k_t, member) if progress else None
+    state, epoch = _lbfgs_fit(Z, T, tr, val, options, _torch_seed(options.seed, j, member), y_std, each_epoch)
     W1, b1 = state["0.weight"], state["0.bias"]
     W2, b2 = state["2.weight"][0], float(state["2.bias"][0])
     network = AnneNetwork(
@@ -219,14 +221,13 @@ def _lbfgs_fit(
     val: np.ndarray,
     options: TrainOptions,
     torch_seed: int,
-    k_t: float,
     y_std: float,
-    progress: Callable[[float, int, float], None] | None,
+    progress: Callable[[int, float], None] | None,
 ) -> tuple[dict[str, np.ndarray], int]:
     """Fit the tanh network to the scaled inputs ``Z_np`` and targets ``T_np``: full-batch L-BFGS
     epochs on the ``tr`` rows until the error on the ``val`` rows has not improved for
     ``patience`` epochs. Returns the best weights ("0.*" hidden, "2.*" output layer) and the
-    number of epochs run."""
+    number of epochs run. ``progress(epoch, validation RMSE [N/m])`` follows every epoch."""
     import torch
 
     Z = torch.from_numpy(Z_np)
@@ -253,7 +254,7 @@ def _lbfgs_fit(
         with torch.no_grad():
             v = float(loss_on(val_idx))
         if progress:
-            progress(k_t, epoch, math.sqrt(v) * y_std)
+            progress(epoch, math.sqrt(v) * y_std)
         if not math.isfinite(best) or v < best * (1 - 1e-9):
             best, since = v, 0
             best_state = {k: t.clone() for k, t in net.state_dict().items()}
@@ -298,9 +299,11 @@ def train_bank(
     datasets: dict[float, tuple[np.ndarray, np.ndarray]],
     options: TrainOptions,
     report: TrainReport | None = None,
-    progress: Callable[[float, int, float], None] | None = None,
+    progress: Callable[[float, int, int, float], None] | None = None,
 ) -> AnneModel:
     """Fit one network per K_T; deterministic for a given seed, on any CPU and thread count.
+    ``progress(K_T, member, epoch, validation RMSE [N/m])`` is called after every epoch of every
+    network (members numbered from 0).
 
     Raises:
         StiffcliError: PyTorch is not installed.

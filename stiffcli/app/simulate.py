@@ -3,6 +3,7 @@ an estimator, or the ANNE training suite."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from stiffcli.sim.adapt import AdaptRule
 from stiffcli.sim.files import simulate_to_file
 from stiffcli.sim.palpation import PalpationConfig, PalpationRun, palpation_to_file
 from stiffcli.sim.scenarios import build_palpation
-from stiffcli.sim.suites import SUITE_NOISE_STD
+from stiffcli.sim.suites import SUITE_NOISE_STD, SuiteRun
 
 __all__ = [
     "Adaptation",
@@ -151,12 +152,20 @@ def simulate_palpation(
 
 
 def simulate_suite(
-    out: Path, *, noise_std: float = SUITE_NOISE_STD, seed: int = 0, user: UserConfig | None = None, force: bool = False
+    out: Path,
+    *,
+    noise_std: float = SUITE_NOISE_STD,
+    seed: int = 0,
+    user: UserConfig | None = None,
+    force: bool = False,
+    progress: Callable[[int, int, SuiteRun], None] | None = None,
 ) -> SuiteResult:
     """``simulate --suite anne-train``: the ANNE training and test suite in the folder ``out``, under
     the ``-c`` file's model, with the thesis's force noise (std 0.04 N) unless ``noise_std`` says otherwise.
+    ``progress(done, total, run)`` follows each run as it is simulated.
 
     Raises:
         ConfigError, ModelError, OutputError: see ``write_anne_suite``.
     """
-    return write_anne_suite(out, noise_std=noise_std, seed=seed, model=_model(user or UserConfig()), force=force)
+    model = _model(user or UserConfig())
+    return write_anne_suite(out, noise_std=noise_std, seed=seed, model=model, force=force, progress=progress)

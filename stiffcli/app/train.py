@@ -54,10 +54,13 @@ def train_anne(
     *,
     user: UserConfig | None = None,
     force: bool = False,
-    progress: Callable[[float, int, float], None] | None = None,
+    progress: Callable[[float, int, int, float], None] | None = None,
+    on_run: Callable[[int, int, Path], None] | None = None,
 ) -> tuple[AnneModel, TrainReport]:
     """Build the data sets, train the bank and write the model file (whole or not at all, mode
     0666 & ~umask). ``out`` is checked, and a temporary file made beside it, before any run is read.
+    ``on_run(done, total, path)`` follows each run as it has been read, then
+    ``progress(K_T, member, epoch, validation RMSE)`` each epoch of training (``train_bank``).
 
     Raises:
         StiffcliError: see ``training_runs`` and ``build_datasets``, and when PyTorch is not
@@ -70,10 +73,21 @@ def train_anne(
     if out.resolve() in {p.resolve() for p in runs}:
         raise OutputError(f"{out} is one of the training runs; outputs never replace an input: choose another -o")
     with reserved_file(out, force=force, example="anne.pt") as tmp:  # checked before the runs are read
-        datasets, report = build_datasets(training_runs(runs, options.labels, user or UserConfig()), options)
+        read = training_runs(runs, options.labels, user or UserConfig())
+        datasets, report = build_datasets(_followed(read, len(runs), on_run), options)
         model = train_bank(datasets, options, report, progress)
         _write_model(model, tmp, out)
     return model, report
+
+
+def _followed(
+    runs: Iterator[TrainingRun], total: int, on_run: Callable[[int, int, Path], None] | None
+) -> Iterator[TrainingRun]:
+    """``runs``, calling ``on_run`` as each one has been read."""
+    for done, run in enumerate(runs, start=1):
+        if on_run:
+            on_run(done, total, run.path)
+        yield run
 
 
 def _write_model(model: AnneModel, tmp: Path, out: Path) -> None:

@@ -11,6 +11,7 @@ from typing import Any, TypeVar, cast
 import click
 
 from stiffcli.cli.options import EstimatorChoice, apply_options, config_option, pairs, setup_logging, triple, verbosity
+from stiffcli.cli.progress import Progress
 from stiffcli.errors import StiffcliError
 from stiffcli.estimators.anne import Anne
 from stiffcli.estimators.registry import online_names
@@ -280,20 +281,13 @@ def simulate(
     if adaptation.anne_model is not None and adaptation.estimator != Anne.name:
         raise click.UsageError("--model is for --adapt anne")
     # the simulator loads numpy, scipy and the log writers: imported here, so --help stays instant
-    from stiffcli.app.simulate import simulate_run, simulate_suite
+    from stiffcli.app.simulate import simulate_run
     from stiffcli.config import UserConfig
-    from stiffcli.report.text import simulated_line, suite_line
+    from stiffcli.report.text import simulated_line
 
     user = UserConfig.load(config_path)
     if suite is not None:
-        _refuse_single_run_options()
-        from click.core import ParameterSource
-
-        given = click.get_current_context().get_parameter_source("noise_std") != ParameterSource.DEFAULT
-        noise = {"noise_std": run.noise_std} if given else {}  # a suite's own default: the thesis's noise
-        result = simulate_suite(out, **noise, seed=run.seed, user=user, force=force)
-        if not quiet:
-            click.echo(suite_line(suite, result, out))
+        _suite(suite, out, run, user, force=force, quiet=quiet)
         return
     if scenario == "palpation":
         _palpation(out, run, fmt, storage, force=force, quiet=quiet)
@@ -311,6 +305,29 @@ def simulate(
     )
     if not quiet:
         click.echo(simulated_line(done, adaptation.estimator))
+
+
+def _suite(suite: str, out: Path, run: _Run, user: Any, *, force: bool, quiet: bool) -> None:
+    """simulate --suite: the runs of the suite, each said as it is simulated."""
+    from click.core import ParameterSource
+
+    from stiffcli.app.simulate import simulate_suite
+    from stiffcli.report.text import suite_line
+
+    _refuse_single_run_options()
+    given = click.get_current_context().get_parameter_source("noise_std") != ParameterSource.DEFAULT
+    noise = {"noise_std": run.noise_std} if given else {}  # a suite's own default: the thesis's noise
+    with Progress("simulating the suite", "simulated", "runs", quiet=quiet) as progress:
+        result = simulate_suite(
+            out,
+            **noise,
+            seed=run.seed,
+            user=user,
+            force=force,
+            progress=lambda _done, total, one: progress.done(one.path.as_posix(), total),
+        )
+    if not quiet:
+        click.echo(suite_line(suite, result, out))
 
 
 _PALPATION_REFUSED = ("config_path", "axis", "adapt", "adapt_period", "adapt_gain", "adapt_deadband", "anne_model")

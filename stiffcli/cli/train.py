@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import click
 
 from stiffcli.anne.train import LABELS, TrainOptions
 from stiffcli.cli.options import config_option, setup_logging, verbosity
+from stiffcli.cli.progress import Progress
 from stiffcli.estimators.anne import REPRESENTATIONS
 
 __all__ = ["train_anne"]
@@ -98,14 +100,6 @@ def train_anne(
     from stiffcli.config import UserConfig
     from stiffcli.report.text import training_lines
 
-    on_terminal = not quiet and sys.stderr.isatty()
-
-    def progress(k_t: float, epoch: int, val_rmse: float) -> None:
-        if on_terminal:
-            click.echo(
-                f"\r  K_T = {k_t:6g} N/m  epoch {epoch:4d}  validation RMSE {val_rmse:8.1f} N/m", nl=False, err=True
-            )
-
     options = TrainOptions(
         labels=labels,
         hidden=hidden,
@@ -118,9 +112,38 @@ def train_anne(
         members=members,
         max_epochs=max_epochs,
     )
-    model, report = train(runs, out, options, user=UserConfig.load(config_path), force=force, progress=progress)
+    user = UserConfig.load(config_path)
+    on_terminal = not quiet and sys.stderr.isatty()
+    with Progress("reading the runs", "read", "runs", quiet=quiet) as reading:
+        model, report = train(
+            runs,
+            out,
+            options,
+            user=user,
+            force=force,
+            progress=_epochs(reading, members, quiet=quiet, on_terminal=on_terminal),
+            on_run=lambda _done, total, path: reading.done(str(path), total),
+        )
     if on_terminal:
         click.echo("", err=True)
     if not quiet:
         for line in training_lines(model, report, out):
             click.echo(line)
+
+
+def _epochs(
+    reading: Progress, members: int, *, quiet: bool, on_terminal: bool
+) -> Callable[[float, int, int, float], None]:
+    """The progress of training: on a terminal one line rewritten each epoch, otherwise one line per
+    epoch (none with -q); the bar of reading the runs ends at the first epoch."""
+
+    def progress(k_t: float, member: int, epoch: int, val_rmse: float) -> None:
+        reading.close()  # every run is read
+        network = f"network {member + 1}/{members}"
+        if on_terminal:
+            text = f"  K_T = {k_t:6g} N/m  {network}  epoch {epoch:4d}  validation RMSE {val_rmse:8.1f} N/m"
+            click.echo(f"\r{text}", nl=False, err=True)
+        elif not quiet:
+            click.echo(f"K_T = {k_t:g} N/m, {network}, epoch {epoch}: validation RMSE {val_rmse:.1f} N/m", err=True)
+
+    return progress

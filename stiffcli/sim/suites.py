@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -130,6 +130,7 @@ def write_anne_suite(
     teleop: TeleopInput = ANNE_TELEOP,
     model: ModelParams | None = None,
     force: bool = False,
+    progress: Callable[[int, int, SuiteRun], None] | None = None,
 ) -> SuiteResult:
     """Write the ANNE training and test suite of thesis Table 6.4 into ``outdir``, whole or not at all.
 
@@ -143,7 +144,8 @@ def write_anne_suite(
     the ``model`` control design (default: Table 7.1; its nominal stiffness is replaced per run)
     with force-sensor noise of std ``noise_std`` [N] and no bias, driven by the band-limited
     ``teleop`` input force. Each run gets its own input realisation, drawn so that it pushes
-    throughout (:func:`_pick_seed`). The same arguments give byte-identical files.
+    throughout (:func:`_pick_seed`). The same arguments give byte-identical files. ``progress(done,
+    total, run)`` follows each run as it is simulated (staged: the suite is in place when all are).
 
     Raises:
         ConfigError: for a bad stiffness list, seed, duration, noise or input, or a run for which
@@ -168,7 +170,7 @@ def write_anne_suite(
     from stiffcli.io.atomic import staged_dir  # the writers load only when a suite is written
 
     with staged_dir(outdir, force=force, owned=(*_SPLITS, SUITE_FILE)) as tmp:
-        runs = _write_runs(tmp, plans, seed, teleop, outdir)
+        runs = _write_runs(tmp, plans, seed, teleop, outdir, progress)
         n = plans[0][0][1].n_samples
         manifest = _manifest(
             runs, seed=seed, noise_std=float(noise_std), duration=float(duration), samples=n, teleop=teleop, grids=grids
@@ -214,7 +216,12 @@ def _plan_runs(
 
 
 def _write_runs(
-    tmp: Path, plans: list[list[tuple[str, SimConfig]]], seed: int, teleop: TeleopInput, outdir: Path
+    tmp: Path,
+    plans: list[list[tuple[str, SimConfig]]],
+    seed: int,
+    teleop: TeleopInput,
+    outdir: Path,
+    progress: Callable[[int, int, SuiteRun], None] | None = None,
 ) -> list[SuiteRun]:
     """Simulate every planned run with its seed into ``tmp``/<split>/<name> (log and sidecar).
 
@@ -225,6 +232,7 @@ def _write_runs(
 
     runs: list[SuiteRun] = []
     used: set[int] = set()
+    total = sum(len(plan) for plan in plans)
     for split, plan in enumerate(plans):
         (tmp / _SPLITS[split]).mkdir()
         for index, (name, config) in enumerate(plan):
@@ -240,6 +248,8 @@ def _write_runs(
             runs.append(
                 SuiteRun(path, _SPLITS[split], config.model.nominal_stiffness, config.stiffness[0][1], run_seed)
             )
+            if progress:
+                progress(len(runs), total, runs[-1])
     return runs
 
 

@@ -158,7 +158,8 @@ def _check(
     the signal: status 0 and a whole output. Either way no staging folder beside the target."""
     assert "Traceback" not in err, err
     if code == 128 + signum:
-        assert err.splitlines() == [_stopped(signum)], err
+        lines = err.splitlines()  # train-anne's lines of progress (runs read, epochs) may come first
+        assert lines[-1:] == [_stopped(signum)] and not any(x.startswith("Error: ") for x in lines[:-1]), err
         assert _tree(target) == earlier
     else:
         assert code == 0, err
