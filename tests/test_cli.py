@@ -301,7 +301,7 @@ def test_refuses_non_empty_output_folder(logs, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder left
 
 
-def test_several_logs_are_written_all_or_nothing(logs, tmp_path):
+def test_several_logs_are_checked_before_any_is_written(logs, tmp_path):
     a = copy_log(logs["under"], tmp_path / "in", "a")
     b = copy_log(logs["under"], tmp_path / "in", "b")
     (tmp_path / "OUT" / "b").mkdir(parents=True)
@@ -311,8 +311,11 @@ def test_several_logs_are_written_all_or_nothing(logs, tmp_path):
     assert tree(tmp_path / "OUT") == before  # a/ was not written either
     bad = tmp_path / "in" / "c.csv"
     bad.write_text("t,force\n")
-    one_line_error(invoke("estimate", "-e", "coba", a, bad, "-o", tmp_path / "OUT2"), "no samples")
+    one_line_error(invoke("estimate", "-e", "coba", bad, a, "-o", tmp_path / "OUT2"), "no samples")
     assert not (tmp_path / "OUT2").exists()
+    # a bad log after a good one: the good one's folder, written before the bad log was read, stays
+    one_line_error(invoke("estimate", "-e", "coba", a, bad, "-o", tmp_path / "OUT3"), "no samples", "kept")
+    assert sorted(p.name for p in (tmp_path / "OUT3").iterdir()) == ["a"]
 
 
 def test_output_path_is_a_file(logs, tmp_path):

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.cli_helpers import invoke, ok, one_line_error
+from tests.cli_helpers import error_after_progress, invoke, ok, one_line_error
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "sample_logs" / "matched_ks1000.csv"
@@ -138,7 +138,7 @@ def test_compare_refusing_a_corrupt_log_among_good_ones_mentions_skip_bad(tmp_pa
     _log_copy(logs, "b.csv")
     mcap = REPO / "sample_logs" / "sponge_contact_ks500.mcap"
     (logs / "cut.mcap").write_bytes(mcap.read_bytes()[:20000])
-    line = one_line_error(
+    line = error_after_progress(  # after "compared 1/3 logs: a" and "compared 2/3 logs: b"
         invoke("compare", logs, "-o", tmp_path / "out", "--no-plots"), f"{logs / 'cut.mcap'}", "--skip-bad"
     )
     assert not (tmp_path / "out").exists()

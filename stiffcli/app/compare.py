@@ -179,11 +179,14 @@ def compare_logs(
     jobs: int = 1,
     skip_bad: bool = False,
     progress: Callable[[str], None] | None = None,
+    on_log: Callable[[list[LogComparison]], None] | None = None,
 ) -> Comparison:
     """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes.
 
     An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
     read stops the comparison, or with ``skip_bad`` is left out and reported.
+    ``on_log`` is given each log's entries (one per axis) as soon as that log is done, in the order
+    of the logs (not for a log left out); ``progress`` then the label of every log, left out or not.
 
     Raises:
         StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
@@ -199,8 +202,9 @@ def compare_logs(
     skipped: dict[str, str] = {}
 
     def take(task: _Task, run: Callable[[], list[LogComparison]]) -> None:
+        done: list[LogComparison] = []
         try:
-            results.extend(run())
+            done = run()
         except StiffcliError as err:
             if not skip_bad:
                 if len(tasks) == 1:
@@ -208,6 +212,9 @@ def compare_logs(
                 named = str(err) if str(task.path) in str(err) else f"{task.path}: {err}"
                 raise type(err)(f"{named}; pass --skip-bad to compare the other logs without it") from err
             skipped[str(task.path)] = str(err)
+        results.extend(done)
+        if on_log and done:
+            on_log(done)
         if progress:
             progress(task.label)
 

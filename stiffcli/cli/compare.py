@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -12,10 +13,12 @@ from stiffcli.cli.options import (
     command_line,
     config_option,
     estimator_options,
+    json_option,
     reading_options,
     setup_logging,
     verbosity,
 )
+from stiffcli.cli.progress import Progress, say
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
 __all__ = ["compare"]
@@ -51,6 +54,7 @@ __all__ = ["compare"]
 @click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
 @click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@json_option
 @verbosity
 def compare(
     logs: tuple[Path, ...],
@@ -67,6 +71,7 @@ def compare(
     skip_bad: bool,
     no_plots: bool,
     force: bool,
+    as_json: bool,
     quiet: bool,
     verbose: int,
 ) -> None:
@@ -80,24 +85,49 @@ def compare(
     from stiffcli.io import find_logs
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.compare_files import COMPARE_FILES, write_comparison
-    from stiffcli.report.text import comparison_lines
+    from stiffcli.report.json_doc import comparison_document, dumps
+    from stiffcli.report.text import comparison_end_lines
 
     found = find_logs(logs)
     check_output_dir(outdir, force=force, owned=COMPARE_FILES, inputs=found)
-    n_logs = len(found)
-    show_bar = sys.stderr.isatty() and not quiet
-    with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
+    chosen = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION)
+    entries: list[dict[str, Any]] = []
+    with Progress("comparing", "compared", "logs", quiet=quiet, total=len(found)) as progress:
         comparison = compare_logs(
             logs,
-            estimators=estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION),
+            estimators=chosen,
             baseline=baseline,
             user=UserConfig.load(config_path),
             cli=cli,
             jobs=jobs,
             skip_bad=skip_bad,
-            progress=lambda _label: bar.update(1),
+            progress=progress.done,
+            on_log=_each_log(progress, [*chosen, *([baseline] if baseline else [])], entries, quiet, as_json),
         )
     written = write_comparison(comparison, outdir, force=force, plots=not no_plots)
     if not quiet:
-        for line in comparison_lines(comparison, outdir, written):
-            click.echo(line)
+        for line in comparison_end_lines(comparison, outdir, written):
+            say(line, err=as_json)
+    if as_json:
+        say(dumps(comparison_document(comparison, entries, outdir, written)))
+
+
+def _each_log(
+    progress: Progress, estimators: list[str], entries: list[dict[str, Any]], quiet: bool, as_json: bool
+) -> Callable[[list[Any]], None]:
+    """What ``compare`` does as each log is done: print its lines (on stderr with --json), and keep
+    its entry of the --json document."""
+    from stiffcli.app.estimate import estimator_names
+    from stiffcli.report.json_doc import comparison_entry
+    from stiffcli.report.text import log_comparison_lines
+
+    names = estimator_names(estimators)  # the order compare_logs gives them, baseline last
+
+    def on_log(done: list[Any]) -> None:
+        if as_json:
+            entries.extend(comparison_entry(lc) for lc in done)
+        if not quiet:
+            for line in [line for lc in done for line in log_comparison_lines(lc, names)]:
+                progress.echo(line, err=as_json)
+
+    return on_log

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -12,10 +13,12 @@ from stiffcli.cli.options import (
     command_line,
     config_option,
     estimator_options,
+    json_option,
     reading_options,
     setup_logging,
     verbosity,
 )
+from stiffcli.cli.progress import say
 from stiffcli.errors import StiffcliError
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
@@ -65,6 +68,7 @@ def _targets(logs: tuple[Path, ...], outdir: Path | None) -> list[Path]:
 )
 @click.option("--no-plots", is_flag=True, help="Do not draw stiffness.png.")
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
+@json_option
 @verbosity
 def estimate(
     logs: tuple[Path, ...],
@@ -79,6 +83,7 @@ def estimate(
     online: bool,
     no_plots: bool,
     force: bool,
+    as_json: bool,
     quiet: bool,
     verbose: int,
 ) -> None:
@@ -87,11 +92,10 @@ def estimate(
     setup_logging(quiet, verbose)
     cli = command_line(signals, axis, time_source, resample, anne_model)
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
-    from stiffcli.app.estimate import estimate_log
     from stiffcli.config import UserConfig
     from stiffcli.io.atomic import check_output_dir
-    from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
-    from stiffcli.report.text import estimate_lines, source_lines, warning_lines
+    from stiffcli.report.estimate_files import OUTPUT_FILES
+    from stiffcli.report.json_doc import dumps, estimate_document
 
     targets = _targets(logs, outdir)
     for target in targets:
@@ -99,24 +103,91 @@ def estimate(
     user = UserConfig.load(config_path)
     big = sum(p.stat().st_size for p in logs if p.is_file()) > _BIG_LOG_BYTES
     show_bar = sys.stderr.isatty() and not quiet and (len(logs) > 1 or big)
-    results = []
+    entries: list[dict[str, Any]] = []
     with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
-        for path in logs:
-            bar.label = f"estimating {path.name}"
-            results.append(estimate_log(path, estimators=estimators or None, user=user, cli=cli, online=online))
-            bar.update(1)
-        for result, target in zip(results, targets, strict=True):
-            bar.label = f"writing {target}"
-            write_estimate_outputs(result, target, plots=not no_plots, force=force)
-            bar.update(1)
-    if quiet:
-        return
-    for result, target in zip(results, targets, strict=True):
+        for i, (path, target) in enumerate(zip(logs, targets, strict=True)):
+            try:
+                entry = _estimate_one(
+                    path,
+                    target,
+                    bar,
+                    estimators=estimators,
+                    user=user,
+                    cli=cli,
+                    online=online,
+                    plots=not no_plots,
+                    force=force,
+                    quiet=quiet,
+                    as_json=as_json,
+                )
+            except StiffcliError as err:
+                said = _after(err, path, targets[:i], logs[i + 1 :])
+                if said is err:
+                    raise
+                raise said from err
+            if as_json:
+                entries.append(entry)
+    if as_json:
+        say(dumps(estimate_document(entries)))
+
+
+def _estimate_one(
+    path: Path,
+    target: Path,
+    bar: Any,
+    *,
+    estimators: tuple[str, ...],
+    user: Any,
+    cli: Any,
+    online: bool,
+    plots: bool,
+    force: bool,
+    quiet: bool,
+    as_json: bool,
+) -> dict[str, Any]:
+    """Estimate one log, write its folder and print its lines (on stderr with --json); its entry of
+    the --json document. Nothing of the log is kept after it: memory does not grow with the logs."""
+    from stiffcli.app.estimate import estimate_log
+    from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
+    from stiffcli.report.json_doc import estimate_entry
+    from stiffcli.report.text import estimate_lines, source_lines, warning_lines
+
+    bar.label = f"estimating {path.name}"
+    result = estimate_log(path, estimators=estimators or None, user=user, cli=cli, online=online)
+    bar.update(1)
+    bar.label = f"writing {target}"
+    write_estimate_outputs(result, target, plots=plots, force=force)
+    bar.update(1)
+    warnings = list(warning_lines(result))
+    if not quiet:
+        if not bar.hidden:
+            click.echo("\r\033[K", nl=False, err=True)  # clear the bar's line for the results
         lines = estimate_lines(result, target)
-        click.echo(next(lines))
+        say(next(lines), err=as_json)
         for line in source_lines(result):
             log.info(line)
         for line in lines:
-            click.echo(line)
-        for line in warning_lines(result):  # on stderr; -q returned above (summary.json keeps them)
+            say(line, err=as_json)
+        for line in warnings:  # on stderr; not with -q (summary.json keeps them)
             log.warning(f"Warning: {line}")
+        bar.render_progress()
+    if not as_json:
+        return {}
+    files = [name for name in OUTPUT_FILES if (target / name).is_file()]
+    return estimate_entry(result, target, files, warnings)
+
+
+def _after(err: StiffcliError, path: Path, written: list[Path], rest: tuple[Path, ...]) -> StiffcliError:
+    """The error of a log in the middle of several: it names the log, the folders of the logs
+    before it (which stay written) and the logs after it (not estimated)."""
+    if not written and not rest:
+        return err
+    text = str(err) if str(path) in str(err) else f"{path}: {err}"
+    if written:
+        n = len(written)
+        text += f"; kept the outputs of the {n} log{'s' if n > 1 else ''} before it: " + ", ".join(
+            f"{t}/" for t in written
+        )
+    if rest:
+        text += "; not estimated: " + ", ".join(str(p) for p in rest)
+    return type(err)(text)

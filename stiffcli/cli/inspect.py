@@ -47,6 +47,7 @@ def inspect(
     from stiffcli.report.text import inspect_text
 
     info = inspect_log(log_path, user=UserConfig.load(config_path), cli=cli)
-    if quiet:
-        return
-    click.echo(json.dumps(dataclasses.asdict(info), indent=2) if as_json else inspect_text(info))
+    if as_json:  # the document a script asked for, with -q too
+        click.echo(json.dumps(dataclasses.asdict(info), indent=2))
+    elif not quiet:
+        click.echo(inspect_text(info))

@@ -19,6 +19,7 @@ __all__ = [
     "command_line",
     "config_option",
     "estimator_options",
+    "json_option",
     "pairs",
     "reading_options",
     "setup_logging",
@@ -152,6 +153,17 @@ def verbosity(command: F) -> F:
         ],
         command,
     )
+
+
+def json_option(command: F) -> F:
+    """--json: one JSON document on standard output, the text for people on standard error."""
+    return click.option(
+        "--json",
+        "as_json",
+        is_flag=True,
+        help="Print one JSON document for scripts on standard output (see docs/cli.md); the text goes to "
+        "standard error. Errors still print one Error: line and nothing on standard output.",
+    )(command)
 
 
 def setup_logging(quiet: bool, verbose: int) -> None:

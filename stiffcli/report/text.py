@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,7 +13,7 @@ from stiffcli.io import sidecar_path
 if TYPE_CHECKING:  # the results rendered here; each command imports only its own application module
     from stiffcli.analysis.summary import EstimateSummary
     from stiffcli.anne.train import TrainReport
-    from stiffcli.app.compare import Comparison
+    from stiffcli.app.compare import Comparison, LogComparison
     from stiffcli.app.estimate import EstimateResult
     from stiffcli.app.inspect import CsvInspection, MessageLogInspection
     from stiffcli.app.simulate import SimulatedPalpation, SimulatedRun
@@ -22,9 +22,11 @@ if TYPE_CHECKING:  # the results rendered here; each command imports only its ow
     from stiffcli.sim import SuiteResult
 
 __all__ = [
+    "comparison_end_lines",
     "comparison_lines",
     "estimate_lines",
     "inspect_text",
+    "log_comparison_lines",
     "simulated_line",
     "source_lines",
     "suite_line",
@@ -110,17 +112,28 @@ def comparison_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iter
     """The lines ``compare`` prints: one per log and estimator (its episode median, or a summary of
     its episode medians: each episode's is in metrics.csv), then the files."""
     for lc in comp.logs:
-        for name in comp.estimators:
-            if name in lc.unavailable:  # its first clause says why (the whole reason is in summary.json)
-                yield f"{lc.label}: {name} not run: {lc.unavailable[name].split('; ')[0]}"
-                continue
-            med = lc.metrics[name].get("episode_medians") or []
-            if not med:
-                yield f"{lc.label}: {name} no contact"
-            elif len(med) == 1:
-                yield f"{lc.label}: {name} {'–' if med[0] is None else f'{med[0]:.0f}'} N/m"
-            else:
-                yield f"{lc.label}: {name} {_episodes_text(med)} over {len(med)} episodes"
+        yield from log_comparison_lines(lc, comp.estimators)
+    yield from comparison_end_lines(comp, outdir, written)
+
+
+def log_comparison_lines(lc: LogComparison, estimators: Sequence[str]) -> Iterator[str]:
+    """The lines of one log of ``compare``, one per estimator of ``estimators`` (baseline last),
+    printed as soon as that log is done."""
+    for name in estimators:
+        if name in lc.unavailable:  # its first clause says why (the whole reason is in summary.json)
+            yield f"{lc.label}: {name} not run: {lc.unavailable[name].split('; ')[0]}"
+            continue
+        med = lc.metrics[name].get("episode_medians") or []
+        if not med:
+            yield f"{lc.label}: {name} no contact"
+        elif len(med) == 1:
+            yield f"{lc.label}: {name} {'–' if med[0] is None else f'{med[0]:.0f}'} N/m"
+        else:
+            yield f"{lc.label}: {name} {_episodes_text(med)} over {len(med)} episodes"
+
+
+def comparison_end_lines(comp: Comparison, outdir: Path, written: list[str]) -> Iterator[str]:
+    """The last lines of ``compare``: the logs left out, then the files written."""
     for path, why in comp.skipped.items():
         yield f"left out {path}: {why}"
     pictures = sum(w.endswith(".png") for w in written)
