@@ -67,7 +67,11 @@ def test_compare_prints_each_logs_results_before_it_reads_the_next(two_logs, tmp
     assert stdout.splitlines() == [line for line in result.stdout.splitlines() if line.startswith("a: ")]
     assert [line.split(": ")[1].split()[0] for line in stdout.splitlines()] == ["coba", "rls"]
     assert stderr.splitlines() == ["compared 1/2 logs: a"]  # not a terminal: one line per finished log
-    assert result.stderr.splitlines() == ["compared 1/2 logs: a", "compared 2/2 logs: b"]
+    assert result.stderr.splitlines() == [
+        "compared 1/2 logs: a",
+        "compared 2/2 logs: b",
+        f"writing the report into {out}/",
+    ]
     assert result.stdout.splitlines()[-1].startswith(f"wrote {out}/ (")
 
 
@@ -83,6 +87,7 @@ def test_compare_skipped_logs_count_as_finished(two_logs, tmp_path):
         "compared 1/3 logs: a",
         "compared 2/3 logs: b",
         "compared 3/3 logs: c",
+        f"writing the report into {tmp_path / 'cmp'}/",
     ]
     assert result.stdout.splitlines()[-2].startswith(f"left out {two_logs / 'c.csv'}: ")
 
@@ -224,3 +229,22 @@ def test_a_reader_that_stops_reading_does_not_stop_the_work(two_logs, tmp_path):
     os.close(write_end)
     assert (out / "summary.json").is_file() and (out / "report.md").is_file()
     assert (tmp_path / "est" / "b" / "summary.json").is_file()
+
+
+def test_compare_says_it_writes_the_report_before_it_does(two_logs, tmp_path, monkeypatch):
+    """The pictures and the report take seconds after the last log: that is said before, too."""
+    import stiffcli.report.compare_files as compare_files
+
+    real = compare_files.write_comparison
+    seen = []
+
+    def spy(*args, **kwargs):
+        seen.append(_printed()[1])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(compare_files, "write_comparison", spy)
+    out = tmp_path / "cmp"
+    result = ok(invoke("compare", two_logs, "-e", "rls", "--no-plots", "-o", out))
+    assert seen == [f"compared 1/2 logs: a\ncompared 2/2 logs: b\nwriting the report into {out}/\n"]
+    assert result.stderr == seen[0]
+    assert ok(invoke("compare", two_logs, "-e", "rls", "--no-plots", "-q", "-o", tmp_path / "q")).stderr == ""

@@ -104,6 +104,8 @@ def compare(
             progress=progress.done,
             on_log=_each_log(progress, [*chosen, *([baseline] if baseline else [])], entries, quiet, as_json),
         )
+    if not quiet:  # the pictures and the report take a while after the last log
+        say(f"writing the report into {outdir}/", err=True)
     written = write_comparison(comparison, outdir, force=force, plots=not no_plots)
     if not quiet:
         for line in comparison_end_lines(comparison, outdir, written):
