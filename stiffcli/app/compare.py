@@ -219,10 +219,10 @@ def compare_logs(
     An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
     read stops the comparison, or with ``skip_bad`` is left out and reported.
 
-    The logs stream: ``on_log`` gets each log's entries as soon as they are complete, in the order
-    given, and without ``keep_traces`` the comparison keeps them without their traces, so that one
-    log at a time (per worker) is held whole. A log for which ``done(path, label)`` is true is not
-    estimated: it is listed in ``Comparison.resumed``.
+    The logs stream: ``on_log`` gets each log's entries (one per axis) as soon as they are complete,
+    in the order given (not for a log left out; ``progress`` gets every log's label), and without
+    ``keep_traces`` the comparison keeps them without their traces: one log at a time (per worker)
+    is held whole. A log for which ``done(path, label)`` is true is not estimated (``resumed``).
 
     Raises:
         StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
@@ -237,8 +237,9 @@ def compare_logs(
     skipped: dict[str, str] = {}
 
     def take(task: _Task, run: Callable[[], list[LogComparison]]) -> None:
+        done: list[LogComparison] = []
         try:
-            entries = run()
+            done = run()
         except StiffcliError as err:
             if not skip_bad:
                 if len(every) == 1:
@@ -247,9 +248,9 @@ def compare_logs(
                 raise type(err)(f"{named}; pass --skip-bad to compare the other logs without it") from err
             skipped[str(task.path)] = str(err)
         else:
-            if on_log:
-                on_log(entries)
-            results.extend(entries if keep_traces else [e.without_traces() for e in entries])
+            if on_log and done:
+                on_log(done)
+            results.extend(done if keep_traces else [e.without_traces() for e in done])
         if progress:
             progress(task.label)
 

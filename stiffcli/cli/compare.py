@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -15,15 +14,19 @@ from stiffcli.cli.options import (
     command_line,
     config_option,
     estimator_options,
+    json_option,
     plot_options,
     reading_options,
     setup_logging,
     verbosity,
 )
+from stiffcli.cli.progress import Progress, say
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
 if TYPE_CHECKING:
+    from stiffcli.app.compare import Comparison
     from stiffcli.config import CommandLine, UserConfig
+    from stiffcli.report.compare_files import ComparisonWriter
     from stiffcli.report.store import ResultsStore, RunInfo
 
 __all__ = ["compare"]
@@ -71,6 +74,7 @@ __all__ = ["compare"]
     help="Go on with an earlier run into the same output folder and store: skip the logs already in the store "
     "with this configuration, estimate the others and rebuild the report.",
 )
+@json_option
 @verbosity
 def compare(
     logs: tuple[Path, ...],
@@ -91,6 +95,7 @@ def compare(
     force: bool,
     store: Path | None,
     resume: bool,
+    as_json: bool,
     quiet: bool,
     verbose: int,
 ) -> None:
@@ -106,7 +111,6 @@ def compare(
     from stiffcli.io import find_logs
     from stiffcli.report.compare_files import ComparisonWriter
     from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo
-    from stiffcli.report.text import comparison_lines
 
     found = find_logs(logs)
     names, user = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION), UserConfig.load(config_path)
@@ -117,26 +121,32 @@ def compare(
     writer = ComparisonWriter(
         outdir, results, run, _keys(run, user, cli), force=force or resume, plots=not no_plots, pictures=pictures
     )
-    hidden = not sys.stderr.isatty() or quiet
-    progress = click.progressbar(length=len(found), label="comparing", file=sys.stderr, hidden=hidden)
-    with writer.keeping(), progress as bar:
+    entries: list[dict[str, Any]] = []
+    with writer.keeping(), Progress("comparing", "compared", "logs", quiet=quiet, total=len(found)) as progress:
+        on_log = _each_log(progress, writer, run.estimators, entries, quiet=quiet, as_json=as_json)
         comparison = compare_logs(
-            logs,
-            estimators=names,
-            baseline=baseline,
-            user=user,
-            cli=cli,
-            jobs=jobs,
-            skip_bad=skip_bad,
-            progress=lambda _label: bar.update(1),
-            on_log=writer.take,
-            keep_traces=False,
-            done=writer.done if resume else None,
-        )
+            logs, estimators=names, baseline=baseline, user=user, cli=cli, jobs=jobs, skip_bad=skip_bad,
+            progress=progress.done, on_log=on_log, keep_traces=False, done=writer.done if resume else None,
+        )  # fmt: skip
+    _finish(writer, comparison, entries, quiet=quiet, as_json=as_json)
+
+
+def _finish(
+    writer: ComparisonWriter, comparison: Comparison, entries: list[dict[str, Any]], *, quiet: bool, as_json: bool
+) -> None:
+    """Write the report and print the last lines (and the --json document)."""
+    from stiffcli.report.json_doc import comparison_document, dumps
+    from stiffcli.report.text import comparison_end_lines
+
+    outdir = writer.outdir
+    if not quiet:  # the pictures and the report take a while after the last log
+        say(f"writing the report into {outdir}/", err=True)
     written = writer.finish(comparison)
     if not quiet:
-        for line in comparison_lines(comparison, outdir, written):
-            click.echo(line)
+        for line in comparison_end_lines(comparison, outdir, written):
+            say(line, err=as_json)
+    if as_json:
+        say(dumps(comparison_document(comparison, entries, outdir, written)))
 
 
 def _check_outputs(
@@ -171,3 +181,28 @@ def _keys(run: RunInfo, user: UserConfig, cli: CommandLine) -> Callable[[Path], 
         return cache[path]
 
     return keys
+
+
+def _each_log(
+    progress: Progress,
+    writer: ComparisonWriter,
+    estimators: tuple[str, ...],
+    entries: list[dict[str, Any]],
+    *,
+    quiet: bool,
+    as_json: bool,
+) -> Callable[[list[Any]], None]:
+    """What ``compare`` does as each log is done: write its pictures and its part of the results
+    store, print its lines (on stderr with --json), and keep its entry of the --json document."""
+    from stiffcli.report.json_doc import comparison_entry
+    from stiffcli.report.text import log_comparison_lines
+
+    def on_log(done: list[Any]) -> None:
+        writer.take(done)
+        if as_json:
+            entries.extend(comparison_entry(lc) for lc in done)
+        if not quiet:
+            for line in [line for lc in done for line in log_comparison_lines(lc, estimators)]:
+                progress.echo(line, err=as_json)
+
+    return on_log

@@ -289,11 +289,7 @@ def _stored(rows: list[dict[str, Any]]) -> StoredLog:
         tracking = LogComparison(path=entry.path, label=entry.label, axis=entry.axis, tracking=entry.tracking)
         tracking.force_t, tracking.force = t, force if force.size else None
         tracking.reference, tracking.designed = (ref if ref.size else None), (designed if designed.size else None)
-    points = {
-        r["estimator"]: list(zip(*(r[c] or [] for c in _SCATTER), strict=True))
-        for r in rows
-        if r["available"]
-    }
+    points = {r["estimator"]: list(zip(*(r[c] or [] for c in _SCATTER), strict=True)) for r in rows if r["available"]}
     scatter = _scatter_stand_in(entry, points)
     return StoredLog(entry, scatter, tracking, first["content_hash"], first["config_hash"])
 
