@@ -1,18 +1,24 @@
-"""CSV speed: the whole ``stiffcli estimate -e coba`` on a one-hour log against pandas ``read_csv``.
+"""CSV speed: the whole ``stiffcli estimate -e coba --no-plots`` on one-hour logs against pandas ``read_csv``.
 
-Writes a one-hour 833 Hz CSV log (3,000,000 rows by default; the columns of the shipped
-sample_logs/*.csv: t, force, command, reference, position, active_state, nominal_stiffness,
-stiffness) with its sidecar into a temporary folder, then times, in this one run:
+Writes two one-hour 833 Hz CSV logs (3,000,000 rows by default) with their sidecars into a
+temporary folder:
 
-- pandas ``read_csv`` on that file (default C engine, default options; best of ``--repeat``);
-- the command ``stiffcli estimate -e coba LOG -o OUT`` as a **subprocess** (interpreter start-up,
-  imports, reading, checks, COBA, estimates.csv, summary.json and stiffness.png; best of
-  ``--repeat``),
+- the three-column log of a force controller's own recording: t, force, command;
+- the eight-column log of the shipped sample_logs/*.csv: t, force, command, reference, position,
+  active_state, nominal_stiffness, stiffness;
 
-and prints both, their ratio and PASS/FAIL against the bound (6x):
+then times, per log and in this one run, alternating (so load from other work falls on both):
 
-    python benchmarks/bench_estimate_csv.py [--rows 3000000] [--repeat 3] [--no-plots]
+- pandas ``read_csv`` on that file (default C engine, default options);
+- the command ``stiffcli estimate -e coba LOG -o OUT --no-plots`` as a **subprocess** (interpreter
+  start-up, imports, reading, checks, COBA, the summary, estimates.csv and summary.json),
 
+``--repeat`` times each, and prints the best and the median of each, the ratio of the bests and
+PASS/FAIL against the bound (4x) for both logs; the exit status is 1 if a log misses it:
+
+    python benchmarks/bench_estimate_csv.py [--rows 3000000] [--repeat 5] [--plots]
+
+``--plots`` also draws stiffness.png (matplotlib's import and the figure: not part of the bound).
 The log is a seeded 20 s teleoperation run of the simulator (stiffness 1000 N/m, sensor noise
 0.04 N) tiled to the length, on a uniform time base, so it passes every time-stamp check.
 """
@@ -21,19 +27,22 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from _timing import best
 
-BOUND = 6.0
+BOUND = 4.0
+LOGS = {"three-column": ("force", "command"), "eight-column": None}
 
 
-def _write_log(path: Path, rows: int) -> None:
+def _write_logs(folder: Path, rows: int) -> dict[str, Path]:
+    """One log per entry of LOGS, ``rows`` long, each with its sidecar."""
     from stiffcli.config import dump_toml
     from stiffcli.io.csv import write_csv_log
     from stiffcli.model import ModelParams
@@ -48,55 +57,79 @@ def _write_log(path: Path, rows: int) -> None:
     base = simulate(config)
     reps = -(-rows // base.t.shape[0])
     signals = {k: np.tile(v, reps)[:rows] for k, v in base.signals.items()}
-    write_csv_log(path, time_base(rows, model.ts), signals)
-    path.with_suffix(".toml").write_text(dump_toml(sim_tables(config, "teleop")))
+    paths = {}
+    for name, keep in LOGS.items():
+        path = folder / f"{name}-{rows}.csv"
+        write_csv_log(path, time_base(rows, model.ts), {k: v for k, v in signals.items() if keep is None or k in keep})
+        path.with_suffix(".toml").write_text(dump_toml(sim_tables(config, "teleop")))
+        paths[name] = path
+    return paths
+
+
+def _wall(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _command(log: Path, out: Path, *, plots: bool) -> Callable[[], object]:
+    cli = [sys.executable, "-m", "stiffcli", "estimate", "-e", "coba", str(log), "-q", "--force", "-o", str(out)]
+    if not plots:
+        cli.append("--no-plots")
+    return lambda: subprocess.run(cli, check=True, env={**os.environ, "MPLBACKEND": "Agg"})
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rows", type=int, default=3_000_000)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--no-plots", action="store_true", help="pass --no-plots to stiffcli estimate")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--plots", action="store_true", help="let stiffcli estimate draw stiffness.png too")
     args = ap.parse_args()
 
     import pandas as pd
 
     with tempfile.TemporaryDirectory(prefix="stiffcli-bench-") as tmp:
-        log = Path(tmp) / "hour.csv"
         t0 = time.perf_counter()
-        _write_log(log, args.rows)
-        print(f"log: {args.rows} rows, {log.stat().st_size / 1e6:.0f} MB (written in {time.perf_counter() - t0:.1f} s)")
+        logs = _write_logs(Path(tmp), args.rows)
+        sizes = ", ".join(f"{name} {p.stat().st_size / 1e6:.0f} MB" for name, p in logs.items())
+        print(f"logs: {args.rows} rows; {sizes} (written in {time.perf_counter() - t0:.1f} s)")
+        (Path(tmp) / "small").mkdir()
+        small = _write_logs(Path(tmp) / "small", 2000)
 
-        t_pandas = best(lambda: pd.read_csv(log), args.repeat)
+        times: dict[tuple[str, str], list[float]] = {}
+        written: dict[str, list[str]] = {}
+        for _ in range(args.repeat):
+            for name, log in logs.items():
+                out = Path(tmp) / f"out-{name}"
+                times.setdefault((name, "read_csv"), []).append(_wall(lambda log=log: pd.read_csv(log)))
+                times.setdefault((name, "estimate"), []).append(_wall(_command(log, out, plots=args.plots)))
+                written[name] = sorted(p.name for p in out.iterdir())
+                # what does not depend on the log's length: start-up, imports
+                times.setdefault((name, "fixed"), []).append(
+                    _wall(_command(small[name], Path(tmp) / "small-out", plots=args.plots))
+                )
 
-        cli = [sys.executable, "-m", "stiffcli", "estimate", "-e", "coba", str(log), "-q", "--force"]
-        if args.no_plots:
-            cli.append("--no-plots")
-        out = Path(tmp) / "out"
-
-        def run_cli() -> None:
-            subprocess.run([*cli, "-o", str(out)], check=True, env={**os.environ, "MPLBACKEND": "Agg"})
-
-        t_cli = best(run_cli, args.repeat)
-        written = sorted(p.name for p in out.iterdir())
-
-        # what does not depend on the log's length: start-up, imports, the first figure
-        small = Path(tmp) / "small.csv"
-        _write_log(small, 2000)
-        small_cli = [str(small) if arg == str(log) else arg for arg in cli]
-
-        def run_small() -> None:
-            subprocess.run(
-                [*small_cli, "-o", str(Path(tmp) / "small-out")], check=True, env={**os.environ, "MPLBACKEND": "Agg"}
-            )
-
-        t_small = best(run_small, args.repeat)
-
-    ratio = t_cli / t_pandas
-    print(f"pandas read_csv (C engine)            {t_pandas:7.2f} s")
-    print(f"stiffcli estimate -e coba (subprocess) {t_cli:7.2f} s   wrote {', '.join(written)}")
-    print(f"  of which fixed (the same command on a 2000-row log): {t_small:.2f} s")
-    print(f"ratio estimate / read_csv: {ratio:.2f}x (bound {BOUND:g}x): {'PASS' if ratio <= BOUND else 'FAIL'}")
+    failed = False
+    what = "estimate -e coba" + ("" if args.plots else " --no-plots")
+    print(f"best and median of {args.repeat} runs each [s]; the command runs as a subprocess")
+    for name in logs:
+        read, run, fixed = (times[(name, k)] for k in ("read_csv", "estimate", "fixed"))
+        ratio = min(run) / min(read)
+        failed |= ratio > BOUND
+        print(f"{name} log:")
+        print(f"  {'pandas read_csv (C engine)':38s}{min(read):6.2f}  {statistics.median(read):6.2f}")
+        print(
+            f"  {'stiffcli ' + what:38s}{min(run):6.2f}  {statistics.median(run):6.2f}"
+            f"   wrote {', '.join(written[name])}"
+        )
+        print(
+            f"    of which fixed (the same command on a 2000-row log): {min(fixed):.2f}  {statistics.median(fixed):.2f}"
+        )
+        print(
+            f"  ratio estimate / read_csv: {ratio:.2f}x best, {statistics.median(run) / statistics.median(read):.2f}x"
+            f" median (bound {BOUND:g}x on the best): {'FAIL' if ratio > BOUND else 'PASS'}"
+        )
+    sys.exit(1 if failed else 0)
 
 
 if __name__ == "__main__":
