@@ -1,6 +1,6 @@
 """CSV logs: one row per controller sample, a time column ``t`` [s] and one column per signal.
 
-Reading uses pandas' C parser; writing uses pyarrow's CSV writer: floats in shortest round-trip
+Reading uses pandas' C parser; writing uses polars' CSV writer: floats in shortest round-trip
 form, NaN as an empty cell.
 
 Several task axes: a signal of axis ``x`` is the column ``<signal>_x`` (``force_x``,
@@ -75,8 +75,6 @@ def _numeric(frame: Any, column: str, path: Path, first_row: int = 2) -> np.ndar
     return values
 
 
-_PARALLEL_ROWS = 1 << 20  # tables at least this long are formatted two pieces at a time
-_PIECE_ROWS = 1 << 16  # rows formatted at a time: a few MB of text, which pyarrow's pool reuses
 _CHUNK_ROWS = 1 << 16  # rows parsed at a time by the chunked path (about 8 MB of text)
 # Files up to this size are parsed in one go: pandas' fastest path, peaking at about 3.8 times the
 # log's float arrays (text, tokens and columns at once). Larger files are parsed in chunks of rows,
@@ -299,75 +297,22 @@ def _header(names: Sequence[str]) -> bytes:
 def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray]) -> None:
     """Write a ``t`` column and ``columns`` as CSV to ``sink`` (a path or a binary file object).
 
-    Floats are written in shortest round-trip form (reading them back gives the same float64),
-    NaN as an empty cell.
+    Floats are written in shortest round-trip form by polars' CSV writer (reading them back gives
+    the same float64; ``0.0012``, ``1e-6``, ``800.0``), NaN as an empty cell, infinities as ``inf``.
     """
+    import polars as pl
+
     names = ["t", *columns]
     arrays = [np.asarray(t, dtype=np.float64), *(np.asarray(v, dtype=np.float64) for v in columns.values())]
+    # positional names: the header is written here, quoted as the csv module quotes
+    frame = pl.DataFrame([pl.Series(str(i), a, nan_to_null=True) for i, a in enumerate(arrays)])
     if isinstance(sink, (str, Path)):
         with open(sink, "wb") as fh:
-            _write_rows(fh, _header(names), arrays)
+            fh.write(_header(names))
+            frame.write_csv(fh, include_header=False)
     else:
-        _write_rows(sink, _header(names), arrays)
-
-
-def _write_rows(sink: Any, header: bytes, arrays: Sequence[np.ndarray]) -> None:
-    """The header, then the rows of ``arrays`` (float64, one per column) as CSV text, formatted in
-    pieces of rows so that only a few pieces of text are held at once. A long table is formatted two
-    pieces at a time (formatting floats is most of the cost, and pyarrow releases the GIL), written in
-    order."""
-    sink.write(header)
-    rows = arrays[0].shape[0] if arrays else 0
-    if rows < _PARALLEL_ROWS:
-        for lo in range(0, rows, _PIECE_ROWS):
-            sink.write(_rows_text(arrays, lo, min(lo + _PIECE_ROWS, rows)))
-        return
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
-    starts = iter(range(0, rows, _PIECE_ROWS))
-    with ThreadPoolExecutor(2) as pool:
-        pending = deque(
-            pool.submit(_rows_text, arrays, lo, min(lo + _PIECE_ROWS, rows))
-            for _, lo in zip(range(2), starts, strict=False)
-        )
-        while pending:
-            piece = pending.popleft().result()
-            nxt = next(starts, None)
-            if nxt is not None:
-                pending.append(pool.submit(_rows_text, arrays, nxt, min(nxt + _PIECE_ROWS, rows)))
-            sink.write(piece)
-
-
-def _rows_text(arrays: Sequence[np.ndarray], lo: int, hi: int) -> Any:
-    """Rows lo..hi-1 of ``arrays`` as CSV text (a pyarrow buffer)."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    table = pa.table({str(i): _column_text(a[lo:hi]) for i, a in enumerate(arrays)})
-    out = pa.BufferOutputStream()
-    # numbers never need quotes; "none" also keeps the pre-formatted text columns unquoted
-    pacsv.write_csv(table, out, pacsv.WriteOptions(include_header=False, batch_size=1 << 16, quoting_style="none"))
-    return out.getvalue()
-
-
-def _column_text(values: np.ndarray) -> Any:
-    """A column for pyarrow's CSV writer: NaN as null. A column that mostly repeats its previous
-    value (a held estimate, a constant nominal stiffness) is formatted once per run of equal bits and
-    the text repeated, which is the same text at a fraction of the cost."""
-    import pyarrow as pa
-
-    n = values.shape[0]
-    if n >= 64:
-        bits = values.view(np.int64)  # equal bits, so -0.0 and 0.0 stay apart
-        starts = np.flatnonzero(bits[1:] != bits[:-1]) + 1
-        if starts.size < n // 4:
-            import pyarrow.compute as pc
-
-            starts = np.concatenate([[0], starts])
-            text = pc.cast(pa.array(values[starts], from_pandas=True), pa.string())
-            return text.take(np.repeat(np.arange(starts.size), np.diff(np.append(starts, n))))
-    return pa.array(values, from_pandas=True)  # NaN -> null
+        sink.write(_header(names))
+        frame.write_csv(sink, include_header=False)
 
 
 def csv_text(t: np.ndarray, columns: Mapping[str, np.ndarray]) -> str:

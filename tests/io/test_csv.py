@@ -76,7 +76,7 @@ def test_csv_text_puts_t_first_and_keeps_given_columns():
 
 def test_csv_text_writes_nan_as_an_empty_cell_and_quotes_odd_names():
     text = csv_text(np.array([0.0, TS]), {"a,b": np.array([np.nan, 1.5]), "c": np.array([np.inf, -0.0])})
-    assert text.splitlines() == ['t,"a,b",c', "0,,inf", "0.0012,1.5,-0"]
+    assert text.splitlines() == ['t,"a,b",c', "0.0,,inf", "0.0012,1.5,-0.0"]
 
 
 def test_writer_is_exact_on_a_long_log(tmp_path):
@@ -186,66 +186,6 @@ def test_read_log_without_sidecar_has_no_meta(tmp_path, sim):
     write_csv_log(path, sim.t, sim.signals)
     log = read_log(path)
     assert log.meta == {} and log.notes == ()
-
-
-def test_long_tables_are_written_in_pieces_with_the_same_bytes(monkeypatch):
-    """Long tables are formatted two pieces at a time: the text must not depend on it."""
-    import io as _io
-
-    import stiffcli.io.csv as csv_module
-
-    rng = np.random.default_rng(8)
-    n = 1000
-    t = np.arange(n) * 0.0012
-    columns = {"coba": 1000 + rng.standard_normal(n), "coba.quality": np.abs(rng.standard_normal(n))}
-    columns["coba"][[0, 77, 999]] = np.nan
-    whole = _io.BytesIO()
-    csv_module.write_csv_columns(whole, t, columns)
-    monkeypatch.setattr(csv_module, "_PARALLEL_ROWS", 10)
-    monkeypatch.setattr(csv_module, "_PIECE_ROWS", 37)
-    pieces = _io.BytesIO()
-    csv_module.write_csv_columns(pieces, t, columns)
-    assert pieces.getvalue() == whole.getvalue()
-    assert whole.getvalue().count(b"\n") == n + 1
-
-
-@pytest.mark.parametrize("piece_rows", [None, 1000])
-def test_held_values_are_written_as_pyarrow_writes_every_float(monkeypatch, piece_rows):
-    """Columns that repeat their values (held estimates, constant set-points) are formatted once per
-    run: the bytes must be those of pyarrow's writer formatting every float, including runs that
-    cross pieces, NaN runs, 0.0 beside -0.0 and infinities."""
-    import io as _io
-
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    import stiffcli.io.csv as csv_module
-
-    if piece_rows:
-        monkeypatch.setattr(csv_module, "_PIECE_ROWS", piece_rows)
-        monkeypatch.setattr(csv_module, "_PARALLEL_ROWS", 3 * piece_rows)
-    rng = np.random.default_rng(17)
-    n = 20_000
-    levels = rng.standard_normal(40) * 10.0 ** rng.uniform(-300, 300, 40)
-    held = np.repeat(levels, n // 40)
-    held[100:350] = np.nan
-    held[2000:2500:2] = -0.0
-    held[2001:2500:2] = 0.0
-    held[4000:4500], held[4500:5000] = np.inf, -np.inf
-    constant = np.full(n, 1000.0)
-    noise = rng.standard_normal(n)
-    t = np.arange(n) * TS
-    got = _io.BytesIO()
-    csv_module.write_csv_columns(got, t, {"held": held, "constant": constant, "noise": noise})
-    want = _io.BytesIO()
-    want.write(b"t,held,constant,noise\n")
-    table = pa.table(
-        {k: pa.array(v, from_pandas=True) for k, v in zip("abcd", (t, held, constant, noise), strict=True)}
-    )
-    pacsv.write_csv(table, want, pacsv.WriteOptions(include_header=False))
-    assert got.getvalue() == want.getvalue()
-    lines = got.getvalue().decode().splitlines()
-    assert lines[2001].split(",")[1] == "-0" and lines[2002].split(",")[1] == "0"
 
 
 @pytest.mark.parametrize("chunked", [False, True])
