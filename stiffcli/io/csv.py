@@ -82,14 +82,74 @@ _CHUNK_ROWS = 1 << 16  # rows parsed at a time by the chunked path (about 8 MB o
 WHOLE_FILE_BYTES = 1 << 30
 
 
+def _header_names(path: Path, comments: int) -> list[str] | None:
+    """The header's cells as the csv module reads them (after ``comments`` lines and any UTF-8
+    byte-order mark), or None where it cannot tell (no header line in the first 1 MiB, not UTF-8)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 20)
+        lines = head.removeprefix(b"\xef\xbb\xbf").decode().splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if len(lines) <= comments + 1:  # the header must be a whole line
+        return None
+    return next(_csv.reader([lines[comments]]))
+
+
+def _plain_numbers(path: Path, comments: int) -> tuple[list[str], dict[str, np.ndarray]] | None:
+    """The columns of a CSV file that holds plain numbers only, read with polars (multi-threaded,
+    and without pandas' start-up); None for anything else, which pandas' reading defines.
+
+    Plain: unique, non-empty header names; every cell of every column a float that polars parses
+    without help (no spaces, no empty cell, no missing field, no text such as ``NA``); no blank
+    line (pandas skips it, polars would make a row of it); no ``-0`` or whole number beyond 2**53
+    in a column of whole numbers (pandas reads it as integers, where -0 is 0). Then the values are
+    pandas' values: both parsers round each number to the nearest float64.
+    """
+    import polars as pl
+
+    names = _header_names(path, comments)
+    if not names or len({name.strip() for name in names}) != len(names) or not all(names):
+        return None
+    try:
+        frame = pl.read_csv(
+            path,
+            skip_rows=comments,
+            schema={name: pl.Float64 for name in names},
+            raise_if_empty=True,
+        )
+    except (pl.exceptions.PolarsError, ValueError, OSError, UnicodeDecodeError):
+        return None
+    if frame.columns != names or any(frame.null_count().row(0)):
+        return None
+    columns = {}
+    for name in names:
+        values = frame.get_column(name).to_numpy(writable=True)
+        if _maybe_integers(values):
+            return None
+        columns[name] = values
+    return names, columns
+
+
+def _maybe_integers(values: np.ndarray) -> bool:
+    """Whether pandas may have read the column as integers (every value whole) and then give other
+    floats than the text's: 0.0 for -0, or a rounding of its own beyond 2**53."""
+    negative_zero = np.signbit(values[values == 0]).any()
+    if not negative_zero and not (values.size and np.abs(values).max() >= 2.0**53):
+        return False
+    with np.errstate(invalid="ignore"):
+        return bool(np.all(np.floor(values) == values))
+
+
 class _Table:
     """The columns of a CSV file, converted to float arrays on demand.
 
-    The file is parsed with pandas' default C parser: in one go up to ``WHOLE_FILE_BYTES``, else in
-    chunks of rows with each numeric column kept as float64 pieces, so memory stays near the size
-    of the arrays themselves on long logs. A used column that did not parse as numbers (in every
-    chunk) sends the reading to the whole-file path with ``skipinitialspace``, whose values and
-    errors (naming the value and its row) define the format.
+    A file of plain numbers up to ``WHOLE_FILE_BYTES`` is read by polars (``_plain_numbers``).
+    Every other file is parsed with pandas' default C parser: in one go up to ``WHOLE_FILE_BYTES``,
+    else in chunks of rows with each numeric column kept as float64 pieces, so memory stays near
+    the size of the arrays themselves on long logs. A used column that did not parse as numbers (in
+    every chunk) sends the reading to the whole-file path with ``skipinitialspace``, whose values
+    and errors (naming the value and its row) define the format.
     """
 
     def __init__(self, path: Path) -> None:
@@ -103,7 +163,13 @@ class _Table:
             size = path.stat().st_size
         except OSError:
             size = 0  # the reading says what is wrong
-        if size > WHOLE_FILE_BYTES:
+        plain = _plain_numbers(path, self.comments) if 0 < size <= WHOLE_FILE_BYTES else None
+        if plain is not None:
+            names, columns = plain
+            self.columns: list[str] = [name.strip() for name in names]
+            self._pieces = dict(zip(self.columns, columns.values(), strict=True))
+            self.rows = next(iter(columns.values())).shape[0]
+        elif size > WHOLE_FILE_BYTES:
             self._read_chunks()
         else:
             self._read(skipinitialspace=False)
@@ -138,7 +204,7 @@ class _Table:
         if columns is None:  # a header and no rows: the whole-file path gives the columns
             self._read(skipinitialspace=False)
             return
-        self.columns: list[str] = columns
+        self.columns = columns
         self.rows = rows
 
     def _read(self, *, skipinitialspace: bool) -> None:
@@ -163,14 +229,14 @@ class _Table:
         Raises:
             LogFormatError: a value that is not a number (naming the value and its row).
         """
-        import pandas as pd
-
         pieces = self._pieces.get(column)
         if self._frame is None and pieces is not None:
             if isinstance(pieces, list):
                 pieces = np.concatenate(pieces) if pieces else np.empty(0)
                 self._pieces[column] = pieces  # the pieces are freed
             return pieces
+        import pandas as pd
+
         if self._frame is None:
             self._pieces = {}
             self._read(skipinitialspace=False)
@@ -300,19 +366,31 @@ def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray
     Floats are written in shortest round-trip form by polars' CSV writer (reading them back gives
     the same float64; ``0.0012``, ``1e-6``, ``800.0``), NaN as an empty cell, infinities as ``inf``.
     """
-    import polars as pl
-
     names = ["t", *columns]
     arrays = [np.asarray(t, dtype=np.float64), *(np.asarray(v, dtype=np.float64) for v in columns.values())]
-    # positional names: the header is written here, quoted as the csv module quotes
-    frame = pl.DataFrame([pl.Series(str(i), a, nan_to_null=True) for i, a in enumerate(arrays)])
     if isinstance(sink, (str, Path)):
         with open(sink, "wb") as fh:
-            fh.write(_header(names))
-            frame.write_csv(fh, include_header=False)
+            _write_rows(fh, _header(names), arrays)
     else:
-        sink.write(_header(names))
-        frame.write_csv(sink, include_header=False)
+        _write_rows(sink, _header(names), arrays)
+
+
+_PIECE_ROWS = 1 << 17  # rows handed to polars at a time: its copies (NaN as null) stay a few MB
+
+
+def _write_rows(sink: Any, header: bytes, arrays: Sequence[np.ndarray]) -> None:
+    """The header, then the rows of ``arrays`` (float64, one per column) as CSV text, a piece of
+    rows at a time (polars formats each piece on every core, without the GIL)."""
+    import polars as pl
+
+    sink.write(header)
+    rows = arrays[0].shape[0] if arrays else 0
+    for lo in range(0, rows, _PIECE_ROWS):
+        # positional names: the header is written above, quoted as the csv module quotes
+        piece = pl.DataFrame(
+            [pl.Series(str(i), a[lo : lo + _PIECE_ROWS], nan_to_null=True) for i, a in enumerate(arrays)]
+        )
+        piece.write_csv(sink, include_header=False)
 
 
 def csv_text(t: np.ndarray, columns: Mapping[str, np.ndarray]) -> str:

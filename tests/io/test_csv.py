@@ -234,3 +234,79 @@ def test_rows_named_in_errors_count_the_comment_lines(tmp_path):
     nan.write_text("\n".join(lines) + "\n")
     with pytest.raises(BadSamplesError, match=r"the first at row 10 "):
         estimate_log(nan)
+
+
+_VARIANTS = {
+    "plain": b"t,force,command\n0,1.5,-2\n0.0012,2.5e-3,3\n",
+    "integers": b"t,force,command\n0,1,-2\n1,2,3\n",
+    "negative zero in integers": b"t,force,command\n0,-0,1\n1,2,3\n",
+    "negative zero in floats": b"t,force,command\n0,-0.0,1\n1,2.5,3\n",
+    "negative zero beside fractions": b"t,force,command\n0,-0,1\n1,2.5,3\n",
+    "negative zero beside whole floats": b"t,force,command\n0,-0,1\n1,2.0,3\n",
+    "whole numbers beyond 2**53": b"t,force,command\n0,9007199254740993,1\n1,18446744073709551617,3\n",
+    "a whole float beyond 2**53": b"t,force,command\n0,9007199254740993.0,1\n1,2,3\n",
+    "extreme": b"t,force,command\n0,5e-324,1.7976931348623157e308\n1,1e400,-1e-400\n",
+    "nan and inf": b"t,force,command\n0,nan,inf\n1,NaN,-inf\n2,Infinity,-Infinity\n",
+    "na text": b"t,force,command\n0,NA,1\n1,2,3\n",
+    "empty cell": b"t,force,command\n0,,1\n1,2,3\n",
+    "missing field": b"t,force,command\n0,1\n1,2,3\n",
+    "extra field": b"t,force,command\n0,1,2,3\n1,2,3\n",
+    "blank line": b"t,force,command\n0,1,2\n\n1,2,3\n",
+    "spaces": b"t, force ,command\n0, 1.5,2 \n1,2,3\n",
+    "quoted": b't,"force",command\n0,"1.5",2\n1,2,3\n',
+    "crlf": b"t,force,command\r\n0,1.5,2\r\n1,2,3\r\n",
+    "bom and comments": b"\xef\xbb\xbf# robot\n# units\nt,force,command\n0,1.5,2\n1,2,3\n",
+    "text in a column": b"t,force,command,label\n0,1.5,2,left\n1,2,3,right\n",
+    "text in force": b"t,force,command\n0,abc,2\n1,2,3\n",
+    "duplicate names": b"t,force,force\n0,1,2\n1,2,3\n",
+    "empty name": b"t,force,\n0,1,2\n1,2,3\n",
+    "header only": b"t,force,command\n",
+    "no final newline": b"t,force,command\n0,1.5,2\n1,2,3",
+    "booleans": b"t,force,command\n0,True,2\n1,False,3\n",
+    "hex": b"t,force,command\n0,0x10,2\n1,2,3\n",
+}
+
+
+@pytest.mark.parametrize("name", list(_VARIANTS))
+def test_plain_number_files_read_by_polars_as_pandas_reads_them(tmp_path, monkeypatch, name):
+    """polars reads files of plain numbers; every file must give what pandas' reading gives: the
+    same values to the bit (-0.0 apart from 0.0), rows and notes, or the same error."""
+    import stiffcli.io.csv as csv_module
+
+    path = tmp_path / "log.csv"
+    path.write_bytes(_VARIANTS[name])
+
+    def read():
+        try:
+            log = read_csv_log(path)
+        except LogFormatError as err:
+            return type(err), str(err)
+        arrays = {"t": log.t, **log.signals}
+        bits = {
+            k: (np.isnan(v).tolist(), np.where(np.isnan(v), 0.0, v).view(np.int64).tolist()) for k, v in arrays.items()
+        }
+        return bits, log.first_row, log.notes, log.sources
+
+    got = read()
+    monkeypatch.setattr(csv_module, "_plain_numbers", lambda path, comments: None)  # pandas only
+    assert got == read()
+
+
+def test_a_log_of_plain_numbers_is_read_by_polars(tmp_path, monkeypatch, sim):
+    """The fast path is taken for the logs stiffcli and controllers write, and gives the values."""
+    import stiffcli.io.csv as csv_module
+
+    signals = {**sim.signals, "force": sim.signals["force"].copy()}
+    signals["force"][0] = -0.0  # a -0 among fractions is read as -0.0 by pandas too
+    path = tmp_path / "run.csv"
+    write_csv_log(path, sim.t, signals)
+    taken = []
+    real = csv_module._plain_numbers
+    monkeypatch.setattr(csv_module, "_plain_numbers", lambda *a: taken.append(real(*a)) or taken[-1])
+    log = read_csv_log(path)
+    assert taken and taken[0] is not None
+    assert np.array_equal(log.t, sim.t)
+    assert np.signbit(log.signals["force"][0])
+    for name, values in signals.items():
+        assert np.array_equal(log.signals[name], values), name
+        log.signals[name][0] = 0.0  # writable, as pandas' arrays are

@@ -1,0 +1,41 @@
+"""What ``stiffcli estimate`` loads: at fleet scale the start-up of one log is paid per log, so a
+command imports only the libraries its run needs (docs/performance.md, "CSV logs")."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
+
+# loaded by other commands and formats, never by estimate -e coba --no-plots on a CSV log
+HEAVY = ("pandas", "pyarrow", "matplotlib", "scipy", "numba", "torch", "mcap", "rosbags")
+
+_PROGRAM = """
+import sys
+from stiffcli.cli import main
+try:
+    main(sys.argv[1:], prog_name="stiffcli")
+except SystemExit as end:
+    if end.code:
+        raise
+print(" ".join(sorted({name.split(".")[0] for name in sys.modules})))
+"""
+
+
+def _imported(*args: str, cwd: Path) -> set[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", _PROGRAM, *args], cwd=cwd, capture_output=True, text=True, check=True, timeout=300
+    )
+    return set(out.stdout.split())
+
+
+@pytest.mark.parametrize("log", ["matched_ks1000.csv", "sponge_contact_ks500.csv"])
+def test_estimate_on_a_csv_log_without_plots_imports_no_heavy_library(tmp_path, log):
+    loaded = _imported("estimate", "-e", "coba", str(SAMPLES / log), "-q", "--no-plots", "-o", "out", cwd=tmp_path)
+    assert "polars" in loaded  # the check sees the libraries that are loaded
+    assert (tmp_path / "out" / "estimates.csv").is_file()
+    assert sorted(loaded & set(HEAVY)) == []
