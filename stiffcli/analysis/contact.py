@@ -64,12 +64,14 @@ class Contact:
         return f"|force - {self.free_space_force:.2g} N| above {self.enter:g} N, until below {self.exit:g} N"
 
 
-def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float) -> float:
-    """The free-space force level [N] of a log (see the module's docstring); 0 for an empty one."""
+def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float, period: float | None = None) -> float:
+    """The free-space force level [N] of a log (see the module's docstring); 0 for an empty one.
+    ``period``: the median of ``np.diff(t)`` [s] where the caller has it already."""
     n = force.shape[0]
     if n == 0:
         return 0.0
-    period = float(np.median(np.diff(t))) if n > 1 else 0.0
+    if period is None:
+        period = float(np.median(np.diff(t))) if n > 1 else 0.0
     width = max(MIN_STRETCH_SAMPLES, int(round(STRETCH / period)) if period > 0 else 1)
     width = min(width, n)
     stretches = force[: n - n % width].reshape(-1, width)
@@ -90,11 +92,12 @@ def detect_contact(
     enter: float = CONTACT_ENTER,
     exit: float = CONTACT_EXIT,
     min_duration: float = MIN_EPISODE,
+    period: float | None = None,
 ) -> Contact:
     """Contact episodes with hysteresis: an episode starts where |force - free-space level| rises
     above ``enter`` [N] and ends at the first sample below ``exit`` [N]; episodes shorter than
-    ``min_duration`` [s] are dropped."""
-    f0 = free_space_force(t, force, tolerance=exit / 2)
+    ``min_duration`` [s] are dropped. ``period``: the median period of ``t`` [s], if known."""
+    f0 = free_space_force(t, force, tolerance=exit / 2, period=period)
     return Contact(_hysteresis(t, np.abs(force - f0), enter, exit, min_duration), f0, enter, exit, min_duration)
 
 

@@ -98,9 +98,12 @@ def model_displacement(command: np.ndarray, model: ModelParams) -> np.ndarray:
     g0, g1 = float(Phi[0, 2]), float(Phi[1, 2])
     V = g1 * v
     s, power = 1, c
+    scaled = np.empty(N)  # power * V[:-s], taken before V[s:] changes (the two overlap)
     while s < N and abs(power) > 1e-18:
-        V[s:] += power * V[:-s].copy()
+        np.multiply(V[:-s], power, out=scaled[: N - s])
+        V[s:] += scaled[: N - s]
         s, power = 2 * s, power * power
+    del scaled
     step = g0 * v
     step[1:] += a * V[:-1]
     return np.cumsum(step)

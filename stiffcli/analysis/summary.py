@@ -50,12 +50,13 @@ def settling_time(
     if not judged.any():
         return None
     with np.errstate(divide="ignore", invalid="ignore"):
-        outside = judged & ~(np.abs(estimate - truth) <= band * truth)
+        outside = ~(np.abs(estimate - truth) <= band * truth)
+    outside &= judged
     if not outside.any():
         return float(t[np.argmax(judged)])
-    last_bad = int(np.flatnonzero(outside)[-1])
-    after = np.flatnonzero(judged[last_bad + 1 :])
-    return float(t[last_bad + 1 + after[0]]) if after.size else None
+    last_bad = outside.shape[0] - 1 - int(np.argmax(outside[::-1]))
+    after = judged[last_bad + 1 :]
+    return float(t[last_bad + 1 + int(np.argmax(after))]) if after.any() else None
 
 
 def _finite_or_none(x: float) -> float | None:

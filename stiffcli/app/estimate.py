@@ -230,7 +230,9 @@ def _estimate_axis(
     contact = None
     if force is not None and np.isfinite(force).all():
         c = config.contact
-        contact = detect_contact(log.t, force, enter=c.enter, exit=c.exit, min_duration=c.min_duration)
+        contact = detect_contact(
+            log.t, force, enter=c.enter, exit=c.exit, min_duration=c.min_duration, period=time.median_period
+        )
     episodes = contact.episodes if contact is not None else []
     log, signals = _with_force_sign(log, built, contact, config.contact.force_sign)
     traces = [est.run(signals) for est in built]

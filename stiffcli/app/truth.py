@@ -25,15 +25,29 @@ def with_recorded_truth(log: Log) -> Log:
     schedule = _schedule(table.get("stiffness_schedule") if isinstance(table, dict) else None)
     if schedule is None:
         return log
-    times = np.array([t for t, _ in schedule])
-    values = np.array([k for _, k in schedule])
-    idx = np.searchsorted(times, log.t, side="right") - 1
-    truth = np.where(idx >= 0, values[np.clip(idx, 0, None)], np.nan)
+    truth = _piecewise(log.t, schedule)
     return replace(
         log,
         signals={**log.signals, "stiffness": truth},
         sources={**log.sources, "stiffness": "[simulate] stiffness_schedule"},
     )
+
+
+def _piecewise(t: np.ndarray, schedule: list[tuple[float, float]]) -> np.ndarray:
+    """K of the last schedule entry whose time is not after t, per sample (NaN before the first;
+    a NaN stamp, which sorts last, takes the last K)."""
+    if len(schedule) > _SHORT:
+        times = np.array([s for s, _ in schedule])
+        values = np.array([k for _, k in schedule])
+        idx = np.searchsorted(times, t, side="right") - 1
+        return np.where(idx >= 0, values[np.clip(idx, 0, None)], np.nan)
+    truth = np.full(t.shape[0], np.nan)
+    for start, k in schedule:  # increasing times: a later entry overwrites an earlier one
+        truth[~(t < start)] = k
+    return truth
+
+
+_SHORT = 16  # schedules up to this long are filled entry by entry (one pass each)
 
 
 def _schedule(value: Any) -> list[tuple[float, float]] | None:

@@ -114,3 +114,25 @@ def test_model_displacement_is_the_unit_stiffness_plant() -> None:
         y.append(x[0])
         x = plant.Phi @ x + plant.Gamma.ravel() * u[k]
     np.testing.assert_allclose(K * X, y, atol=1e-12)
+
+
+def test_model_displacement_is_the_plant_stepped_sample_by_sample():
+    """The doubling scan equals the recursion X_k = X_{k-1} + a V_{k-1} + g0 v_k, V_k = c V_{k-1} +
+    g1 v_k (the command delayed by d + 1 samples) to round-off, on a long log."""
+    from stiffcli.analysis.convergence import model_displacement
+    from stiffcli.model import ModelParams
+    from stiffcli.model.plant import discretize
+
+    model = ModelParams()
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal(20_000) * 1e-3
+    Phi = discretize(1.0, K_D=model.kd, T_s=model.ts, d=model.delay).Phi
+    a, c, g0, g1 = Phi[0, 1], Phi[1, 1], Phi[0, 2], Phi[1, 2]
+    v = np.concatenate([np.zeros(model.delay + 1), u[: -model.delay - 1]])
+    X = np.zeros(u.size)
+    x = V = 0.0
+    for k in range(u.size):
+        x, V = x + a * V + g0 * v[k], c * V + g1 * v[k]
+        X[k] = x
+    got = model_displacement(u, model)
+    assert np.max(np.abs(got - X)) <= 1e-9 * np.max(np.abs(X))

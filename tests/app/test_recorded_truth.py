@@ -43,3 +43,22 @@ def test_a_malformed_schedule_is_no_truth(tmp_path, schedule):
     path = _log(tmp_path, with_column=False, schedule=schedule)
     (on_axis,) = estimate_log(path, estimators=("rls-joint",)).axes
     assert on_axis.truth is None
+
+
+@pytest.mark.parametrize("entries", [1, 3, 16, 17, 40])
+def test_the_truth_is_the_last_entry_not_after_each_stamp(entries):
+    """Per sample, K of the last schedule entry whose time is not after the stamp (NaN before the
+    first); on stamps in any order, on an entry's own time, on NaN stamps (which sort last), for
+    short schedules (filled entry by entry) and long ones (a binary search per sample) alike."""
+    from stiffcli.app.truth import _piecewise
+
+    rng = np.random.default_rng(entries)
+    times = np.sort(rng.uniform(0.0, 10.0, entries))
+    times[-1] = times[0] if entries > 1 else times[-1]  # a repeated time: the later entry wins
+    times = np.sort(times)
+    schedule = [(float(a), float(k)) for a, k in zip(times, rng.uniform(100, 5000, entries), strict=True)]
+    t = np.concatenate([rng.uniform(-1.0, 11.0, 5000), times, [np.nan, -np.inf, np.inf]])
+    got = _piecewise(t, schedule)
+    idx = np.searchsorted(times, t, side="right") - 1  # the definition, a sample at a time
+    want = np.where(idx >= 0, np.array([k for _, k in schedule])[np.clip(idx, 0, None)], np.nan)
+    assert np.array_equal(got, want, equal_nan=True)
