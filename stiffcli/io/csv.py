@@ -134,10 +134,13 @@ def _plain_numbers(path: Path, comments: int) -> tuple[list[str], dict[str, np.n
 def _maybe_integers(values: np.ndarray) -> bool:
     """Whether pandas may have read the column as integers (every value whole) and then give other
     floats than the text's: 0.0 for -0, or a rounding of its own beyond 2**53."""
-    negative_zero = np.signbit(values[values == 0]).any()
-    if not negative_zero and not (values.size and np.abs(values).max() >= 2.0**53):
-        return False
     with np.errstate(invalid="ignore"):
+        head = values[:1024]
+        if not np.all(np.floor(head) == head):  # a fraction early on: floats (most columns)
+            return False
+        negative_zero = np.signbit(values[values == 0]).any()
+        if not negative_zero and not (values.size and np.abs(values).max() >= 2.0**53):
+            return False
         return bool(np.all(np.floor(values) == values))
 
 
