@@ -1,3 +1,4 @@
 from stiffcli.cli import run
 
-run()
+if __name__ == "__main__":  # not when a worker process of compare --jobs imports it
+    run()

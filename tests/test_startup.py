@@ -39,3 +39,29 @@ def test_estimate_on_a_csv_log_without_plots_imports_no_heavy_library(tmp_path, 
     assert "polars" in loaded  # the check sees the libraries that are loaded
     assert (tmp_path / "out" / "estimates.csv").is_file()
     assert sorted(loaded & set(HEAVY)) == []
+
+
+_COMPARE_AFTER_POLARS = """
+import sys
+from pathlib import Path
+import numpy as np
+from stiffcli.app.compare import compare_logs
+from stiffcli.io import csv_text
+
+csv_text(np.arange(3.0), {"force": np.ones(3)})  # polars' thread pool is running in this process
+logs = [Path(sys.argv[1]), Path(sys.argv[2])]
+result = compare_logs(logs, estimators=["coba"], baseline=None, jobs=2)
+print(len(result.logs))
+"""
+
+
+def test_compare_jobs_after_polars_was_used_does_not_hang():
+    """compare --jobs starts fresh worker processes: a fork of a process whose polars thread pool
+    has started would hang at its first CSV log."""
+    logs = [str(SAMPLES / "matched_ks1000.csv"), str(SAMPLES / "over_ks500_ksn2000.csv")]
+    run = subprocess.run(
+        [sys.executable, "-c", _COMPARE_AFTER_POLARS, *logs], capture_output=True, text=True, timeout=240
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == ["2"]
+    assert "fork" not in run.stderr  # polars warns when a process that used it forks

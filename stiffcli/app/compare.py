@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import multiprocessing
 import os
 import signal
 import sys
@@ -228,7 +229,14 @@ def _in_workers(
 ) -> None:
     """Compare the logs in ``jobs`` worker processes, taking each result in the order of ``tasks``.
     On an error or a stop signal (``Interrupted``) the workers are ended at once, not waited for."""
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_start_worker, initargs=(os.getpid(),))
+    # fresh worker processes, not forks: a fork of a process whose polars thread pool has started
+    # hangs at its first use of polars (reading a CSV log)
+    pool = ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(os.getpid(),),
+    )
     try:
         futures = [pool.submit(_compare_one, task) for task in tasks]
         for task, future in zip(tasks, futures, strict=True):
