@@ -1,7 +1,8 @@
 """CSV logs: one row per controller sample, a time column ``t`` [s] and one column per signal.
 
-Reading uses pandas' C parser; writing uses polars' CSV writer: floats in shortest round-trip
-form, NaN as an empty cell.
+Reading uses polars' CSV reader for files of plain numbers and pandas' C parser for every other
+file (whose values and errors define the format); writing uses polars' CSV writer: floats in
+shortest round-trip form, NaN as an empty cell.
 
 Several task axes: a signal of axis ``x`` is the column ``<signal>_x`` (``force_x``,
 ``command_x``, ...), or a mapped column whose name holds ``{axis}`` (``force = "F{axis}"``).
