@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import itertools
+import multiprocessing
 import os
 import signal
 import sys
@@ -291,7 +292,14 @@ def _in_workers(
     At most ``_AHEAD`` logs per worker are submitted ahead of the one taken: the results of a
     log done early wait for it in memory, so a slow log must not make every later one wait.
     On an error or a stop signal (``Interrupted``) the workers are ended at once, not waited for."""
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_start_worker, initargs=(os.getpid(),))
+    # fresh worker processes, not forks: a fork of a process whose polars thread pool has started
+    # hangs at its first use of polars (reading a CSV log)
+    pool = ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(os.getpid(),),
+    )
     try:
         pending: deque[Future[list[LogComparison]]] = deque()
         ahead = iter(tasks)

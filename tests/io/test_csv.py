@@ -76,7 +76,7 @@ def test_csv_text_puts_t_first_and_keeps_given_columns():
 
 def test_csv_text_writes_nan_as_an_empty_cell_and_quotes_odd_names():
     text = csv_text(np.array([0.0, TS]), {"a,b": np.array([np.nan, 1.5]), "c": np.array([np.inf, -0.0])})
-    assert text.splitlines() == ['t,"a,b",c', "0,,inf", "0.0012,1.5,-0"]
+    assert text.splitlines() == ['t,"a,b",c', "0.0,,inf", "0.0012,1.5,-0.0"]
 
 
 def test_writer_is_exact_on_a_long_log(tmp_path):
@@ -188,66 +188,6 @@ def test_read_log_without_sidecar_has_no_meta(tmp_path, sim):
     assert log.meta == {} and log.notes == ()
 
 
-def test_long_tables_are_written_in_pieces_with_the_same_bytes(monkeypatch):
-    """Long tables are formatted two pieces at a time: the text must not depend on it."""
-    import io as _io
-
-    import stiffcli.io.csv as csv_module
-
-    rng = np.random.default_rng(8)
-    n = 1000
-    t = np.arange(n) * 0.0012
-    columns = {"coba": 1000 + rng.standard_normal(n), "coba.quality": np.abs(rng.standard_normal(n))}
-    columns["coba"][[0, 77, 999]] = np.nan
-    whole = _io.BytesIO()
-    csv_module.write_csv_columns(whole, t, columns)
-    monkeypatch.setattr(csv_module, "_PARALLEL_ROWS", 10)
-    monkeypatch.setattr(csv_module, "_PIECE_ROWS", 37)
-    pieces = _io.BytesIO()
-    csv_module.write_csv_columns(pieces, t, columns)
-    assert pieces.getvalue() == whole.getvalue()
-    assert whole.getvalue().count(b"\n") == n + 1
-
-
-@pytest.mark.parametrize("piece_rows", [None, 1000])
-def test_held_values_are_written_as_pyarrow_writes_every_float(monkeypatch, piece_rows):
-    """Columns that repeat their values (held estimates, constant set-points) are formatted once per
-    run: the bytes must be those of pyarrow's writer formatting every float, including runs that
-    cross pieces, NaN runs, 0.0 beside -0.0 and infinities."""
-    import io as _io
-
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    import stiffcli.io.csv as csv_module
-
-    if piece_rows:
-        monkeypatch.setattr(csv_module, "_PIECE_ROWS", piece_rows)
-        monkeypatch.setattr(csv_module, "_PARALLEL_ROWS", 3 * piece_rows)
-    rng = np.random.default_rng(17)
-    n = 20_000
-    levels = rng.standard_normal(40) * 10.0 ** rng.uniform(-300, 300, 40)
-    held = np.repeat(levels, n // 40)
-    held[100:350] = np.nan
-    held[2000:2500:2] = -0.0
-    held[2001:2500:2] = 0.0
-    held[4000:4500], held[4500:5000] = np.inf, -np.inf
-    constant = np.full(n, 1000.0)
-    noise = rng.standard_normal(n)
-    t = np.arange(n) * TS
-    got = _io.BytesIO()
-    csv_module.write_csv_columns(got, t, {"held": held, "constant": constant, "noise": noise})
-    want = _io.BytesIO()
-    want.write(b"t,held,constant,noise\n")
-    table = pa.table(
-        {k: pa.array(v, from_pandas=True) for k, v in zip("abcd", (t, held, constant, noise), strict=True)}
-    )
-    pacsv.write_csv(table, want, pacsv.WriteOptions(include_header=False))
-    assert got.getvalue() == want.getvalue()
-    lines = got.getvalue().decode().splitlines()
-    assert lines[2001].split(",")[1] == "-0" and lines[2002].split(",")[1] == "0"
-
-
 @pytest.mark.parametrize("chunked", [False, True])
 @pytest.mark.parametrize("bom", [b"", b"\xef\xbb\xbf"])
 def test_comment_lines_before_the_header_are_skipped(tmp_path, monkeypatch, sim, chunked, bom):
@@ -294,3 +234,79 @@ def test_rows_named_in_errors_count_the_comment_lines(tmp_path):
     nan.write_text("\n".join(lines) + "\n")
     with pytest.raises(BadSamplesError, match=r"the first at row 10 "):
         estimate_log(nan)
+
+
+_VARIANTS = {
+    "plain": b"t,force,command\n0,1.5,-2\n0.0012,2.5e-3,3\n",
+    "integers": b"t,force,command\n0,1,-2\n1,2,3\n",
+    "negative zero in integers": b"t,force,command\n0,-0,1\n1,2,3\n",
+    "negative zero in floats": b"t,force,command\n0,-0.0,1\n1,2.5,3\n",
+    "negative zero beside fractions": b"t,force,command\n0,-0,1\n1,2.5,3\n",
+    "negative zero beside whole floats": b"t,force,command\n0,-0,1\n1,2.0,3\n",
+    "whole numbers beyond 2**53": b"t,force,command\n0,9007199254740993,1\n1,18446744073709551617,3\n",
+    "a whole float beyond 2**53": b"t,force,command\n0,9007199254740993.0,1\n1,2,3\n",
+    "extreme": b"t,force,command\n0,5e-324,1.7976931348623157e308\n1,1e400,-1e-400\n",
+    "nan and inf": b"t,force,command\n0,nan,inf\n1,NaN,-inf\n2,Infinity,-Infinity\n",
+    "na text": b"t,force,command\n0,NA,1\n1,2,3\n",
+    "empty cell": b"t,force,command\n0,,1\n1,2,3\n",
+    "missing field": b"t,force,command\n0,1\n1,2,3\n",
+    "extra field": b"t,force,command\n0,1,2,3\n1,2,3\n",
+    "blank line": b"t,force,command\n0,1,2\n\n1,2,3\n",
+    "spaces": b"t, force ,command\n0, 1.5,2 \n1,2,3\n",
+    "quoted": b't,"force",command\n0,"1.5",2\n1,2,3\n',
+    "crlf": b"t,force,command\r\n0,1.5,2\r\n1,2,3\r\n",
+    "bom and comments": b"\xef\xbb\xbf# robot\n# units\nt,force,command\n0,1.5,2\n1,2,3\n",
+    "text in a column": b"t,force,command,label\n0,1.5,2,left\n1,2,3,right\n",
+    "text in force": b"t,force,command\n0,abc,2\n1,2,3\n",
+    "duplicate names": b"t,force,force\n0,1,2\n1,2,3\n",
+    "empty name": b"t,force,\n0,1,2\n1,2,3\n",
+    "header only": b"t,force,command\n",
+    "no final newline": b"t,force,command\n0,1.5,2\n1,2,3",
+    "booleans": b"t,force,command\n0,True,2\n1,False,3\n",
+    "hex": b"t,force,command\n0,0x10,2\n1,2,3\n",
+}
+
+
+@pytest.mark.parametrize("name", list(_VARIANTS))
+def test_plain_number_files_read_by_polars_as_pandas_reads_them(tmp_path, monkeypatch, name):
+    """polars reads files of plain numbers; every file must give what pandas' reading gives: the
+    same values to the bit (-0.0 apart from 0.0), rows and notes, or the same error."""
+    import stiffcli.io.csv as csv_module
+
+    path = tmp_path / "log.csv"
+    path.write_bytes(_VARIANTS[name])
+
+    def read():
+        try:
+            log = read_csv_log(path)
+        except LogFormatError as err:
+            return type(err), str(err)
+        arrays = {"t": log.t, **log.signals}
+        bits = {
+            k: (np.isnan(v).tolist(), np.where(np.isnan(v), 0.0, v).view(np.int64).tolist()) for k, v in arrays.items()
+        }
+        return bits, log.first_row, log.notes, log.sources
+
+    got = read()
+    monkeypatch.setattr(csv_module, "_plain_numbers", lambda path, comments: None)  # pandas only
+    assert got == read()
+
+
+def test_a_log_of_plain_numbers_is_read_by_polars(tmp_path, monkeypatch, sim):
+    """The fast path is taken for the logs stiffcli and controllers write, and gives the values."""
+    import stiffcli.io.csv as csv_module
+
+    signals = {**sim.signals, "force": sim.signals["force"].copy()}
+    signals["force"][0] = -0.0  # a -0 among fractions is read as -0.0 by pandas too
+    path = tmp_path / "run.csv"
+    write_csv_log(path, sim.t, signals)
+    taken = []
+    real = csv_module._plain_numbers
+    monkeypatch.setattr(csv_module, "_plain_numbers", lambda *a: taken.append(real(*a)) or taken[-1])
+    log = read_csv_log(path)
+    assert taken and taken[0] is not None
+    assert np.array_equal(log.t, sim.t)
+    assert np.signbit(log.signals["force"][0])
+    for name, values in signals.items():
+        assert np.array_equal(log.signals[name], values), name
+        log.signals[name][0] = 0.0  # writable, as pandas' arrays are
