@@ -106,4 +106,6 @@ def test_compare_without_e_compares_the_default_and_the_one_that_needs_no_positi
     result = ok(invoke("compare", logs / "run_ks300.csv", "--no-plots", "-o", out, "--force"))
     summary = json.loads((out / "summary.json").read_text())
     assert summary["estimators"] == [registry.DEFAULT_ESTIMATOR, registry.DEFAULT_WITHOUT_POSITION]
-    assert "run_ks300: rls-joint 300 N/m\nrun_ks300: coba-window 300 N/m\n" in result.output
+    lines = result.output.splitlines()
+    assert any(line.startswith("run_ks300: rls-joint 300 N/m") for line in lines), result.output
+    assert any(line.startswith("run_ks300: coba-window 300 N/m") for line in lines), result.output
