@@ -35,7 +35,14 @@ from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_sca
 from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
 from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
 
-__all__ = ["COMPARE_FILES", "REPORT_BUDGET_BYTES", "ComparisonWriter", "episode_summary", "write_comparison"]
+__all__ = [
+    "COMPARE_FILES",
+    "REPORT_BUDGET_BYTES",
+    "ComparisonWriter",
+    "episode_summary",
+    "write_comparison",
+    "write_stored_report",
+]
 
 COMPARE_FILES = ("metrics.csv", "aggregate.csv", "tracking.csv", "summary.json", "report.html", "report.md")
 # report.html (without its pictures) and report.md of five logs with four estimators each stay
@@ -205,7 +212,8 @@ def _write_report(
         scatter = replace(light, logs=[s.scatter for s in stored])
         trackings = [s.tracking for s in stored if s.tracking is not None]
         images = _cross_pictures(tmp, scatter, light, trackings, pictures)
-        images += [(f"{lc.label}.{_shown(pictures)}", lc.label) for lc in light.logs]
+        per_log = [(f"{lc.label}.{_shown(pictures)}", lc.label) for lc in light.logs]
+        images += [(name, title) for name, title in per_log if (tmp / name).is_file()]  # a part may have none
     document = report_document(light, rows, aggregate, images, versions)
     (tmp / "report.md").write_text(render_markdown(light, document))
     (tmp / "report.html").write_text(render_html(light, document, tmp))
@@ -282,13 +290,45 @@ class ComparisonWriter:
                 _relabel(s, Path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
             stored.extend(entries)
         ours = (self.store.path.name,) if self.store.path.parent.resolve() == self.outdir.resolve() else ()
-        with _staged(self.outdir, force=self.force, labels=[s.entry.label for s in stored], ours=ours) as tmp:
-            if self.plots:
-                for s in stored:
-                    for fmt in self.pictures.formats:
-                        picture = self.store.picture(s.content, s.config, s.entry.label, fmt)
-                        _link(picture, tmp / picture.name)
-            return _write_report(tmp, comp, stored, plots=self.plots, pictures=self.pictures)
+        return write_stored_report(
+            self.outdir,
+            comp,
+            stored,
+            lambda s, fmt: self.store.picture(s.content, s.config, s.entry.label, fmt),
+            force=self.force,
+            plots=self.plots,
+            pictures=self.pictures,
+            ours=ours,
+        )
+
+
+def write_stored_report(
+    outdir: Path,
+    comp: Comparison,
+    stored: Sequence[StoredLog],
+    picture_of: Callable[[StoredLog, str], Path],
+    *,
+    force: bool = False,
+    plots: bool = True,
+    pictures: PlotOptions | None = None,
+    ours: tuple[str, ...] = (),
+) -> list[str]:
+    """Write compare's report of the ``stored`` entries into ``outdir`` in one step: metrics.csv,
+    aggregate.csv, summary.json, the pictures across logs (drawn again) and report.*, with each
+    entry's per-log picture in each format (``picture_of(entry, fmt)``, linked or copied; an
+    entry without one has none). ``comp`` gives the estimators, the baseline and the logs left out.
+
+    Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
+    """
+    pictures = pictures or PlotOptions()
+    with _staged(outdir, force=force, labels=[s.entry.label for s in stored], ours=ours) as tmp:
+        if plots:
+            for s in stored:
+                for fmt in pictures.formats:
+                    picture = picture_of(s, fmt)
+                    if picture.is_file():
+                        _link(picture, tmp / f"{s.entry.label}.{fmt}")
+        return _write_report(tmp, comp, list(stored), plots=plots, pictures=pictures)
 
 
 def _relabel(stored: StoredLog, path: Path, label: str) -> None:

@@ -298,7 +298,8 @@ def _picture_sections(comp: Comparison, images: Sequence[tuple[str, str]]) -> li
 
 def _shown_tables(comp: Comparison) -> set[str]:
     """Config tables worth showing: all but those of estimators that did not run."""
-    ran = {spec(name).table for name in _ran(comp)}
+    # a name of ``stiffcli report``'s merged runs is the registry's with its run's label: "coba [run-a]"
+    ran = {spec(name.split(" [", 1)[0]).table for name in _ran(comp)}
     return {t for lc in comp.logs for t in lc.config if t not in PARAMETER_TABLES or t in ran}
 
 
