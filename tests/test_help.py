@@ -80,8 +80,27 @@ def test_every_example_runs_as_printed(name, line, tmp_path, monkeypatch):
         return
     if "--no-plots" in {o for p in command.params for o in p.opts}:
         args.append("--no-plots")
+    if name == "report":
+        _saved_runs(args)
     result = ok(invoke(*args))
     assert "Error" not in result.output
+
+
+# the saved runs that report's examples read, each made by a compare of the sample logs
+_SAVED = {
+    "out/ab": ("sample_logs/matched_ks1000.csv", "sample_logs/under_ks2000_ksn1000.csv", "-o", "out/ab"),
+    "out/cd": ("sample_logs/over_ks500_ksn2000.csv", "sample_logs/sponge_contact_ks500.csv", "-o", "out/cd"),
+    "out/wide": ("sample_logs/matched_ks1000.csv", "-c", "wide.toml", "-o", "out/wide"),
+    "out/fleet-store": ("sample_logs/over_ks500_ksn2000.csv", "--store", "out/fleet-store", "-o", "out/fleet-run"),
+}
+
+
+def _saved_runs(args: list[str]) -> None:
+    Path("wide.toml").write_text("[coba-window]\nwindow = 0.3\n")
+    named = {a.split("=", 1)[-1].removesuffix("/results") for a in args}
+    for folder, logs in _SAVED.items():
+        if folder in named:
+            ok(invoke("compare", *logs, "-e", "coba-window", "-q"))
 
 
 @pytest.mark.parametrize("name", COMMANDS)

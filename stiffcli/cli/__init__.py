@@ -18,6 +18,7 @@ from stiffcli import __version__
 from stiffcli.cli.compare import compare
 from stiffcli.cli.estimate import estimate
 from stiffcli.cli.inspect import inspect
+from stiffcli.cli.report import report
 from stiffcli.cli.simulate import simulate
 from stiffcli.cli.train import train_anne
 from stiffcli.errors import StiffcliError
@@ -61,7 +62,7 @@ def main() -> None:
     """
 
 
-for _command in (estimate, simulate, compare, train_anne, inspect):
+for _command in (estimate, simulate, compare, report, train_anne, inspect):
     main.add_command(_command)
 
 
