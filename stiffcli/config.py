@@ -34,6 +34,7 @@ from stiffcli.model.params import ModelParams
 __all__ = [
     "AXES",
     "CANONICAL_SIGNALS",
+    "ClusterOptions",
     "CommandLine",
     "Config",
     "ContactParams",
@@ -41,14 +42,16 @@ __all__ = [
     "Reading",
     "Resolver",
     "UserConfig",
+    "cluster_options",
     "config_from_tables",
     "dump_toml",
     "load_toml",
     "merge_tables",
 ]
 
-# Tables a config may hold; [simulate] describes how a log was made and is kept for provenance.
-_TABLES = ("model", *PARAMETER_TABLES, "contact", "signals", "log", "simulate")
+# Tables a config may hold; [simulate] describes how a log was made and is kept for provenance;
+# [cluster] says where compare runs its logs, not how a log is estimated.
+_TABLES = ("model", *PARAMETER_TABLES, "contact", "signals", "log", "simulate", "cluster")
 
 
 @dataclass(frozen=True)
@@ -357,6 +360,33 @@ class UserConfig:
     def load(cls, path: Path | None) -> UserConfig:
         """Raises ConfigError as ``load_toml`` does."""
         return cls(path, load_toml(path)) if path is not None else cls()
+
+
+@dataclass(frozen=True)
+class ClusterOptions:
+    """Where ``compare`` runs its logs, the ``[cluster]`` table (docs/clusters.md).
+
+    Attributes:
+        scheduler: the address of a Dask distributed scheduler, ``tcp://HOST:PORT``; None: on this
+            machine (``--jobs``).
+        connect_timeout: how long to wait for the scheduler [s] before giving up.
+    """
+
+    scheduler: str | None = None
+    connect_timeout: float = 10.0
+
+    def __post_init__(self) -> None:
+        check_range("[cluster] connect_timeout", self.connect_timeout, 0.0, 3600.0, "s", open_low=True)
+
+
+def cluster_options(user: UserConfig, scheduler: str | None = None) -> ClusterOptions:
+    """The ``[cluster]`` table of the user's file, with ``--scheduler`` (``scheduler``) over it.
+
+    Raises:
+        ConfigError: an unknown key or a bad value, naming it.
+    """
+    options = _build(ClusterOptions, "cluster", user.tables.get("cluster", {}))
+    return replace(options, scheduler=scheduler) if scheduler is not None else options
 
 
 @dataclass(frozen=True)

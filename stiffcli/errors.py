@@ -24,6 +24,7 @@ __all__ = [
     "TimeStampError",
     "OutputError",
     "ModelFileError",
+    "ClusterError",
 ]
 
 
@@ -69,6 +70,11 @@ class OutputError(StiffcliError, OSError):
 
 class ModelFileError(StiffcliError, ValueError):
     """An ANNE model file is missing, corrupt or not a stiffcli model."""
+
+
+class ClusterError(StiffcliError):
+    """A Dask cluster cannot be used (no scheduler at the address, Dask not installed), or it lost
+    the work of a log."""
 
 
 def did_you_mean(word: str, choices: Sequence[str]) -> str:

@@ -22,8 +22,9 @@ import numpy as np
 
 from stiffcli.analysis.metrics import estimator_metrics
 from stiffcli.analysis.tracking import designed_response, tracking_metrics
+from stiffcli.app.cluster import run_on_cluster
 from stiffcli.app.estimate import AxisEstimate, EstimateResult, estimate_log, estimator_names
-from stiffcli.config import CommandLine, Config, UserConfig, config_from_tables
+from stiffcli.config import ClusterOptions, CommandLine, Config, UserConfig, config_from_tables
 from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import find_logs
@@ -179,18 +180,20 @@ def compare_logs(
     jobs: int = 1,
     skip_bad: bool = False,
     progress: Callable[[str], None] | None = None,
+    cluster: ClusterOptions | None = None,
 ) -> Comparison:
-    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes.
+    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes,
+    or on the Dask cluster of ``cluster.scheduler`` (``stiffcli.app.cluster``), with the same results.
 
     An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
-    read stops the comparison, or with ``skip_bad`` is left out and reported.
+    read stops the comparison, or with ``skip_bad`` (implied on a cluster) is left out and reported.
 
     Raises:
         StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
+        ClusterError: the cluster cannot be reached, or it went away.
     """
     names = estimator_names([*estimators, *([baseline] if baseline else [])])
-    if jobs < 1:
-        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    skip_bad = _on_cluster(jobs, cluster) or skip_bad  # on a cluster one log of a fleet does not stop the others
     user, cli = user or UserConfig(), cli or CommandLine()
     _check_estimators(names, user, cli)
     logs = find_logs(paths)
@@ -211,7 +214,9 @@ def compare_logs(
         if progress:
             progress(task.label)
 
-    if jobs == 1 or len(tasks) == 1:
+    if cluster is not None and cluster.scheduler is not None:
+        run_on_cluster(tasks, cluster, take, work=_compare_one)
+    elif jobs == 1 or len(tasks) == 1:
         for task in tasks:
             take(task, lambda task=task: _compare_one(task))  # type: ignore[misc]
     else:
@@ -221,6 +226,18 @@ def compare_logs(
     if not results:
         raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
     return Comparison(logs=results, estimators=list(names), baseline=baseline, skipped=skipped)
+
+
+def _on_cluster(jobs: int, cluster: ClusterOptions | None) -> bool:
+    """Whether the logs run on a Dask cluster; ``jobs`` must be positive, and 1 there."""
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    on_cluster = cluster is not None and cluster.scheduler is not None
+    if on_cluster and jobs > 1:
+        raise ConfigError(
+            f"--jobs {jobs} runs the logs in processes on this machine and --scheduler on a Dask cluster: give one"
+        )
+    return on_cluster
 
 
 def _in_workers(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -46,7 +47,13 @@ __all__ = ["compare"]
     show_default=True,
     help="Output folder.",
 )
-@click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel.")
+@click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel on this machine.")
+@click.option(
+    "--scheduler",
+    metavar="tcp://HOST:PORT",
+    help="Run the logs on the Dask cluster of this scheduler (implies --skip-bad; default: [cluster] scheduler "
+    "of -c, unless --jobs is given). See docs/clusters.md.",
+)
 @reading_options
 @click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
 @click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
@@ -60,6 +67,7 @@ def compare(
     config_path: Path | None,
     outdir: Path,
     jobs: int,
+    scheduler: str | None,
     signals: tuple[str, ...],
     axis: str | None,
     time_source: str | None,
@@ -76,7 +84,7 @@ def compare(
     cli = command_line(signals, axis, time_source, resample, anne_model)
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.compare import compare_logs
-    from stiffcli.config import UserConfig
+    from stiffcli.config import UserConfig, cluster_options
     from stiffcli.io import find_logs
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.compare_files import COMPARE_FILES, write_comparison
@@ -84,6 +92,10 @@ def compare(
 
     found = find_logs(logs)
     check_output_dir(outdir, force=force, owned=COMPARE_FILES, inputs=found)
+    user = UserConfig.load(config_path)
+    cluster = cluster_options(user, scheduler)
+    if scheduler is None and _given(click.get_current_context(), "jobs"):
+        cluster = replace(cluster, scheduler=None)  # the command line wins over the config
     n_logs = len(found)
     show_bar = sys.stderr.isatty() and not quiet
     with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
@@ -91,9 +103,10 @@ def compare(
             logs,
             estimators=estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION),
             baseline=baseline,
-            user=UserConfig.load(config_path),
+            user=user,
             cli=cli,
             jobs=jobs,
+            cluster=cluster,
             skip_bad=skip_bad,
             progress=lambda _label: bar.update(1),
         )
@@ -101,3 +114,8 @@ def compare(
     if not quiet:
         for line in comparison_lines(comparison, outdir, written):
             click.echo(line)
+
+
+def _given(ctx: click.Context, name: str) -> bool:
+    """Whether option ``name`` was given on the command line (not its default)."""
+    return ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE
