@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -249,7 +250,14 @@ def _in_workers(
     try:
         futures = [pool.submit(_compare_one, task) for task in tasks]
         for task, future in zip(tasks, futures, strict=True):
-            take(task, future.result)
+            try:
+                take(task, future.result)
+            except BrokenProcessPool as err:  # the pool is of no more use: every log left would fail
+                raise StiffcliError(
+                    "a --jobs worker process ended abruptly (killed, or out of memory) "
+                    f"before {task.path} was compared; nothing was written: "
+                    "compare again, with fewer --jobs if memory is short"
+                ) from err
     except BaseException:
         _stop_workers(pool)
         raise

@@ -25,7 +25,7 @@ import pytest
 import stiffcli
 from stiffcli.app.compare import Comparison, compare_logs
 from stiffcli.config import ClusterOptions, UserConfig, cluster_options, dump_toml
-from stiffcli.errors import ConfigError
+from stiffcli.errors import ConfigError, StiffcliError
 from stiffcli.report.compare_files import write_comparison
 from stiffcli.sim import ScenarioOptions, build_scenario, simulate_to_file
 from tests.cli_helpers import invoke, ok, one_line_error
@@ -248,3 +248,20 @@ def test_the_cluster_table(tmp_path):
         cluster_options(UserConfig(tables={"cluster": {"schedular": "tcp://h:1"}}))
     with pytest.raises(ConfigError, match=r"\[cluster\] connect_timeout must be within \(0, 3600\] s"):
         cluster_options(UserConfig(tables={"cluster": {"connect_timeout": 0.0}}))
+
+
+def test_a_local_worker_killed_in_the_middle_is_one_error_line(fleet):
+    """The sibling on this machine: a --jobs process that dies (killed, out of memory) breaks the
+    pool; the run stops with one error line naming the log, not a traceback."""
+    import psutil
+
+    def progress(label: str) -> None:
+        if label == "log020":
+            workers = psutil.Process().children()
+            assert workers
+            workers[0].kill()
+            workers[0].wait(30)
+
+    ended = r"a --jobs worker process ended abruptly .* before .*log0\d\d\.csv was compared"
+    with pytest.raises(StiffcliError, match=ended):
+        compare_logs([fleet], **ESTIMATORS, jobs=2, skip_bad=True, progress=progress)
