@@ -50,17 +50,36 @@ def run_on_cluster(
     client = _connect(cluster)
     futures: list[Any] = []
     lost: list[ClusterError] = []  # the scheduler went away: no other log can be done either
+    fetched: dict[int, Any] = {}
     try:
         futures = client.map(work, list(tasks), pure=False)  # submitted in order: earlier logs first
         for i, task in enumerate(tasks):
-            future = futures[i]
-            take(task, lambda future=future: _result(future, cluster, lost))  # type: ignore[misc]
+            if i not in fetched:
+                fetched.update(_fetch(client, futures, i))
+            take(task, lambda i=i: fetched.pop(i) if i in fetched else _result(futures[i], cluster, lost))  # type: ignore[misc]
+            fetched.pop(i, None)
             if lost:
                 raise lost[0]
-            future.release()  # the cluster may forget it: memory stays bounded on the workers
+            futures[i].release()  # the cluster may forget it: memory stays bounded on the workers
     finally:
         client.cancel([f for f in futures if not f.done()])
         client.close()
+
+
+_BATCH = 64  # results fetched in one round trip, at most
+
+
+def _fetch(client: Any, futures: list[Any], i: int) -> dict[int, Any]:
+    """Once future ``i`` is done, the results of it and of the finished ones right after it, those
+    in one round trip (one each costs a round trip per log); nothing where ``i`` failed."""
+    try:
+        first = futures[i].result()  # waits for it
+    except Exception:  # its error is raised again when its log is taken
+        return {}
+    stop = i + 1
+    while stop < min(len(futures), i + _BATCH) and futures[stop].status == "finished":
+        stop += 1
+    return {i: first} | dict(zip(range(i + 1, stop), client.gather(futures[i + 1 : stop]), strict=True))
 
 
 def _connect(cluster: ClusterOptions) -> Any:

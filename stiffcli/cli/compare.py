@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -96,6 +97,12 @@ def compare(
     cluster = cluster_options(user, scheduler)
     if scheduler is None and _given(click.get_current_context(), "jobs"):
         cluster = replace(cluster, scheduler=None)  # the command line wins over the config
+    if cluster.scheduler is not None:
+        # Dask's client logs its reconnection attempts with tracebacks, some through the root logger:
+        # what went wrong is said in our one line
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(_ours)
     n_logs = len(found)
     show_bar = sys.stderr.isatty() and not quiet
     with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
@@ -119,3 +126,7 @@ def compare(
 def _given(ctx: click.Context, name: str) -> bool:
     """Whether option ``name`` was given on the command line (not its default)."""
     return ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE
+
+
+def _ours(record: logging.LogRecord) -> bool:
+    return record.name == "stiffcli" or record.name.startswith("stiffcli.")

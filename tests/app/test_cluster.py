@@ -40,6 +40,7 @@ START_TIMEOUT_S = 120.0  # to stop a hang: the machine may be busy, and workers 
 @dataclass
 class Cluster:
     address: str
+    scheduler: subprocess.Popen
     workers: list[subprocess.Popen]
 
 
@@ -101,7 +102,7 @@ def start_cluster(tmp_path_factory) -> Iterator:
         processes.extend(workers)
         with Client(address, timeout=START_TIMEOUT_S, set_as_default=False) as client:
             client.wait_for_workers(2, timeout=START_TIMEOUT_S)
-        return Cluster(address, workers)
+        return Cluster(address, processes[-3], workers)
 
     try:
         yield start
@@ -178,6 +179,27 @@ def test_a_bad_log_on_a_cluster_is_reported_and_the_rest_finish(fleet, start_clu
     assert on_cluster.skipped == local.skipped
     write_comparison(local, tmp_path / "local", plots=False)
     _same_outputs(on_cluster, tmp_path / "local", tmp_path / "cluster")
+
+
+def test_a_scheduler_lost_in_the_middle_is_one_error_line_and_nothing_is_written(fleet, start_cluster, tmp_path):
+    cluster = start_cluster()
+
+    def progress(label: str) -> None:
+        if label == "log020":
+            os.killpg(cluster.scheduler.pid, signal.SIGKILL)
+            cluster.scheduler.wait(30)
+
+    config = tmp_path / "cluster.toml"
+    config.write_text(dump_toml({"cluster": {"scheduler": cluster.address}}))
+    out = tmp_path / "out"
+    from stiffcli.app import compare as compare_module
+
+    with pytest.MonkeyPatch.context() as mp:  # the command's progress bar calls back once a log
+        real = compare_module.compare_logs
+        mp.setattr(compare_module, "compare_logs", lambda *a, **k: real(*a, **(k | {"progress": progress})))
+        result = invoke("compare", fleet, "-e", "coba", "-c", config, "-o", out, "--no-plots")
+    one_line_error(result, f"the Dask scheduler at {cluster.address} went away")
+    assert not out.exists()
 
 
 def test_the_command_runs_on_the_scheduler_of_the_config(fleet, start_cluster, tmp_path):
