@@ -6,6 +6,7 @@ import logging
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -19,6 +20,9 @@ from stiffcli.cli.options import (
     verbosity,
 )
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
+
+if TYPE_CHECKING:
+    from stiffcli.config import ClusterOptions
 
 __all__ = ["compare"]
 
@@ -94,15 +98,7 @@ def compare(
     found = find_logs(logs)
     check_output_dir(outdir, force=force, owned=COMPARE_FILES, inputs=found)
     user = UserConfig.load(config_path)
-    cluster = cluster_options(user, scheduler)
-    if scheduler is None and _given(click.get_current_context(), "jobs"):
-        cluster = replace(cluster, scheduler=None)  # the command line wins over the config
-    if cluster.scheduler is not None:
-        # Dask's client logs its reconnection attempts with tracebacks, some through the root logger:
-        # what went wrong is said in our one line
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
-        for handler in logging.getLogger().handlers:
-            handler.addFilter(_ours)
+    cluster = _cluster(cluster_options(user, scheduler), scheduler)
     n_logs = len(found)
     show_bar = sys.stderr.isatty() and not quiet
     with click.progressbar(length=n_logs, label="comparing", file=sys.stderr, hidden=not show_bar) as bar:
@@ -121,6 +117,20 @@ def compare(
     if not quiet:
         for line in comparison_lines(comparison, outdir, written):
             click.echo(line)
+
+
+def _cluster(options: ClusterOptions, scheduler: str | None) -> ClusterOptions:
+    """The [cluster] options of the run: --jobs on the command line wins over the config's scheduler.
+    On a cluster only stiffcli's own messages reach the terminal."""
+    if scheduler is None and _given(click.get_current_context(), "jobs"):
+        options = replace(options, scheduler=None)
+    if options.scheduler is not None:
+        # Dask's client logs its reconnection attempts with tracebacks, some through the root logger:
+        # what went wrong is said in our one line
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(_ours)
+    return options
 
 
 def _given(ctx: click.Context, name: str) -> bool:

@@ -8,6 +8,7 @@ the cluster; the outputs must be the same bytes, also when a worker is killed in
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
@@ -235,12 +236,16 @@ def test_a_scheduler_that_cannot_be_reached_is_one_error_line(fleet, tmp_path):
     result = invoke("compare", fleet / "log000.csv", "--scheduler", address, "-c", config, "-o", tmp_path / "out")
     one_line_error(result, address, "1 s")
     assert not (tmp_path / "out").exists()
+    # the client that could not connect complains as it is collected, after the one line (its close
+    # times out too): collected here, not during another test's command
+    gc.collect()
 
 
 @pytest.mark.parametrize("address", ["localhost", "udp://127.0.0.1:8786", "tcp://127.0.0.1:port"])
 def test_a_malformed_scheduler_address_is_one_error_line(fleet, tmp_path, address):
     result = invoke("compare", fleet / "log000.csv", "--scheduler", address, "-o", tmp_path / "out")
     one_line_error(result, repr(address), "tcp://HOST:PORT")
+    gc.collect()
 
 
 def test_scheduler_and_jobs_are_one_or_the_other(fleet, tmp_path):
