@@ -17,6 +17,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -25,8 +26,9 @@ import numpy as np
 
 from stiffcli.analysis.metrics import estimator_metrics
 from stiffcli.analysis.tracking import designed_response, tracking_metrics
+from stiffcli.app.cluster import run_on_cluster
 from stiffcli.app.estimate import AxisEstimate, EstimateResult, estimate_log, estimator_names
-from stiffcli.config import CommandLine, Config, UserConfig, config_from_tables
+from stiffcli.config import ClusterOptions, CommandLine, Config, UserConfig, config_from_tables
 from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import find_logs
@@ -214,11 +216,12 @@ def compare_logs(
     on_log: Callable[[list[LogComparison]], None] | None = None,
     keep_traces: bool = True,
     done: Callable[[Path, str], bool] | None = None,
+    cluster: ClusterOptions | None = None,
 ) -> Comparison:
-    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes.
-
+    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes,
+    or on the Dask cluster of ``cluster.scheduler`` (``stiffcli.app.cluster``), with the same results.
     An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
-    read stops the comparison, or with ``skip_bad`` is left out and reported.
+    read stops the comparison, or with ``skip_bad`` (implied on a cluster) is left out and reported.
 
     The logs stream: ``on_log`` gets each log's entries (one per axis) as soon as they are complete,
     in the order given (not for a log left out; ``progress`` gets every log's label), and without
@@ -227,12 +230,12 @@ def compare_logs(
 
     Raises:
         StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
+        ClusterError: the cluster cannot be reached, or it went away.
     """
+    skip_bad = _on_cluster(jobs, cluster) or skip_bad  # on a cluster one log of a fleet does not stop the others
     user, cli = user or UserConfig(), cli or CommandLine()
     names = _checked_names([*estimators, *([baseline] if baseline else [])], user, cli, jobs=jobs)
-    logs = find_logs(paths)
-    every = [_Task(p, label, names, user, cli) for p, label in zip(logs, _labels(logs), strict=True)]
-    resumed = {str(t.path): t.label for t in every if done is not None and done(t.path, t.label)}
+    every, resumed = _tasks(paths, names, user, cli, done)
     tasks = [t for t in every if str(t.path) not in resumed]
     results: list[LogComparison] = []
     skipped: dict[str, str] = {}
@@ -255,11 +258,24 @@ def compare_logs(
         if progress:
             progress(task.label)
 
-    _run_tasks(tasks, jobs, take)
+    _run_tasks(tasks, jobs, cluster, take)
     if not results and not resumed:
         raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
     labels = {str(t.path): t.label for t in every}
     return Comparison(list(results), list(names), baseline, skipped=skipped, resumed=resumed, labels=labels)
+
+
+def _tasks(
+    paths: Sequence[Path],
+    names: tuple[str, ...],
+    user: UserConfig,
+    cli: CommandLine,
+    done: Callable[[Path, str], bool] | None,
+) -> tuple[list[_Task], dict[str, str]]:
+    """Every log's task, in order, and the labels of those ``done`` says are done already."""
+    logs = find_logs(paths)
+    every = [_Task(p, label, names, user, cli) for p, label in zip(logs, _labels(logs), strict=True)]
+    return every, {str(t.path): t.label for t in every if done is not None and done(t.path, t.label)}
 
 
 def _checked_names(names: Sequence[str], user: UserConfig, cli: CommandLine, *, jobs: int) -> tuple[str, ...]:
@@ -272,10 +288,16 @@ def _checked_names(names: Sequence[str], user: UserConfig, cli: CommandLine, *, 
 
 
 def _run_tasks(
-    tasks: Sequence[_Task], jobs: int, take: Callable[[_Task, Callable[[], list[LogComparison]]], None]
+    tasks: Sequence[_Task],
+    jobs: int,
+    cluster: ClusterOptions | None,
+    take: Callable[[_Task, Callable[[], list[LogComparison]]], None],
 ) -> None:
-    """Compare every log, in this process or in ``jobs`` workers, taking each result in order."""
-    if jobs == 1 or len(tasks) <= 1:
+    """Compare every log, in this process, in ``jobs`` workers or on the cluster, taking each result
+    in order."""
+    if cluster is not None and cluster.scheduler is not None:
+        run_on_cluster(tasks, cluster, take, work=_compare_one)
+    elif jobs == 1 or len(tasks) <= 1:
         for task in tasks:
             take(task, lambda task=task: _compare_one(task))  # type: ignore[misc]
     else:
@@ -283,6 +305,18 @@ def _run_tasks(
 
 
 _AHEAD = 2  # logs submitted per worker ahead of the one being taken
+
+
+def _on_cluster(jobs: int, cluster: ClusterOptions | None) -> bool:
+    """Whether the logs run on a Dask cluster; ``jobs`` must be positive, and 1 there."""
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    on_cluster = cluster is not None and cluster.scheduler is not None
+    if on_cluster and jobs > 1:
+        raise ConfigError(
+            f"--jobs {jobs} runs the logs in processes on this machine and --scheduler on a Dask cluster: give one"
+        )
+    return on_cluster
 
 
 def _in_workers(
@@ -306,13 +340,34 @@ def _in_workers(
         for task in itertools.islice(ahead, _AHEAD * jobs):
             pending.append(pool.submit(_compare_one, task))
         for task in tasks:
-            take(task, pending.popleft().result)
-            for later in itertools.islice(ahead, 1):
-                pending.append(pool.submit(_compare_one, later))
+            future = pending.popleft()
+            try:
+                take(task, lambda future=future: _result(future, pool))  # type: ignore[misc]
+                for later in itertools.islice(ahead, 1):
+                    pending.append(pool.submit(_compare_one, later))
+            except BrokenProcessPool as err:  # the pool is of no more use: every log left would fail
+                raise StiffcliError(
+                    "a --jobs worker process ended abruptly (killed, or out of memory) "
+                    f"before {task.path} was compared: "
+                    "compare again, with fewer --jobs if memory is short"
+                ) from err
     except BaseException:
         _stop_workers(pool)
         raise
     pool.shutdown()
+
+
+def _result(future: Future[list[LogComparison]], pool: ProcessPoolExecutor) -> list[LogComparison]:
+    """The future's result; BrokenProcessPool as soon as a worker has died. The executor alone
+    would wait for ever when a worker is killed while it writes a large result into the pipe: the
+    reader then waits for the rest of a message that never comes."""
+    while True:
+        try:
+            return future.result(timeout=0.5)
+        except TimeoutError:
+            workers = (getattr(pool, "_processes", None) or {}).values()  # the executor has no public list
+            if any(w.exitcode is not None for w in workers):
+                raise BrokenProcessPool("a worker process ended while the logs were compared") from None
 
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,7 +27,7 @@ from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSI
 
 if TYPE_CHECKING:
     from stiffcli.app.compare import Comparison
-    from stiffcli.config import CommandLine, UserConfig
+    from stiffcli.config import ClusterOptions, CommandLine, UserConfig
     from stiffcli.report.compare_files import ComparisonWriter
     from stiffcli.report.store import ResultsStore, RunInfo
 
@@ -57,7 +59,13 @@ __all__ = ["compare"]
     show_default=True,
     help="Output folder.",
 )
-@click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel.")
+@click.option("--jobs", type=int, default=1, show_default=True, help="Logs estimated in parallel on this machine.")
+@click.option(
+    "--scheduler",
+    metavar="tcp://HOST:PORT",
+    help="Run the logs on the Dask cluster of this scheduler (implies --skip-bad; default: [cluster] scheduler "
+    "of -c, unless --jobs is given). See docs/clusters.md.",
+)
 @reading_options
 @click.option("--skip-bad", is_flag=True, help="Leave out logs that cannot be read, and list them in the report.")
 @click.option("--no-plots", is_flag=True, help="Metrics only, no pictures.")
@@ -84,6 +92,7 @@ def compare(
     config_path: Path | None,
     outdir: Path,
     jobs: int,
+    scheduler: str | None,
     signals: tuple[str, ...],
     axis: str | None,
     time_source: str | None,
@@ -107,7 +116,7 @@ def compare(
     # the application loads numpy, pandas and the log readers: imported here, so --help stays instant
     from stiffcli.app.compare import compare_logs
     from stiffcli.app.estimate import estimator_names
-    from stiffcli.config import PlotOptions, UserConfig
+    from stiffcli.config import PlotOptions, UserConfig, cluster_options
     from stiffcli.io import find_logs
     from stiffcli.report.compare_files import ComparisonWriter
     from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo
@@ -115,6 +124,7 @@ def compare(
     found = find_logs(logs)
     names, user = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION), UserConfig.load(config_path)
     pictures = PlotOptions.resolve(user, formats=plot_formats, dpi=dpi)
+    cluster = _cluster(cluster_options(user, scheduler), scheduler)
     results = ResultsStore(store or outdir / RESULTS_DIR)
     _check_outputs(outdir, results, found, force=force, resume=resume, default_store=store is None)
     run = RunInfo(estimator_names([*names, *([baseline] if baseline else [])]), baseline)
@@ -125,8 +135,9 @@ def compare(
     with writer.keeping(), Progress("comparing", "compared", "logs", quiet=quiet, total=len(found)) as progress:
         on_log = _each_log(progress, writer, run.estimators, entries, quiet=quiet, as_json=as_json)
         comparison = compare_logs(
-            logs, estimators=names, baseline=baseline, user=user, cli=cli, jobs=jobs, skip_bad=skip_bad,
-            progress=progress.done, on_log=on_log, keep_traces=False, done=writer.done if resume else None,
+            logs, estimators=names, baseline=baseline, user=user, cli=cli, jobs=jobs, cluster=cluster,
+            skip_bad=skip_bad, progress=progress.done, on_log=on_log, keep_traces=False,
+            done=writer.done if resume else None,
         )  # fmt: skip
     _finish(writer, comparison, entries, quiet=quiet, as_json=as_json)
 
@@ -206,3 +217,26 @@ def _each_log(
                 progress.echo(line, err=as_json)
 
     return on_log
+
+
+def _cluster(options: ClusterOptions, scheduler: str | None) -> ClusterOptions:
+    """The [cluster] options of the run: --jobs on the command line wins over the config's scheduler.
+    On a cluster only stiffcli's own messages reach the terminal."""
+    if scheduler is None and _given(click.get_current_context(), "jobs"):
+        options = replace(options, scheduler=None)
+    if options.scheduler is not None:
+        # Dask's client logs its reconnection attempts with tracebacks, some through the root logger:
+        # what went wrong is said in our one line
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(_ours)
+    return options
+
+
+def _given(ctx: click.Context, name: str) -> bool:
+    """Whether option ``name`` was given on the command line (not its default)."""
+    return ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE
+
+
+def _ours(record: logging.LogRecord) -> bool:
+    return record.name == "stiffcli" or record.name.startswith("stiffcli.")
