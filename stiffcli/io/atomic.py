@@ -296,7 +296,7 @@ def check_output_dir(
                 "outputs never replace an input: choose another folder with -o"
             )
     if isinstance(outdir, RemotePath):
-        check_remote_output(outdir, force=force)
+        check_remote_output(outdir, force=force, ours=ours)
         return
     if outdir.exists() and not outdir.is_dir():
         raise OutputError(f"output path {outdir} is a file, not a folder; choose another with -o")
@@ -327,7 +327,7 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: 
     """
     check_output_dir(outdir, force=force, ours=ours)
     if isinstance(outdir, RemotePath):
-        with _staged_upload(outdir, force=force, owned=owned) as tmp:
+        with _staged_upload(outdir, force=force, owned=owned, ours=ours) as tmp:
             yield tmp
         return
     with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
@@ -342,7 +342,7 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: 
 
 
 @contextlib.contextmanager
-def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...]) -> Iterator[Path]:
+def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...]) -> Iterator[Path]:
     """``staged_dir`` for a folder at a URL: a local temporary folder, uploaded in the final step
     (a stop signal waits for its end), removed however the block ends."""
     tmp = None
@@ -356,7 +356,7 @@ def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...]) -
         except OSError as err:
             raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
         with _signals_deferred():
-            put_folder(tmp, outdir, force=force, owned=owned)
+            put_folder(tmp, outdir, force=force, owned=owned, ours=ours)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -42,6 +42,7 @@ __all__ = [
     "as_path",
     "check_remote_file",
     "check_remote_output",
+    "exists",
     "fetched",
     "find_remote_logs",
     "is_remote",
@@ -380,22 +381,56 @@ def put_file(local: Path, url: RemotePath) -> None:
         _upload_file(fs, str(local), inner)
 
 
-def check_remote_output(outdir: RemotePath, *, force: bool) -> None:
+def exists(url: RemotePath) -> bool:
+    """Whether there is an object at ``url``, or objects under it (a folder).
+
+    Raises:
+        RemoteError: see ``_filesystem``; the endpoint does not answer.
+    """
+    fs, inner = _filesystem(url)
+    with _said(url, "read"):
+        return bool(fs.exists(inner))
+
+
+def check_remote_output(
+    outdir: RemotePath, *, force: bool, ours: Sequence[str] = (), option: str = "-o", what: str = "output"
+) -> None:
     """Raise OutputError if ``outdir`` is a file, or a non-empty folder and ``force`` is False, or
-    in a bucket that does not exist."""
+    in a bucket that does not exist. Entries named in ``ours`` (this run's own, such as compare's
+    results store) do not make the folder non-empty; ``option`` and ``what`` name the folder in
+    the messages."""
     fs, inner = _filesystem(outdir)
     with _said(outdir, "write into", output=True):
         bucket = inner.partition("/")[0]
-        if outdir.protocol in ("s3", "s3a", "gs", "gcs") and not fs.exists(bucket):
+        if _no_bucket(fs, outdir, bucket):
             raise OutputError(
-                f"cannot write into {outdir}: the bucket {bucket} does not exist; create it or choose another with -o"
+                f"cannot write into {outdir}: the bucket {bucket} does not exist; "
+                f"create it or choose another with {option}"
             )
         if fs.isfile(inner):
-            raise OutputError(f"output path {outdir} is a file, not a folder; choose another with -o")
-        if not force and fs.exists(inner) and fs.find(inner):
+            raise OutputError(f"{what} path {outdir} is a file, not a folder; choose another with {option}")
+        if not force and fs.exists(inner) and _holds_more(fs, inner.rstrip("/"), ours):
             raise OutputError(
                 f"output folder {outdir} is not empty; pass --force to overwrite or choose another with -o"
             )
+
+
+def _no_bucket(fs: Any, path: RemotePath, bucket: str) -> bool:
+    """Whether the bucket of ``path`` (s3://, gs://) does not exist. fsspec's ``exists`` of a bucket
+    is False for an endpoint that does not answer too: that is told apart by listing the bucket,
+    which raises for the network (said by ``_said``)."""
+    if path.protocol not in ("s3", "s3a", "gs", "gcs") or fs.exists(bucket):
+        return False
+    try:
+        fs.ls(bucket)
+    except FileNotFoundError:
+        return True
+    return False
+
+
+def _holds_more(fs: Any, inner: str, ours: Sequence[str]) -> bool:
+    """Whether the folder ``inner`` holds an object outside the entries named in ``ours``."""
+    return any(name[len(inner) + 1 :].partition("/")[0] not in ours for name in fs.find(inner))
 
 
 def check_remote_file(path: RemotePath, *, force: bool, folder: bool | None = False) -> None:
@@ -405,7 +440,7 @@ def check_remote_file(path: RemotePath, *, force: bool, folder: bool | None = Fa
     fs, inner = _filesystem(path)
     with _said(path, "write", output=True):
         bucket = inner.partition("/")[0]
-        if path.protocol in ("s3", "s3a", "gs", "gcs") and not fs.exists(bucket):
+        if _no_bucket(fs, path, bucket):
             raise OutputError(f"cannot write {path}: the bucket {bucket} does not exist; create it or choose another")
         if not fs.exists(inner):
             return
@@ -432,18 +467,20 @@ def put_entry(local: Path, url: RemotePath) -> None:
         _put_entry(fs, local, inner)
 
 
-def put_folder(local: Path, outdir: RemotePath, *, force: bool, owned: Sequence[str] = ()) -> None:
+def put_folder(
+    local: Path, outdir: RemotePath, *, force: bool, owned: Sequence[str] = (), ours: Sequence[str] = ()
+) -> None:
     """Upload the entries of the folder ``local`` into ``outdir``, file by file: ``LAST_FILES``
     (``summary.json``) last, so that their presence marks a whole output; with ``force`` an old
     ``summary.json`` is removed first, a folder entry replaces the old one of its name whole, and
     the entries named in ``owned`` that this run did not write are removed before the last files.
     Without ``force`` the folder is checked again to be empty (object stores have no lock: two
-    runs at once into one new folder may still mix).
+    runs at once into one new folder may still mix); the entries named in ``ours`` do not count.
 
     Raises:
         OutputError: ``outdir`` is not empty (without ``force``), or cannot be written.
     """
-    check_remote_output(outdir, force=force)
+    check_remote_output(outdir, force=force, ours=ours)
     fs, inner = _filesystem(outdir)
     inner = inner.rstrip("/")
     entries = sorted(p.name for p in local.iterdir())
