@@ -211,6 +211,8 @@ def test_url_errors_are_one_line(runs, s3, monkeypatch):
     one_line_error(invoke("estimate", "gs://bucket/run.mcap"), "gs://", "gcsfs")
     monkeypatch.setenv("AWS_ENDPOINT_URL", f"http://127.0.0.1:{_free_port()}")  # nothing listens there
     one_line_error(invoke("estimate", s3.url("runs/matched_ks1000.csv")), "cannot reach", s3.url("runs"))
+    # an output there too: not a bucket that does not exist
+    one_line_error(invoke("estimate", runs / "matched_ks1000.csv", "-o", s3.url("out")), "cannot reach", s3.url("out"))
 
 
 @pytest.mark.parametrize("name", ["sim.mcap", "sim_ros2"])
