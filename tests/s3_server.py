@@ -44,9 +44,11 @@ class S3Bucket:
     def keys(self, prefix: str = "") -> list[str]:
         """The keys under ``prefix``, relative to it, sorted."""
         root = f"{self.name}/{prefix}".rstrip("/")
+        self.fs.invalidate_cache()  # the commands write with clients of their own
         return sorted(p[len(root) + 1 :] for p in self.fs.find(root))
 
     def read(self, key: str) -> bytes:
+        self.fs.invalidate_cache()
         return bytes(self.fs.cat_file(f"{self.name}/{key}"))
 
 

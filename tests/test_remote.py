@@ -177,13 +177,18 @@ def test_output_to_a_url_summary_last(runs, s3, monkeypatch):
     real = remote._upload_file
 
     def spy(fs, local, target):
-        order.append(Path(local).name)
+        order.append(target.partition("/cmp/")[2])
         return real(fs, local, target)
 
     monkeypatch.setattr(remote, "_upload_file", spy)
     ok(invoke("compare", runs / "matched_ks1000.csv", runs / "sponge_contact_ks500.mcap", "-o", s3.url("cmp")))
     assert order[-1] == "summary.json" and "summary.json" not in order[:-1]
-    assert set(order) == set(s3.keys("cmp"))
+    assert set(order) == set(s3.keys("cmp"))  # every object uploaded once, under its own name
+    assert len(order) == len(set(order))
+    # the results store inside, each part and picture uploaded as each log was done, before the report
+    store = [i for i, key in enumerate(order) if key.startswith("results/")]
+    assert len([order[i] for i in store if order[i].endswith(".parquet")]) == 2
+    assert store == list(range(len(store)))
 
 
 def test_compare_output_url_force_drops_old_pictures(runs, s3):

@@ -65,8 +65,9 @@ __all__ = ["compare"]
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @click.option(
     "--store",
-    type=click.Path(path_type=Path),
-    help="Results store (a folder of Parquet parts, one per log) to append to; default: results/ in the output folder.",
+    type=PathOrUrl(),
+    help="Results store (a folder of Parquet parts, one per log; a path or a URL) to append to; "
+    "default: results/ in the output folder.",
 )
 @click.option(
     "--resume",
@@ -158,9 +159,10 @@ def _check_outputs(
     from stiffcli.io.atomic import check_output_dir
     from stiffcli.report.compare_files import COMPARE_FILES
 
-    if resume and not results.path.is_dir():
+    results.check(option="-o" if default_store else "--store")
+    if resume and not results.exists():
         raise OutputError(f"no results store at {results.path} to resume from; run without --resume")
-    if not resume and not force and default_store and results.path.is_dir():
+    if not resume and not force and default_store and results.exists():
         raise OutputError(
             f"output folder {outdir} holds the results store of an earlier run; pass --resume to go on with it, "
             "--force to start again, or choose another folder with -o"
@@ -169,15 +171,15 @@ def _check_outputs(
 
 
 def _keys(run: RunInfo, user: UserConfig, cli: CommandLine) -> Callable[[Path], tuple[str, str]]:
-    """A log's (content hash, config hash) in the store, each found once per log."""
-    from stiffcli.report.store import config_hash, content_hash
+    """A log's (content hash, config hash) in the store, each found once per log (a log at a URL is
+    fetched for them once)."""
+    from stiffcli.report.store import log_keys
 
     cache: dict[Path, tuple[str, str]] = {}
 
     def keys(path: Path) -> tuple[str, str]:
         if path not in cache:
-            config = config_hash(path, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
-            cache[path] = (content_hash(path), config)
+            cache[path] = log_keys(path, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
         return cache[path]
 
     return keys

@@ -55,15 +55,15 @@ def _store_writer(
     if store is None:
         return lambda result, label: None
     from stiffcli.app.compare import log_entries
-    from stiffcli.report.store import ResultsStore, RunInfo, config_hash, content_hash, log_rows
+    from stiffcli.report.store import ResultsStore, RunInfo, log_keys, log_rows
 
     results, run = ResultsStore(store), RunInfo((), None)
+    results.check(option="--store")
 
     def keep(result: EstimateResult, label: str) -> None:
         names = tuple(tr.name for tr in result.axes[0].traces)
         entries = log_entries(result.path, label, [result])
-        config = config_hash(result.path, estimators=estimators or None, baseline=None, user=user, cli=cli)
-        content = content_hash(result.path)
+        content, config = log_keys(result.path, estimators=estimators or None, baseline=None, user=user, cli=cli)
         rows = log_rows(entries, content=content, config=config, run=replace(run, estimators=names))
         results.write(rows, content, config)
 
@@ -101,8 +101,9 @@ def _store_writer(
 @click.option("--force", is_flag=True, help="Overwrite files in a non-empty output folder.")
 @click.option(
     "--store",
-    type=click.Path(path_type=Path),
-    help="Also append each log's rows to this results store (a folder of Parquet parts, docs/store.md).",
+    type=PathOrUrl(),
+    help="Also append each log's rows to this results store (a folder of Parquet parts, a path or a URL; "
+    "docs/store.md).",
 )
 @json_option
 @verbosity

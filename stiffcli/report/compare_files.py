@@ -13,9 +13,7 @@ import contextlib
 import csv
 import io
 import json
-import os
 import platform
-import shutil
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from importlib import metadata
@@ -30,7 +28,7 @@ from stiffcli.app.compare import Comparison, LogComparison
 from stiffcli.config import PICTURE_FORMATS, PlotOptions
 from stiffcli.errors import StiffcliError
 from stiffcli.io.atomic import staged_dir
-from stiffcli.io.remote import read_bytes
+from stiffcli.io.remote import as_path, read_bytes
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
 from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
@@ -276,18 +274,18 @@ class ComparisonWriter:
         for path, label in comp.labels.items():
             if path in comp.skipped:
                 continue
-            content, config = self.keys(Path(path))
+            content, config = self.keys(as_path(path))  # a URL stays one
             entries = stored_logs(self.store.read([(content, config)]))
             for s in entries:  # the part may have been written under other names (by an identical log)
-                _relabel(s, Path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
+                _relabel(s, as_path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
             stored.extend(entries)
         ours = (self.store.path.name,) if self.store.path.parent.resolve() == self.outdir.resolve() else ()
         with _staged(self.outdir, force=self.force, labels=[s.entry.label for s in stored], ours=ours) as tmp:
             if self.plots:
                 for s in stored:
-                    for fmt in self.pictures.formats:
-                        picture = self.store.picture(s.content, s.config, s.entry.label, fmt)
-                        _link(picture, tmp / picture.name)
+                    for fmt in self.pictures.formats:  # linked, copied, or from a store at a URL downloaded
+                        name = f"{s.entry.label}.{fmt}"
+                        self.store.copy_picture(s.content, s.config, s.entry.label, fmt, tmp / name)
             return _write_report(tmp, comp, stored, plots=self.plots, pictures=self.pictures)
 
 
@@ -295,14 +293,6 @@ def _relabel(stored: StoredLog, path: Path, label: str) -> None:
     for entry in (stored.entry, stored.scatter, stored.tracking):
         if entry is not None:
             entry.path, entry.label = path, label
-
-
-def _link(source: Path, target: Path) -> None:
-    """``source`` at ``target`` too: a hard link where the file system allows, else a copy."""
-    try:
-        os.link(source, target)
-    except OSError:
-        shutil.copyfile(source, target)
 
 
 def _previous_pictures(outdir: Path) -> tuple[str, ...]:

@@ -5,7 +5,10 @@ configuration, each holding one row per estimator and axis (``SCHEMA``: the same
 same order and types, in every part). A part is written to a hidden temporary file in the folder
 and renamed into place, so a reader (``pyarrow.dataset``, ``pandas.read_parquet``, DuckDB's
 ``read_parquet('STORE/*.parquet')``) sees whole parts only, and a run stopped after some logs
-leaves a store that reads and resumes. Per-log pictures are kept beside the parts, under
+leaves a store that reads and resumes. A store at a URL (``s3://bucket/fleet``) has the same
+names; each part (and picture) is written to a local temporary file and uploaded as one object,
+which appears whole or not at all (object stores have no rename, and no partial objects).
+Per-log pictures are kept beside the parts, under
 ``_pictures/`` (a name the Parquet readers skip), so that a report can be built from the store
 alone: ``stored_logs`` turns its rows back into the comparison entries the report draws from.
 
@@ -35,9 +38,20 @@ import pyarrow.parquet as pq
 from stiffcli import __version__
 from stiffcli.app.compare import LogComparison
 from stiffcli.config import CommandLine, UserConfig
-from stiffcli.errors import OutputError
+from stiffcli.errors import LogNotFoundError, OutputError, StiffcliError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import sidecar_path
+from stiffcli.io.remote import (
+    RemotePath,
+    as_path,
+    check_remote_output,
+    exists,
+    fetched,
+    is_remote,
+    list_under,
+    put_file,
+    read_bytes,
+)
 from stiffcli.report.compare_figures import stretch_points
 from stiffcli.report.plot import envelope
 
@@ -50,6 +64,7 @@ __all__ = [
     "StoredLog",
     "config_hash",
     "content_hash",
+    "log_keys",
     "log_rows",
     "stored_logs",
 ]
@@ -109,11 +124,14 @@ SCHEMA = pa.schema(
 
 def content_hash(path: Path) -> str:
     """sha256 (hex) of a log's bytes; of a folder (a ROS 2 bag), of its files' relative names and
-    bytes in sorted order.
+    bytes in sorted order. A log at a URL is hashed on its local copy (``fetched``).
 
     Raises:
-        OutputError: the log cannot be read.
+        OutputError: the log cannot be read. LogNotFoundError, RemoteError: see ``fetched``.
     """
+    if is_remote(path):
+        with fetched(path) as local:
+            return content_hash(local)
     digest = hashlib.sha256()
     try:
         if path.is_dir():
@@ -138,8 +156,8 @@ def config_hash(
 ) -> str:
     """sha256 (hex) of what a log's resolved configuration is made of besides the log itself: the
     ``-c`` tables, the command line's options, the log's sidecar, the estimators and baseline, the
-    ANNE model file's bytes, and the stiffcli version. With the content hash it names a result."""
-    sidecar = sidecar_path(path)
+    ANNE model file's bytes, and the stiffcli version. With the content hash it names a result.
+    The sidecar of a log at a URL is read there."""
     model = cli.anne_model or user.tables.get(AnneParams.TABLE, {}).get("model")
     what = {
         "stiffcli": __version__,
@@ -147,10 +165,36 @@ def config_hash(
         "baseline": baseline,
         "user": user.tables,
         "cli": cli.tables(),
-        "sidecar": sidecar.read_text(errors="replace") if sidecar.is_file() else None,
+        "sidecar": _sidecar_text(path),
         "model_file": content_hash(Path(model)) if model and Path(model).is_file() else None,
     }
     return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _sidecar_text(path: Path) -> str | None:
+    """The text of a log's sidecar (newlines as ``read_text`` gives them), None without one."""
+    sidecar = sidecar_path(path)
+    if not is_remote(sidecar):
+        return sidecar.read_text(errors="replace") if sidecar.is_file() else None
+    try:
+        data = read_bytes(sidecar)
+    except LogNotFoundError:
+        return None
+    return data.decode(errors="replace").replace("\r\n", "\n").replace("\r", "\n")
+
+
+def log_keys(
+    path: Path, *, estimators: Sequence[str] | None, baseline: str | None, user: UserConfig, cli: CommandLine
+) -> tuple[str, str]:
+    """A log's (content hash, config hash): a log at a URL is fetched once for both (its copy comes
+    with its sidecar).
+
+    Raises:
+        OutputError, LogNotFoundError, RemoteError: see ``content_hash``.
+    """
+    with fetched(path) as local:
+        config = config_hash(local, estimators=estimators, baseline=baseline, user=user, cli=cli)
+        return content_hash(local), config
 
 
 @dataclass(frozen=True)
@@ -276,7 +320,7 @@ def stored_logs(table: pa.Table) -> list[StoredLog]:
 
 def _stored(rows: list[dict[str, Any]]) -> StoredLog:
     first = rows[0]
-    entry = LogComparison(path=Path(first["path"]), label=first["label"], axis=first["axis"])
+    entry = LogComparison(path=as_path(first["path"]), label=first["label"], axis=first["axis"])
     entry.metrics = {r["estimator"]: json.loads(r["metrics_json"]) for r in rows if r["available"]}
     entry.unavailable = {r["estimator"]: r["reason"] or "" for r in rows if not r["available"]}
     entry.notes = list(first["notes"] or [])
@@ -318,11 +362,12 @@ def _scatter_stand_in(entry: LogComparison, points: dict[str, list[tuple[float, 
 
 
 class ResultsStore:
-    """A store folder (made when the first part is written): its parts, their pictures, writing
-    and reading them."""
+    """A store folder, local or at a URL (made when the first part is written): its parts, their
+    pictures, writing and reading them."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self.remote = is_remote(path)
 
     def part(self, content: str, config: str) -> Path:
         return self.path / f"part-{content}-{config}.parquet"
@@ -331,13 +376,36 @@ class ResultsStore:
         """The folder of a part's per-log pictures, ``<label>.png`` each."""
         return self.path / "_pictures" / f"{content}-{config}"
 
+    def exists(self) -> bool:
+        """Whether the store is there (a folder; at a URL, objects under it)."""
+        return exists(self.path) if isinstance(self.path, RemotePath) else self.path.is_dir()
+
+    def check(self, *, option: str) -> None:
+        """Raise OutputError if the store cannot be written: at a URL, a bucket that does not exist,
+        an object where the folder goes (``option`` names where the path came from); RemoteError
+        for an endpoint that does not answer. A local store is made when its first part is."""
+        if isinstance(self.path, RemotePath):
+            check_remote_output(self.path, force=True, option=option, what="results store")
+
     def axes(self, content: str, config: str) -> list[str] | None:
         """The axes of a part's entries, in order; None if there is no such part or it cannot be read."""
         try:
-            table = pq.read_table(self.part(content, config), columns=["axis"])
+            source = self._source(self.part(content, config))  # an endpoint that does not answer is said
+        except LogNotFoundError:
+            return None
+        try:
+            table = pq.read_table(source, columns=["axis"])
         except (OSError, pa.ArrowException):
             return None
         return list(dict.fromkeys(table.column("axis").to_pylist()))
+
+    def _source(self, part: Path) -> Any:
+        """What pyarrow reads a part from: its path, or for a store at a URL its bytes.
+
+        Raises:
+            LogNotFoundError: no such object; RemoteError: the endpoint does not answer.
+        """
+        return pa.BufferReader(read_bytes(part)) if self.remote else part
 
     def has(self, content: str, config: str, label: str, *, pictures: Sequence[str]) -> bool:
         """Whether the store has the part of a log (labelled ``label`` in this run) and the per-log
@@ -346,13 +414,19 @@ class ResultsStore:
         if not axes:
             return False
         labels = [f"{label}-{ax}" for ax in axes] if len(axes) > 1 else [label]
-        return all(self.picture(content, config, lab, fmt).is_file() for lab in labels for fmt in pictures)
+        wanted = [self.picture(content, config, lab, fmt) for lab in labels for fmt in pictures]
+        folder = self.pictures(content, config)
+        if not isinstance(folder, RemotePath):
+            return all(p.is_file() for p in wanted)
+        there = {str(p) for p in list_under(folder)} if wanted else set()  # one listing for them all
+        return all(str(p) in there for p in wanted)
 
     def write(self, table: pa.Table, content: str, config: str) -> Path:
-        """Write a part whole: into a hidden temporary file, then renamed onto its name.
+        """Write a part whole: into a hidden temporary file, then renamed onto its name (at a URL,
+        uploaded as one object).
 
         Raises:
-            OutputError: the store cannot be written.
+            OutputError: the store cannot be written; RemoteError.
         """
         target = self.part(content, config)
         with self._atomic(target, suffix=".parquet.tmp") as tmp:
@@ -361,23 +435,38 @@ class ResultsStore:
 
     @contextlib.contextmanager
     def _atomic(self, target: Path, *, suffix: str) -> Iterator[Path]:
-        """A hidden temporary path beside ``target``, renamed onto it if the block succeeds and
-        removed otherwise (a stop signal too)."""
+        """A hidden temporary path beside ``target`` (for a store at a URL, in a local temporary
+        folder), renamed onto it (uploaded as it) if the block succeeds and removed otherwise (a
+        stop signal too)."""
+        folder = None
         try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
-            os.close(fd)
+            if self.remote:  # the part's own name, in a local folder of its own
+                folder = Path(tempfile.mkdtemp(prefix="stiffcli-store-"))
+                name = str(folder / target.name)
+            else:
+                target.parent.mkdir(parents=True, exist_ok=True)
+                fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+                os.close(fd)
         except OSError as err:
             raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
         try:
             yield Path(name)
-            os.chmod(name, 0o666 & ~_umask())
-            os.replace(name, target)
+            self._commit(Path(name), target)
         except OSError as err:
             raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(name)
+            if folder is not None:
+                shutil.rmtree(folder, ignore_errors=True)
+
+    def _commit(self, written: Path, target: Path) -> None:
+        """Put the whole file ``written`` at ``target``: renamed there, or uploaded in one PUT."""
+        if isinstance(target, RemotePath):
+            put_file(written, target)
+            return
+        os.chmod(written, 0o666 & ~_umask())
+        os.replace(written, target)
 
     def picture(self, content: str, config: str, label: str, fmt: str = "png") -> Path:
         return self.pictures(content, config) / f"{label}.{fmt}"
@@ -386,23 +475,42 @@ class ResultsStore:
     def new_pictures(self, content: str, config: str, label: str, formats: Sequence[str]) -> Iterator[Path]:
         """A temporary ``<label>.png`` path in a hidden folder of its own, for a per-log picture in
         ``formats`` (the path with their suffixes); each file written there is renamed onto
-        ``picture(..., fmt)`` when the block succeeds."""
+        ``picture(..., fmt)`` (uploaded as it) when the block succeeds."""
         folder = self.pictures(content, config)
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=f".{label}.", dir=folder))
+            if not self.remote:
+                folder.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{label}.", dir=None if self.remote else folder))
         except OSError as err:
             raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
         try:
             yield tmp / f"{label}.png"
             for fmt in formats:
-                written = tmp / f"{label}.{fmt}"
-                os.chmod(written, 0o666 & ~_umask())
-                os.replace(written, self.picture(content, config, label, fmt))
+                self._commit(tmp / f"{label}.{fmt}", self.picture(content, config, label, fmt))
         except OSError as err:
             raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+
+    def copy_picture(self, content: str, config: str, label: str, fmt: str, target: Path) -> None:
+        """Put a stored picture at the local path ``target``: a hard link where the file system
+        allows, else a copy; from a store at a URL, downloaded.
+
+        Raises:
+            OutputError: it cannot be read.
+        """
+        source = self.picture(content, config, label, fmt)
+        try:
+            if self.remote:
+                target.write_bytes(read_bytes(source))
+                return
+            try:
+                os.link(source, target)
+            except OSError:
+                shutil.copyfile(source, target)
+        except (OSError, StiffcliError) as err:
+            text = err.strerror if isinstance(err, OSError) and err.strerror else err
+            raise OutputError(f"cannot read {source} of the results store: {text}") from err
 
     def read(self, keys: Sequence[tuple[str, str]]) -> pa.Table:
         """The rows of the parts ``keys`` (content hash, config hash), in that order.
@@ -414,8 +522,8 @@ class ResultsStore:
         for content, config in keys:
             part = self.part(content, config)
             try:
-                tables.append(pq.read_table(part, schema=SCHEMA))
-            except (OSError, pa.ArrowException) as err:
+                tables.append(pq.read_table(self._source(part), schema=SCHEMA))
+            except (OSError, pa.ArrowException, StiffcliError) as err:
                 raise OutputError(f"cannot read {part} of the results store: {err}") from err
         return pa.concat_tables(tables) if tables else SCHEMA.empty_table()
 
