@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import socket
 from pathlib import Path
 
 import pandas as pd
@@ -166,7 +167,10 @@ def test_a_store_at_a_url_that_cannot_be_written_is_one_line(runs, s3, tmp_path,
         "no results store at",
         s3.url("none-yet"),
     )
-    monkeypatch.setenv("AWS_ENDPOINT_URL", "http://127.0.0.1:9")  # nothing listens there (discard port)
+    with socket.socket() as sock:  # a free port: nothing listens there
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    monkeypatch.setenv("AWS_ENDPOINT_URL", f"http://127.0.0.1:{port}")
     one_line_error(
         invoke("compare", log, "-e", "rls", "--no-plots", "--store", s3.url("st"), "-o", tmp_path / "c"),
         "cannot reach",
