@@ -177,13 +177,18 @@ def test_output_to_a_url_summary_last(runs, s3, monkeypatch):
     real = remote._upload_file
 
     def spy(fs, local, target):
-        order.append(Path(local).name)
+        order.append(target.partition("/cmp/")[2])
         return real(fs, local, target)
 
     monkeypatch.setattr(remote, "_upload_file", spy)
     ok(invoke("compare", runs / "matched_ks1000.csv", runs / "sponge_contact_ks500.mcap", "-o", s3.url("cmp")))
     assert order[-1] == "summary.json" and "summary.json" not in order[:-1]
-    assert set(order) == set(s3.keys("cmp"))
+    assert set(order) == set(s3.keys("cmp"))  # every object uploaded once, under its own name
+    assert len(order) == len(set(order))
+    # the results store inside, each part and picture uploaded as each log was done, before the report
+    store = [i for i, key in enumerate(order) if key.startswith("results/")]
+    assert len([order[i] for i in store if order[i].endswith(".parquet")]) == 2
+    assert store == list(range(len(store)))
 
 
 def test_compare_output_url_force_drops_old_pictures(runs, s3):
@@ -211,6 +216,8 @@ def test_url_errors_are_one_line(runs, s3, monkeypatch):
     one_line_error(invoke("estimate", "gs://bucket/run.mcap"), "gs://", "gcsfs")
     monkeypatch.setenv("AWS_ENDPOINT_URL", f"http://127.0.0.1:{_free_port()}")  # nothing listens there
     one_line_error(invoke("estimate", s3.url("runs/matched_ks1000.csv")), "cannot reach", s3.url("runs"))
+    # an output there too: not a bucket that does not exist
+    one_line_error(invoke("estimate", runs / "matched_ks1000.csv", "-o", s3.url("out")), "cannot reach", s3.url("out"))
 
 
 @pytest.mark.parametrize("name", ["sim.mcap", "sim_ros2"])

@@ -13,9 +13,7 @@ import contextlib
 import csv
 import io
 import json
-import os
 import platform
-import shutil
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from importlib import metadata
@@ -30,7 +28,7 @@ from stiffcli.app.compare import Comparison, LogComparison
 from stiffcli.config import PICTURE_FORMATS, PlotOptions
 from stiffcli.errors import StiffcliError
 from stiffcli.io.atomic import staged_dir
-from stiffcli.io.remote import read_bytes
+from stiffcli.io.remote import as_path, read_bytes
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
 from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
@@ -284,17 +282,17 @@ class ComparisonWriter:
         for path, label in comp.labels.items():
             if path in comp.skipped:
                 continue
-            content, config = self.keys(Path(path))
+            content, config = self.keys(as_path(path))  # a URL stays one
             entries = stored_logs(self.store.read([(content, config)]))
             for s in entries:  # the part may have been written under other names (by an identical log)
-                _relabel(s, Path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
+                _relabel(s, as_path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
             stored.extend(entries)
         ours = (self.store.path.name,) if self.store.path.parent.resolve() == self.outdir.resolve() else ()
         return write_stored_report(
             self.outdir,
             comp,
             stored,
-            lambda s, fmt: self.store.picture(s.content, s.config, s.entry.label, fmt),
+            lambda s, fmt, target: self.store.copy_picture(s.content, s.config, s.entry.label, fmt, target),
             force=self.force,
             plots=self.plots,
             pictures=self.pictures,
@@ -306,7 +304,7 @@ def write_stored_report(
     outdir: Path,
     comp: Comparison,
     stored: Sequence[StoredLog],
-    picture_of: Callable[[StoredLog, str], Path],
+    place_picture: Callable[[StoredLog, str, Path], None],
     *,
     force: bool = False,
     plots: bool = True,
@@ -315,8 +313,9 @@ def write_stored_report(
 ) -> list[str]:
     """Write compare's report of the ``stored`` entries into ``outdir`` in one step: metrics.csv,
     aggregate.csv, summary.json, the pictures across logs (drawn again) and report.*, with each
-    entry's per-log picture in each format (``picture_of(entry, fmt)``, linked or copied; an
-    entry without one has none). ``comp`` gives the estimators, the baseline and the logs left out.
+    entry's per-log picture in each format put at its place by ``place_picture(entry, fmt, target)``
+    (linked, copied or downloaded; an entry without one has none). ``comp`` gives the estimators,
+    the baseline and the logs left out.
 
     Returns the names of the files written. Raises OutputError as ``staged_dir`` does.
     """
@@ -325,9 +324,7 @@ def write_stored_report(
         if plots:
             for s in stored:
                 for fmt in pictures.formats:
-                    picture = picture_of(s, fmt)
-                    if picture.is_file():
-                        _link(picture, tmp / f"{s.entry.label}.{fmt}")
+                    place_picture(s, fmt, tmp / f"{s.entry.label}.{fmt}")
         return _write_report(tmp, comp, list(stored), plots=plots, pictures=pictures)
 
 
@@ -335,14 +332,6 @@ def _relabel(stored: StoredLog, path: Path, label: str) -> None:
     for entry in (stored.entry, stored.scatter, stored.tracking):
         if entry is not None:
             entry.path, entry.label = path, label
-
-
-def _link(source: Path, target: Path) -> None:
-    """``source`` at ``target`` too: a hard link where the file system allows, else a copy."""
-    try:
-        os.link(source, target)
-    except OSError:
-        shutil.copyfile(source, target)
 
 
 def _previous_pictures(outdir: Path) -> tuple[str, ...]:

@@ -293,10 +293,11 @@ def write_merged_report(
     comp, kept = merge_runs([saved_run(path, label) for label, path in inputs])
     where = {id(e.stored): (run.store, e) for run, e in kept}
 
-    def picture_of(stored: StoredLog, fmt: str) -> Path:
+    def place_picture(stored: StoredLog, fmt: str, target: Path) -> None:
         store, e = where[id(stored)]
-        return store.picture(stored.content, stored.config, e.picture_label, fmt)
+        if store.picture(stored.content, stored.config, e.picture_label, fmt).is_file():  # a local store
+            store.copy_picture(stored.content, stored.config, e.picture_label, fmt, target)
 
     stored = [e.stored for _, e in kept]
-    written = write_stored_report(outdir, comp, stored, picture_of, force=force, plots=plots, pictures=pictures)
+    written = write_stored_report(outdir, comp, stored, place_picture, force=force, plots=plots, pictures=pictures)
     return comp, written
