@@ -13,7 +13,7 @@ from pathlib import Path
 
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
-from stiffcli.io.detect import sniff, source
+from stiffcli.io.detect import readable_copy, sniff, source
 from stiffcli.io.discover import find_logs, log_arguments
 from stiffcli.io.log import Log
 from stiffcli.io.mcap import read_mcap
@@ -37,6 +37,7 @@ __all__ = [
     "find_logs",
     "log_arguments",
     "on_local_copy",
+    "readable_copy",
     "open_message_log",
     "read_log",
     "read_log_axes",

@@ -7,7 +7,7 @@ from pathlib import Path
 from stiffcli.errors import LogFormatError, LogNotFoundError
 from stiffcli.io.streams import is_stream, local_copy, named
 
-__all__ = ["refuse_lfs_pointer", "sniff", "sniff_head", "source"]
+__all__ = ["readable_copy", "refuse_lfs_pointer", "sniff", "sniff_head", "source"]
 
 _MAGIC = (
     (b"\x89MCAP0\r\n", "mcap"),
@@ -70,6 +70,16 @@ def _wide_text(head: bytes) -> str:
         if zeros.count(0) >= 0.95 * len(zeros) and text >= 0.95 * len(chars):
             return f"UTF-16 text ({order}-endian, without a byte-order mark)"
     return ""
+
+
+def readable_copy(path: Path) -> Path:
+    """The file that holds the log ``path``'s bytes: ``path`` itself, or for a stream (FIFO, pipe,
+    ``-``) its copy, made once per process (the one the readers read).
+
+    Raises:
+        LogFormatError: the stream cannot be copied (``stiffcli.io.streams.local_copy``).
+    """
+    return local_copy(path, sniff_head) if is_stream(path) else path
 
 
 def sniff(path: Path) -> str:

@@ -40,7 +40,7 @@ from stiffcli.app.compare import LogComparison
 from stiffcli.config import CommandLine, UserConfig
 from stiffcli.errors import LogNotFoundError, OutputError, StiffcliError
 from stiffcli.estimators.anne import AnneParams
-from stiffcli.io import sidecar_path
+from stiffcli.io import readable_copy, sidecar_path
 from stiffcli.io.remote import (
     RemotePath,
     as_path,
@@ -132,6 +132,7 @@ def content_hash(path: Path) -> str:
     if is_remote(path):
         with fetched(path) as local:
             return content_hash(local)
+    path = readable_copy(path)  # a stream: the copy the readers read
     digest = hashlib.sha256()
     try:
         if path.is_dir():
