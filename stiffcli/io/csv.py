@@ -124,8 +124,8 @@ def _plain_numbers(path: Path, comments: int) -> tuple[list[str], dict[str, np.n
     if frame.columns != names or any(frame.null_count().row(0)):
         return None
     columns = {}
-    for name in names:
-        values = frame.get_column(name).to_numpy(writable=True)
+    for name in names:  # each column out of the frame as it is copied: the log is held about once
+        values = frame.drop_in_place(name).to_numpy(writable=True)
         if _maybe_integers(values):
             return None
         columns[name] = values
