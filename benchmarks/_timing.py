@@ -14,3 +14,21 @@ def best(fn: Callable[[], object], repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def peak_rss_code(args: list[str], prelude: str = "") -> str:
+    """A Python program that runs ``stiffcli ARGS`` (after ``prelude``) and prints its peak resident
+    size [KiB]: VmHWM, which belongs to the new process image (ru_maxrss would keep a parent's
+    peak across exec), or ru_maxrss where /proc is not at hand."""
+    return (
+        "import resource, sys\n" + prelude + "from stiffcli.cli import main\n"
+        "try:\n"
+        f"    main({args!r}, prog_name='stiffcli')\n"
+        "except SystemExit as end:\n"
+        "    assert not end.code, end.code\n"
+        "try:\n"
+        "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]\n"
+        "except OSError:\n"
+        "    hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "print(hwm)\n"
+    )

@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _timing import peak_rss_code
+
 ESTIMATORS = ["-e", "coba", "--baseline", "rls"]
 
 
@@ -63,19 +65,7 @@ def _compare(logs: list[Path], out: Path, where: list[str]) -> float:
 
 def _peak_rss(args: list[str], cwd: Path) -> int:
     """Peak resident size [bytes] of ``stiffcli ARGS`` in a fresh process."""
-    code = (
-        "import resource\n"
-        "from stiffcli.cli import main\n"
-        "try:\n"
-        f"    main({args!r}, prog_name='stiffcli')\n"
-        "except SystemExit as end:\n"
-        "    assert not end.code, end.code\n"
-        "try:\n"
-        "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]\n"
-        "except OSError:\n"
-        "    hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-        "print(hwm)\n"
-    )
+    code = peak_rss_code(args)
     done = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, check=True)
     return int(done.stdout.strip().splitlines()[-1]) * 1024
 

@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _timing import peak_rss_code
 
 from stiffcli.io import csv_text
 
@@ -43,21 +44,8 @@ TS = 0.0012
 def _peak_rss(args: list[str], cwd: Path, *, chunked: bool = False) -> tuple[int, float]:
     """Peak resident size [bytes] and wall time [s] of ``stiffcli ARGS`` in a fresh process
     (``chunked``: reading CSV files as it reads those above 1 GiB)."""
-    # VmHWM belongs to the new process image; ru_maxrss would keep this parent's peak across exec
-    code = (
-        "import resource, sys\n"
-        + ("import stiffcli.io.csv\nstiffcli.io.csv.WHOLE_FILE_BYTES = 0\n" if chunked else "")
-        + "from stiffcli.cli import main\n"
-        "try:\n"
-        f"    main({args!r}, prog_name='stiffcli')\n"
-        "except SystemExit as end:\n"
-        "    assert not end.code, end.code\n"
-        "try:\n"
-        "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]\n"
-        "except OSError:\n"
-        "    hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-        "print(hwm)\n"
-    )
+    prelude = "import stiffcli.io.csv\nstiffcli.io.csv.WHOLE_FILE_BYTES = 0\n" if chunked else ""
+    code = peak_rss_code(args, prelude)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, check=True).stdout
     return int(out.strip().splitlines()[-1]) * 1024, time.perf_counter() - t0

@@ -331,14 +331,21 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: 
             yield tmp
         return
     with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
-        try:
+        with _writing_into(outdir):
             yield tmp
-        except OutputError:
-            raise
-        except OSError as err:
-            raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
         with _signals_deferred(), _locked([outdir]):
             _commit_dir(tmp, outdir, force=force, owned=owned, ours=ours)
+
+
+@contextlib.contextmanager
+def _writing_into(outdir: Path) -> Iterator[None]:
+    """An OSError of the block (writing the staged outputs) as the OutputError that names ``outdir``."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as err:
+        raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
 
 
 @contextlib.contextmanager
@@ -349,12 +356,8 @@ def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...], o
     try:
         with _signals_deferred():  # a folder made is a folder removed
             tmp = Path(tempfile.mkdtemp(prefix="stiffcli-upload-"))
-        try:
+        with _writing_into(outdir):
             yield tmp
-        except OutputError:
-            raise
-        except OSError as err:
-            raise OutputError(f"cannot write into {outdir}: {err.strerror or err}") from err
         with _signals_deferred():
             put_folder(tmp, outdir, force=force, owned=owned, ours=ours)
     finally:
