@@ -234,7 +234,7 @@ def compare_logs(
     """
     skip_bad = _on_cluster(jobs, cluster) or skip_bad  # on a cluster one log of a fleet does not stop the others
     user, cli = user or UserConfig(), cli or CommandLine()
-    names = _checked_names([*estimators, *([baseline] if baseline else [])], user, cli, jobs=jobs)
+    names = _checked_names([*estimators, *([baseline] if baseline else [])], user, cli)
     every, resumed = _tasks(paths, names, user, cli, done)
     tasks = [t for t in every if str(t.path) not in resumed]
     results: list[LogComparison] = []
@@ -278,11 +278,9 @@ def _tasks(
     return every, {str(t.path): t.label for t in every if done is not None and done(t.path, t.label)}
 
 
-def _checked_names(names: Sequence[str], user: UserConfig, cli: CommandLine, *, jobs: int) -> tuple[str, ...]:
-    """The estimators to run, each known and buildable from the config, and ``jobs`` checked."""
+def _checked_names(names: Sequence[str], user: UserConfig, cli: CommandLine) -> tuple[str, ...]:
+    """The estimators to run, each known and buildable from the config."""
     checked = estimator_names(names)
-    if jobs < 1:
-        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
     _check_estimators(checked, user, cli)
     return checked
 
