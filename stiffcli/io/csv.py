@@ -1,8 +1,10 @@
 """CSV logs: one row per controller sample, a time column ``t`` [s] and one column per signal.
 
-Reading uses polars' CSV reader for files of plain numbers and pandas' C parser for every other
-file (whose values and errors define the format); writing uses polars' CSV writer: floats in
-shortest round-trip form, NaN as an empty cell.
+Files of plain numbers are read by the compiled reader (``_csvio.cpp``: the C++ standard
+library's ``from_chars`` on every core) or, where the install did not build it or the file is
+less plain, by polars' CSV reader; every other file by pandas' C parser, whose values and errors
+define the format. Writing formats floats in shortest round-trip form (``std::to_chars``, or
+polars' CSV writer: the same text), NaN as an empty cell.
 
 Several task axes: a signal of axis ``x`` is the column ``<signal>_x`` (``force_x``,
 ``command_x``, ...), or a mapped column whose name holds ``{axis}`` (``force = "F{axis}"``).
@@ -13,6 +15,7 @@ from __future__ import annotations
 import csv as _csv
 import io
 import json
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -98,20 +101,74 @@ def _header_names(path: Path, comments: int) -> list[str] | None:
 
 
 def _plain_numbers(path: Path, comments: int) -> tuple[list[str], dict[str, np.ndarray]] | None:
-    """The columns of a CSV file that holds plain numbers only, read with polars (multi-threaded,
-    and without pandas' start-up); None for anything else, which pandas' reading defines.
+    """The columns of a CSV file that holds plain numbers only; None for anything else, which
+    pandas' reading defines. Read by the compiled reader (``_compiled_plain``) where it was built
+    and takes the file, else by polars (``_polars_plain``).
 
     Plain: unique, non-empty header names; every cell of every column a float that polars parses
     without help (no spaces, no empty cell, no missing field, no text such as ``NA``); no blank
     line (pandas skips it, polars would make a row of it); no ``-0`` or whole number beyond 2**53
     in a column of whole numbers (pandas reads it as integers, where -0 is 0). Then the values are
-    pandas' values: both parsers round each number to the nearest float64.
+    pandas' values: every one of these parsers rounds each number to the nearest float64.
     """
-    import polars as pl
-
     names = _header_names(path, comments)
     if not names or len({name.strip() for name in names}) != len(names) or not all(names):
         return None
+    columns = _compiled_plain(path, comments, names)
+    if columns is None:
+        columns = _polars_plain(path, comments, names)
+    if columns is None or any(_maybe_integers(values) for values in columns.values()):
+        return None
+    return names, columns
+
+
+def _threads(size: int) -> int:
+    """Threads for reading or writing ``size`` bytes of text: one below 1 MB, else the cores this
+    process may run on (at most 8)."""
+    if size < 1 << 20:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, 8))
+
+
+def _compiled() -> Any:
+    """The compiled reader and writer (``_csvio.cpp``), None where the install could not build it."""
+    try:
+        import stiffcli.io._csvio as csvio  # type: ignore[import-not-found]
+    except ImportError:
+        return None
+    return csvio
+
+
+def _compiled_plain(path: Path, comments: int, names: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns as the compiled reader reads them: rows of plain decimal numbers only
+    (``-1.5e-3``, ``.5``; no ``+``, ``inf``, ``nan``, space, quote, empty cell or blank line),
+    every number converted by ``std::from_chars``; None where it was not built or the file is
+    not that plain."""
+    csvio = _compiled()
+    if csvio is None:
+        return None
+    columns: list[np.ndarray] = []
+
+    def allocate(rows: int) -> list[np.ndarray]:
+        columns.extend(np.empty(rows) for _ in names)  # numpy's memory: huge pages for long logs
+        return columns
+
+    try:
+        plain = csvio.read_plain(os.fsencode(path), comments + 1, len(names), _threads(path.stat().st_size), allocate)
+    except OSError:
+        return None  # the other readers say what is wrong
+    return dict(zip(names, columns, strict=True)) if plain else None
+
+
+def _polars_plain(path: Path, comments: int, names: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns as polars reads them (multi-threaded, and without pandas' start-up); None
+    where polars does not read every cell as a float."""
+    import polars as pl
+
     try:
         frame = pl.read_csv(
             path,
@@ -123,13 +180,8 @@ def _plain_numbers(path: Path, comments: int) -> tuple[list[str], dict[str, np.n
         return None
     if frame.columns != names or any(frame.null_count().row(0)):
         return None
-    columns = {}
-    for name in names:  # each column out of the frame as it is copied: the log is held about once
-        values = frame.drop_in_place(name).to_numpy(writable=True)
-        if _maybe_integers(values):
-            return None
-        columns[name] = values
-    return names, columns
+    # each column out of the frame as it is copied: the log is held about once
+    return {name: frame.drop_in_place(name).to_numpy(writable=True) for name in names}
 
 
 def _maybe_integers(values: np.ndarray) -> bool:
@@ -367,8 +419,9 @@ def _header(names: Sequence[str]) -> bytes:
 def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray]) -> None:
     """Write a ``t`` column and ``columns`` as CSV to ``sink`` (a path or a binary file object).
 
-    Floats are written in shortest round-trip form by polars' CSV writer (reading them back gives
-    the same float64; ``0.0012``, ``1e-6``, ``800.0``), NaN as an empty cell, infinities as ``inf``.
+    Floats are written in shortest round-trip form, laid out as polars' CSV writer does (reading
+    them back gives the same float64; ``0.0012``, ``1e-6``, ``800.0``, fixed-point for
+    1e-5 <= |x| < 1e16), NaN as an empty cell, infinities as ``inf``.
     """
     names = ["t", *columns]
     arrays = [np.asarray(t, dtype=np.float64), *(np.asarray(v, dtype=np.float64) for v in columns.values())]
@@ -379,16 +432,41 @@ def write_csv_columns(sink: Any, t: np.ndarray, columns: Mapping[str, np.ndarray
         _write_rows(sink, _header(names), arrays)
 
 
-_PIECE_ROWS = 1 << 17  # rows handed to polars at a time: its copies (NaN as null) stay a few MB
+_PIECE_ROWS = 1 << 17  # rows formatted at a time: the text and polars' copies stay a few MB
 
 
 def _write_rows(sink: Any, header: bytes, arrays: Sequence[np.ndarray]) -> None:
     """The header, then the rows of ``arrays`` (float64, one per column) as CSV text, a piece of
-    rows at a time (polars formats each piece on every core, without the GIL)."""
-    import polars as pl
-
+    rows at a time, formatted on every core without the GIL: by the compiled writer where it was
+    built, else by polars, which gives the same text."""
     sink.write(header)
     rows = arrays[0].shape[0] if arrays else 0
+    csvio = _compiled()
+    if csvio is None:
+        _write_rows_polars(sink, arrays, rows)
+        return
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in arrays]
+    threads = _threads(rows * len(arrays) * 20)
+    fd = _file_descriptor(sink)
+    if fd is not None and rows and hasattr(csvio, "write_rows"):
+        sink.flush()  # the header first
+        csvio.write_rows(fd, arrays, threads)
+        return
+    for lo in range(0, rows, 2 * _PIECE_ROWS):
+        sink.write(csvio.format_rows(arrays, lo, min(rows, lo + 2 * _PIECE_ROWS), threads))
+
+
+def _file_descriptor(sink: Any) -> int | None:
+    """The descriptor of a sink that is a local file opened for writing, else None."""
+    try:
+        return int(sink.fileno())
+    except (AttributeError, OSError, ValueError):  # io.UnsupportedOperation is both of the last two
+        return None
+
+
+def _write_rows_polars(sink: Any, arrays: Sequence[np.ndarray], rows: int) -> None:
+    import polars as pl
+
     for lo in range(0, rows, _PIECE_ROWS):
         # positional names: the header is written above, quoted as the csv module quotes
         piece = pl.DataFrame(
