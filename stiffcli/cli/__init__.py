@@ -7,29 +7,69 @@ signal's number, as shells expect."""
 
 from __future__ import annotations
 
+import importlib
 import signal
 import sys
 import threading
+from collections.abc import Iterator, Mapping, MutableMapping
 from typing import Any
 
 import click
 
 from stiffcli import __version__
-from stiffcli.cli.compare import compare
-from stiffcli.cli.estimate import estimate
-from stiffcli.cli.inspect import inspect
-from stiffcli.cli.report import report
-from stiffcli.cli.simulate import simulate
-from stiffcli.cli.train import train_anne
 from stiffcli.errors import StiffcliError
 from stiffcli.io.atomic import STOP_SIGNALS, Interrupted, stop_on_signals
 
-__all__ = ["main", "run"]
+__all__ = ["COMMANDS", "LazyCommands", "main", "run"]
 
 
 # set once a command has finished (its outputs committed, or its error said): a stop signal from then
 # on, while the interpreter shuts down, is too late to stop anything (see ``run``)
 _FINISHED = threading.Event()
+
+
+# name -> "module:attribute" of each command; a command's module is imported when it runs (or its
+# help is shown), so that a run of one command pays for no other's imports
+COMMANDS = {
+    "compare": "stiffcli.cli.compare:compare",
+    "estimate": "stiffcli.cli.estimate:estimate",
+    "inspect": "stiffcli.cli.inspect:inspect",
+    "report": "stiffcli.cli.report:report",
+    "simulate": "stiffcli.cli.simulate:simulate",
+    "train-anne": "stiffcli.cli.train:train_anne",
+}
+
+
+class LazyCommands(MutableMapping[str, click.Command]):
+    """The commands of a group, each imported from its ``"module:attribute"`` the first time it is
+    looked up (click's lazily loaded subcommands, as the group's ``commands`` mapping: listing the
+    names, as for an unknown command's "Did you mean", imports nothing)."""
+
+    def __init__(self, where: Mapping[str, str]) -> None:
+        self._where = dict(where)
+        self._loaded: dict[str, click.Command] = {}
+
+    def __getitem__(self, name: str) -> click.Command:
+        if name not in self._loaded:
+            module, _, attribute = self._where[name].partition(":")
+            self._loaded[name] = getattr(importlib.import_module(module), attribute)
+        return self._loaded[name]
+
+    def __setitem__(self, name: str, command: click.Command) -> None:
+        self._where.pop(name, None)
+        self._loaded[name] = command
+
+    def __delitem__(self, name: str) -> None:
+        if self._where.pop(name, None) is None:
+            del self._loaded[name]
+        else:
+            self._loaded.pop(name, None)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter({**self._where, **self._loaded})
+
+    def __len__(self) -> int:
+        return len(self._where.keys() | self._loaded.keys())
 
 
 class _Stiffcli(click.Group):
@@ -51,7 +91,7 @@ class _Stiffcli(click.Group):
             ctx.exit(1)
 
 
-@click.group(cls=_Stiffcli, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_Stiffcli, commands=LazyCommands(COMMANDS), context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="stiffcli")
 def main() -> None:
     """Estimate contact stiffness from force-control logs, without object-position data.
@@ -60,10 +100,6 @@ def main() -> None:
     stiffcli simulate run.csv --scenario step --ks 2000 --ksn 1000
     stiffcli estimate run.csv -e coba
     """
-
-
-for _command in (estimate, simulate, compare, report, train_anne, inspect):
-    main.add_command(_command)
 
 
 def after_the_command(signum: int, frame: object) -> None:
