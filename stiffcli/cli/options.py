@@ -42,7 +42,7 @@ class PathOrUrl(click.ParamType):
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Path:
         if isinstance(value, Path):
             return value
-        from stiffcli.io.remote import as_path  # the readers load with it: not for --help
+        from stiffcli.io.urls import as_path  # the io package loads numpy: not for --help
 
         return as_path(str(value))
 

@@ -26,7 +26,7 @@ from pathlib import Path
 from types import FrameType
 
 from stiffcli.errors import OutputError
-from stiffcli.io.remote import RemotePath, check_remote_file, check_remote_output, put_entry, put_folder
+from stiffcli.io.urls import RemotePath
 
 __all__ = [
     "STOP_SIGNALS",
@@ -296,6 +296,8 @@ def check_output_dir(
                 "outputs never replace an input: choose another folder with -o"
             )
     if isinstance(outdir, RemotePath):
+        from stiffcli.io.remote import check_remote_output  # the machinery of URLs: loaded for URLs only
+
         check_remote_output(outdir, force=force, ours=ours)
         return
     if outdir.exists() and not outdir.is_dir():
@@ -352,6 +354,8 @@ def _writing_into(outdir: Path) -> Iterator[None]:
 def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...]) -> Iterator[Path]:
     """``staged_dir`` for a folder at a URL: a local temporary folder, uploaded in the final step
     (a stop signal waits for its end), removed however the block ends."""
+    from stiffcli.io.remote import put_folder  # the machinery of URLs: loaded for URLs only
+
     tmp = None
     try:
         with _signals_deferred():  # a folder made is a folder removed
@@ -466,6 +470,8 @@ def _staged_puts(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
     """``staged_files`` for targets at URLs: staged in a temporary folder, then uploaded one by one
     (object stores have no rename), the first target last, so that the log appears after its
     sidecar."""
+    from stiffcli.io.remote import check_remote_file, put_entry  # the machinery of URLs: loaded for URLs only
+
     remote = [p for p in targets if isinstance(p, RemotePath)]
     if len(remote) != len(targets):
         raise OutputError(f"cannot write {remote[0]} together with local files; write them in separate runs")
@@ -568,6 +574,8 @@ def check_output_file(path: Path, *, force: bool, folder: bool = False, example:
     ``example`` names a file the message suggests inside a folder given by mistake. ``path``
     itself is not touched. A ``path`` at a URL is checked there."""
     if isinstance(path, RemotePath):
+        from stiffcli.io.remote import check_remote_file  # the machinery of URLs: loaded for URLs only
+
         check_remote_file(path, force=force, folder=folder)
         return
     if path.is_dir() and not folder:

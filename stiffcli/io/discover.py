@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from stiffcli.errors import LogNotFoundError, StiffcliError
-from stiffcli.io.remote import RemotePath, find_remote_logs
 from stiffcli.io.streams import is_stream
+from stiffcli.io.urls import RemotePath
 
 __all__ = ["LOG_SUFFIXES", "find_logs", "log_arguments"]
 
@@ -27,6 +27,8 @@ def find_logs(paths: Sequence[Path]) -> list[Path]:
     out: list[Path] = []
     for path in paths:
         if isinstance(path, RemotePath):
+            from stiffcli.io.remote import find_remote_logs  # the machinery of URLs: loaded for URLs only
+
             out.extend(find_remote_logs(path, folders=True))
             continue
         if is_stream(path):  # a FIFO, a pipe, '-' for standard input: read once by the readers
@@ -62,7 +64,11 @@ def log_arguments(paths: Sequence[Path], *, most: int | None = None) -> list[Pat
     """
     out: list[Path] = []
     for path in paths:
-        found = find_remote_logs(path, folders=False) if isinstance(path, RemotePath) else [path]
+        found: Sequence[Path] = [path]
+        if isinstance(path, RemotePath):
+            from stiffcli.io.remote import find_remote_logs  # the machinery of URLs: loaded for URLs only
+
+            found = find_remote_logs(path, folders=False)
         if most is not None and len(found) > most:
             raise StiffcliError(f"{path} matches {len(found)} logs, and this command reads {most}; name one")
         out.extend(found)

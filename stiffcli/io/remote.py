@@ -24,15 +24,14 @@ import dataclasses
 import functools
 import glob as globbing
 import os
-import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
-from pathlib import Path, PosixPath
+from pathlib import Path
 from typing import Any, Concatenate, ParamSpec, TypeVar
-from urllib.parse import unquote, urlparse
 
 from stiffcli.errors import LogFormatError, LogNotFoundError, OutputError, StiffcliError
+from stiffcli.io.urls import URL, RemotePath, as_path, is_remote
 
 __all__ = [
     "CONNECT_TIMEOUT_S",
@@ -58,7 +57,6 @@ CONNECT_TIMEOUT_S = 10.0  # how long a connection to an endpoint may take (S3), 
 _ATTEMPTS = 2  # S3 requests tried this often on a connection error or a throttle
 LAST_FILES = ("summary.json",)  # uploaded last: their presence marks a whole output
 
-_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
 # the package each protocol's file system needs (fsspec's own message otherwise)
 _PACKAGES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "http": "aiohttp", "https": "aiohttp"}
 _PACKAGES |= {"az": "adlfs", "abfs": "adlfs", "abfss": "adlfs"}
@@ -69,41 +67,6 @@ _SIDECAR_SUFFIXES = (*_LOG_SUFFIXES, ".txt", ".tsv")  # as io.sidecar_path
 class RemoteError(StiffcliError, OSError):
     """A URL cannot be used: no package for its protocol, an endpoint that does not answer, access
     refused."""
-
-
-class RemotePath(PosixPath):
-    """A log or an output folder at a URL, as a Path: its name, suffix, parent and children are the
-    URL's, and ``str()`` gives the URL. Nothing is there locally: read it through ``fetched``."""
-
-    def __str__(self) -> str:
-        scheme, _, rest = super().__str__().partition(":/")
-        return f"{scheme}://{rest}"
-
-    def resolve(self, strict: bool = False) -> RemotePath:
-        return self  # already absolute
-
-    def absolute(self) -> RemotePath:
-        return self
-
-    @property
-    def protocol(self) -> str:
-        return str(self).partition("://")[0].lower()
-
-
-def is_remote(path: Path) -> bool:
-    """True for a log or an output at a URL (not ``file://``)."""
-    return isinstance(path, RemotePath)
-
-
-def as_path(text: str) -> Path:
-    """The Path of a command-line argument: a ``RemotePath`` for a URL, the local path of a
-    ``file://`` URL, else the path itself."""
-    match = _URL.match(text)
-    if match is None:
-        return Path(text)
-    if match.group(1).lower() == "file":
-        return Path(unquote(urlparse(text).path))
-    return RemotePath(text)
 
 
 _R = TypeVar("_R")
@@ -193,7 +156,7 @@ def _error(path: RemotePath, what: str, err: BaseException, *, output: bool) -> 
 
 
 def _url(fs: Any, inner: str) -> RemotePath:
-    return RemotePath(inner if _URL.match(inner) else fs.unstrip_protocol(inner))
+    return RemotePath(inner if URL.match(inner) else fs.unstrip_protocol(inner))
 
 
 def find_remote_logs(path: RemotePath, *, folders: bool) -> list[RemotePath]:
