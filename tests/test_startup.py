@@ -22,23 +22,60 @@ try:
 except SystemExit as end:
     if end.code:
         raise
-print(" ".join(sorted({name.split(".")[0] for name in sys.modules})))
+print(" ".join(sorted(sys.modules)))
 """
 
+# stiffcli's own modules of other formats and commands, never loaded by estimate on a CSV log
+OTHER_PARTS = (
+    "stiffcli.io.mcap",
+    "stiffcli.io.rosbag1",
+    "stiffcli.io.rosbag2",
+    "stiffcli.io.messages",
+    "stiffcli.io.remote",
+    "stiffcli.io.writers",
+    "stiffcli.cli.compare",
+    "stiffcli.cli.simulate",
+    "stiffcli.cli.train",
+    "stiffcli.cli.report",
+    "stiffcli.cli.inspect",
+    "stiffcli.app.compare",
+    "stiffcli.app.simulate",
+    "stiffcli.app.train",
+    "stiffcli.app.inspect",
+    "stiffcli.app.cluster",
+    "stiffcli.anne",
+    "stiffcli.sim",
+    "stiffcli.report.store",
+    "stiffcli.report.plot",
+    "fsspec",
+)
 
-def _imported(*args: str, cwd: Path) -> set[str]:
+
+def _modules(*args: str, cwd: Path) -> set[str]:
     out = subprocess.run(
         [sys.executable, "-c", _PROGRAM, *args], cwd=cwd, capture_output=True, text=True, check=True, timeout=300
     )
     return set(out.stdout.split())
 
 
+def _imported(*args: str, cwd: Path) -> set[str]:
+    return {name.split(".")[0] for name in _modules(*args, cwd=cwd)}
+
+
 @pytest.mark.parametrize("log", ["matched_ks1000.csv", "sponge_contact_ks500.csv"])
 def test_estimate_on_a_csv_log_without_plots_imports_no_heavy_library(tmp_path, log):
     loaded = _imported("estimate", "-e", "coba", str(SAMPLES / log), "-q", "--no-plots", "-o", "out", cwd=tmp_path)
-    assert "polars" in loaded  # the check sees the libraries that are loaded
+    assert {"numpy", "click"} <= loaded  # the check sees the libraries that are loaded
     assert (tmp_path / "out" / "estimates.csv").is_file()
     assert sorted(loaded & set(HEAVY)) == []
+
+
+def test_estimate_on_a_csv_log_loads_no_module_of_another_format_or_command(tmp_path):
+    log = str(SAMPLES / "matched_ks1000.csv")
+    loaded = _modules("estimate", "-e", "coba", log, "--no-plots", "-o", "out", cwd=tmp_path)
+    assert {"stiffcli.cli.estimate", "stiffcli.io.csv", "stiffcli.estimators.coba"} <= loaded
+    assert (tmp_path / "out" / "estimates.csv").is_file()
+    assert sorted(m for m in loaded if any(m == part or m.startswith(part + ".") for part in OTHER_PARTS)) == []
 
 
 _COMPARE_AFTER_POLARS = """

@@ -3,27 +3,32 @@
 One package per message container (``mcap``, ``rosbag1``, ``rosbag2``) over the shared
 ``messages`` pieces; ``csv`` for CSV logs. A Log carries only its container's own metadata (an
 MCAP file's metadata record); the sidecar config is the caller's to add.
+
+A run pays only for the formats it reads: the package of a container, the shared ``messages``
+pieces and the machinery of URLs (``remote``) are imported when a log of theirs is read, not with
+this facade.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Concatenate, ParamSpec, TypeVar
 
 from stiffcli.errors import LogFormatError
 from stiffcli.io.csv import csv_text, read_csv_axes, write_csv_log
 from stiffcli.io.detect import readable_copy, sniff, source
 from stiffcli.io.discover import find_logs, log_arguments
 from stiffcli.io.log import Log
-from stiffcli.io.mcap import read_mcap
-from stiffcli.io.messages import MessageLog, TopicData, assemble_axes
 from stiffcli.io.options import AXES, CANONICAL_SIGNALS, LogOptions
-from stiffcli.io.remote import on_local_copy
-from stiffcli.io.rosbag1 import read_rosbag1
-from stiffcli.io.rosbag2 import read_rosbag2
 from stiffcli.io.streams import named
 from stiffcli.io.timebase import TimeInfo, check_timebase
+from stiffcli.io.urls import RemotePath
+
+if TYPE_CHECKING:
+    from stiffcli.io.messages import MessageLog, TopicData
 
 __all__ = [
     "AXES",
@@ -45,6 +50,35 @@ __all__ = [
     "sniff",
     "write_csv_log",
 ]
+
+_R = TypeVar("_R")
+_P = ParamSpec("_P")
+
+
+if not TYPE_CHECKING:  # type checkers see the imports above, and no name unknown to them
+
+    def __getattr__(name: str) -> Any:
+        """``MessageLog`` and ``TopicData``, from the ``messages`` package when first asked for."""
+        if name in ("MessageLog", "TopicData"):
+            from stiffcli.io import messages
+
+            return getattr(messages, name)
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def on_local_copy(read: Callable[Concatenate[Path, _P], _R]) -> Callable[Concatenate[Path, _P], _R]:
+    """``read(path, ...)`` that also takes a log at a URL: ``stiffcli.io.remote.on_local_copy``,
+    whose machinery is imported for the first log at a URL only."""
+
+    @functools.wraps(read)
+    def reading(path: Path, *args: _P.args, **kwargs: _P.kwargs) -> _R:
+        if not isinstance(path, RemotePath):
+            return read(path, *args, **kwargs)
+        from stiffcli.io.remote import on_local_copy as on_copy
+
+        return on_copy(read)(path, *args, **kwargs)
+
+    return reading
 
 
 def sidecar_path(path: Path) -> Path:
@@ -81,13 +115,20 @@ def open_message_log(path: Path, kind: str | None = None) -> MessageLog:
 
 
 def _open_message_log(path: Path, kind: str) -> MessageLog:
+    # each container's package is imported when a log of its kind is opened, not with the facade
     if kind == "mcap":
+        from stiffcli.io.mcap import read_mcap
+
         return read_mcap(path)
     if kind == "rosbag1":
         if path.suffix != ".bag":
             raise LogFormatError(f"{path} is a ROS 1 bag; name it *.bag so that it opens as one")
+        from stiffcli.io.rosbag1 import read_rosbag1
+
         return read_rosbag1(path)
     if kind in ("sqlite", "rosbag2-folder"):
+        from stiffcli.io.rosbag2 import read_rosbag2
+
         return read_rosbag2(path)
     raise LogFormatError(f"{path} is a CSV log, not a message log")
 
@@ -119,6 +160,8 @@ def read_log_axes(
         real = source(path)
         with named(real, path):
             return {a: replace(log, path=path) for a, log in read_csv_axes(real, signal_map, options.axes).items()}
+    from stiffcli.io.messages import assemble_axes  # for message logs only
+
     logs = assemble_axes(open_message_log(path, kind), signal_map or {}, options)
     first = next(iter(logs.values()))
     if not first.meta:
