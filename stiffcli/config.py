@@ -13,7 +13,6 @@ import collections.abc
 import functools
 import json
 import math
-import tomllib
 import types
 import typing
 from collections.abc import Mapping
@@ -241,6 +240,8 @@ def load_toml(path: Path) -> dict[str, Any]:
     Raises:
         ConfigError: if the file is missing, unreadable, not valid TOML or nested too deeply.
     """
+    import tomllib  # its parser compiles its patterns on import: a run without a TOML file needs none
+
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)

@@ -7,7 +7,6 @@ traceback.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Sequence
 
 __all__ = [
@@ -80,6 +79,8 @@ class ClusterError(StiffcliError):
 def did_you_mean(word: str, choices: Sequence[str]) -> str:
     """`` (did you mean 'force'?)`` naming the closest of ``choices``, or an empty string: the tail of
     an error message about an unknown name."""
+    import difflib  # for the message of an error only
+
     close = difflib.get_close_matches(word, list(choices), n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
 

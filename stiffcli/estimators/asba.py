@@ -16,11 +16,9 @@ next large variation after it.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import os
-import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from functools import partial
@@ -183,6 +181,9 @@ class CurveBank:
         self.model, self.candidates, self.n = model, np.asarray(candidates, dtype=float), n
         key = {k: v for k, v in asdict(model).items() if k != "nominal_stiffness"}
         key.update(candidates=list(candidates), n=n, version=3)
+        import hashlib  # for the bank's cache only: not loaded with the estimators
+        import zipfile
+
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
         self.path = (cache_dir or default_cache_dir()) / f"asba-bank-{digest}.npz" if cache else None
         self.rows: dict[float, np.ndarray] = {}

@@ -22,11 +22,13 @@ from __future__ import annotations
 import collections
 import io
 import pickle
-import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import zipfile
 
 __all__ = ["STORAGE_DTYPES", "UnsafeFileError", "load"]
 
@@ -139,6 +141,8 @@ def load(path: Path) -> Any:
             laid out as torch writes it.
         pickle.UnpicklingError, EOFError, ValueError: a damaged pickle.
     """
+    import zipfile  # when a model file is read, not with the estimators
+
     with zipfile.ZipFile(path) as archive:
         pickles = [n for n in archive.namelist() if n.endswith("/data.pkl") and n.count("/") == 1]
         if len(pickles) != 1:

@@ -18,7 +18,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import tempfile
 import threading
 from collections.abc import Iterator, Sequence
@@ -132,7 +131,7 @@ class _Marker:
         try:
             with contextlib.suppress(OSError):  # a file system without locks: the pid must do
                 fcntl.flock(self.fd, fcntl.LOCK_EX)
-            os.write(self.fd, f"{_MARK}\npid {os.getpid()}\nhost {socket.gethostname()}\n".encode())
+            os.write(self.fd, f"{_MARK}\npid {os.getpid()}\nhost {_host()}\n".encode())
         except BaseException:
             self.release()
             raise
@@ -181,13 +180,18 @@ def _remove_if_stale(marker: Path) -> None:
         os.close(fd)
 
 
+def _host() -> str:
+    """This host's name, as ``socket.gethostname`` gives it (POSIX, as ``fcntl``), without the socket module."""
+    return os.uname().nodename
+
+
 def _owner_is_gone(text: str) -> bool:
     lines = text.splitlines()
     if not lines or lines[0] != _MARK:
         return False
     fields = dict(line.partition(" ")[::2] for line in lines[1:])
     pid = fields.get("pid", "")
-    if fields.get("host") != socket.gethostname() or not pid.isdigit() or int(pid) == os.getpid():
+    if fields.get("host") != _host() or not pid.isdigit() or int(pid) == os.getpid():
         return False
     try:
         os.kill(int(pid), 0)
