@@ -25,13 +25,18 @@ except SystemExit as end:
 print(" ".join(sorted(sys.modules)))
 """
 
-# stiffcli's own modules of other formats and commands, never loaded by estimate on a CSV log
-OTHER_PARTS = (
+# what only message logs and URLs need, never loaded to read a CSV log
+MESSAGE_LOG_PARTS = (
     "stiffcli.io.mcap",
     "stiffcli.io.rosbag1",
     "stiffcli.io.rosbag2",
     "stiffcli.io.messages",
     "stiffcli.io.remote",
+    "fsspec",
+)
+# stiffcli's own modules of other formats and commands, never loaded by estimate on a CSV log
+OTHER_PARTS = (
+    *MESSAGE_LOG_PARTS,
     "stiffcli.io.writers",
     "stiffcli.cli.compare",
     "stiffcli.cli.simulate",
@@ -47,8 +52,12 @@ OTHER_PARTS = (
     "stiffcli.sim",
     "stiffcli.report.store",
     "stiffcli.report.plot",
-    "fsspec",
 )
+
+
+def _within(loaded: set[str], parts: tuple[str, ...]) -> list[str]:
+    """The modules of ``loaded`` that are one of ``parts`` or inside one."""
+    return sorted(m for m in loaded if any(m == part or m.startswith(part + ".") for part in parts))
 
 
 def _modules(*args: str, cwd: Path) -> set[str]:
@@ -75,7 +84,13 @@ def test_estimate_on_a_csv_log_loads_no_module_of_another_format_or_command(tmp_
     loaded = _modules("estimate", "-e", "coba", log, "--no-plots", "-o", "out", cwd=tmp_path)
     assert {"stiffcli.cli.estimate", "stiffcli.io.csv", "stiffcli.estimators.coba"} <= loaded
     assert (tmp_path / "out" / "estimates.csv").is_file()
-    assert sorted(m for m in loaded if any(m == part or m.startswith(part + ".") for part in OTHER_PARTS)) == []
+    assert _within(loaded, OTHER_PARTS) == []
+
+
+def test_inspect_of_a_csv_log_loads_no_module_of_a_message_log(tmp_path):
+    loaded = _modules("inspect", str(SAMPLES / "matched_ks1000.csv"), cwd=tmp_path)
+    assert {"stiffcli.cli.inspect", "stiffcli.app.inspect", "stiffcli.io.csv"} <= loaded
+    assert _within(loaded, MESSAGE_LOG_PARTS) == []
 
 
 _COMPARE_AFTER_POLARS = """

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,10 +14,11 @@ from stiffcli.config import CANONICAL_SIGNALS, CommandLine, Resolver, UserConfig
 from stiffcli.errors import MissingSignalError, StiffcliError
 from stiffcli.io import AXES, Log, LogOptions, on_local_copy, open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
-from stiffcli.io.messages import MessageLog, resolve_signal_map
-from stiffcli.io.messages.topics import TopicData, numeric_fields
 from stiffcli.io.options import AXIS_PLACEHOLDER, NORMAL
 from stiffcli.io.timebase import StampStats, stamp_statistics
+
+if TYPE_CHECKING:
+    from stiffcli.io.messages import MessageLog, TopicData
 
 __all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_log"]
 
@@ -159,6 +161,8 @@ _FIELD_SAMPLE = 256  # messages whose fields are listed: a topic's messages may 
 
 def _fields(topic: TopicData) -> list[str]:
     """The numeric fields of the first messages of ``topic``, each once, in the order first met."""
+    from stiffcli.io.messages import numeric_fields  # for message logs only: a CSV log needs none of them
+
     seen: dict[str, None] = {}
     for msg in topic.messages()[:_FIELD_SAMPLE]:
         seen.update(dict.fromkeys(numeric_fields(msg)))
@@ -166,6 +170,8 @@ def _fields(topic: TopicData) -> list[str]:
 
 
 def _signal_map(mlog: MessageLog, signals: Mapping[str, str], axis: str) -> tuple[dict[str, str], str | None]:
+    from stiffcli.io.messages import resolve_signal_map  # for message logs only: a CSV log needs none of them
+
     if axis == NORMAL:
         return _normal_signal_map(mlog, signals)
     try:
@@ -188,6 +194,8 @@ def _csv_signal_map(path: Path, signals: Mapping[str, str], options: LogOptions)
 
 def _normal_signal_map(mlog: MessageLog, signals: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
     """The map of ``--axis normal``, which reads x, y and z (see ``_with_axis``)."""
+    from stiffcli.io.messages import resolve_signal_map  # for message logs only: a CSV log needs none of them
+
     maps = {}
     for a in AXES:
         try:
