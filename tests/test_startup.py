@@ -9,6 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from stiffcli.cli import COMMANDS, main
+from tests.cli_helpers import invoke
+
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 
 # loaded by other commands and formats, never by estimate -e coba --no-plots on a CSV log
@@ -91,6 +94,33 @@ def test_inspect_of_a_csv_log_loads_no_module_of_a_message_log(tmp_path):
     loaded = _modules("inspect", str(SAMPLES / "matched_ks1000.csv"), cwd=tmp_path)
     assert {"stiffcli.cli.inspect", "stiffcli.app.inspect", "stiffcli.io.csv"} <= loaded
     assert _within(loaded, MESSAGE_LOG_PARTS) == []
+
+
+_LISTING = """
+import sys
+from stiffcli.cli import main
+print(" ".join(main.commands), "|", " ".join(sorted(m for m in sys.modules if m.startswith("stiffcli.cli."))))
+"""
+
+
+def test_the_commands_are_listed_without_importing_their_modules():
+    out = subprocess.run([sys.executable, "-c", _LISTING], capture_output=True, text=True, check=True, timeout=120)
+    names, _, modules = out.stdout.partition("|")
+    assert names.split() == list(COMMANDS)
+    assert modules.split() == []
+
+
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_each_command_is_loaded_under_its_own_name(name):
+    assert main.commands[name].name == name
+    assert main.commands[name] is main.commands[name]  # imported once
+
+
+def test_an_unknown_command_is_a_usage_error_with_the_closest_names():
+    result = invoke("estimat", "run.csv")
+    assert result.exit_code == 2
+    assert "No such command 'estimat'" in result.stderr and "'estimate'" in result.stderr, result.stderr
+    assert "Traceback" not in result.output
 
 
 _COMPARE_AFTER_POLARS = """
