@@ -51,6 +51,7 @@ OTHER_PARTS = (
     "stiffcli.app.train",
     "stiffcli.app.inspect",
     "stiffcli.app.cluster",
+    "stiffcli.app.normal",  # --axis normal
     "stiffcli.anne",
     "stiffcli.sim",
     "stiffcli.report.store",

@@ -13,15 +13,14 @@ import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stiffcli.analysis.contact import Contact, detect_contact
 from stiffcli.analysis.convergence import Convergence, judge_convergence, model_displacement
-from stiffcli.analysis.normal import ContactNormal
 from stiffcli.analysis.summary import Episode, EstimateSummary, summarize_estimate
 from stiffcli.analysis.trust import estimate_warnings, force_position_sign, no_contact_warning, not_converged_warning
-from stiffcli.app.normal import read_along_normal
 from stiffcli.app.prepare import (
     STAMPS,
     check_finite,
@@ -41,6 +40,9 @@ from stiffcli.errors import StiffcliError, TimeStampError
 from stiffcli.estimators import registry
 from stiffcli.estimators.base import Estimator, EstimatorTrace, replay
 from stiffcli.io import Log, TimeInfo, on_local_copy, read_log_axes
+
+if TYPE_CHECKING:
+    from stiffcli.analysis.normal import ContactNormal
 
 __all__ = ["AxisEstimate", "EstimateResult", "OnlineReplay", "estimate_log", "estimator_names"]
 
@@ -150,6 +152,8 @@ def estimate_log(
     resolver = Resolver(path, user or UserConfig(), cli or CommandLine())
     normal = None
     if resolver.reading.log.normal:
+        from stiffcli.app.normal import read_along_normal  # for --axis normal only
+
         along, normal = read_along_normal(path, resolver.reading.signals, resolver.reading.log)
         logs = with_meta({"normal": along}, resolver)
     else:
