@@ -18,7 +18,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import tempfile
 import threading
 from collections.abc import Iterator, Sequence
@@ -26,7 +25,7 @@ from pathlib import Path
 from types import FrameType
 
 from stiffcli.errors import OutputError
-from stiffcli.io.remote import RemotePath, check_remote_file, check_remote_output, put_entry, put_folder
+from stiffcli.io.urls import RemotePath
 
 __all__ = [
     "STOP_SIGNALS",
@@ -132,7 +131,7 @@ class _Marker:
         try:
             with contextlib.suppress(OSError):  # a file system without locks: the pid must do
                 fcntl.flock(self.fd, fcntl.LOCK_EX)
-            os.write(self.fd, f"{_MARK}\npid {os.getpid()}\nhost {socket.gethostname()}\n".encode())
+            os.write(self.fd, f"{_MARK}\npid {os.getpid()}\nhost {_host()}\n".encode())
         except BaseException:
             self.release()
             raise
@@ -181,13 +180,18 @@ def _remove_if_stale(marker: Path) -> None:
         os.close(fd)
 
 
+def _host() -> str:
+    """This host's name, as ``socket.gethostname`` gives it (POSIX, as ``fcntl``), without the socket module."""
+    return os.uname().nodename
+
+
 def _owner_is_gone(text: str) -> bool:
     lines = text.splitlines()
     if not lines or lines[0] != _MARK:
         return False
     fields = dict(line.partition(" ")[::2] for line in lines[1:])
     pid = fields.get("pid", "")
-    if fields.get("host") != socket.gethostname() or not pid.isdigit() or int(pid) == os.getpid():
+    if fields.get("host") != _host() or not pid.isdigit() or int(pid) == os.getpid():
         return False
     try:
         os.kill(int(pid), 0)
@@ -296,6 +300,8 @@ def check_output_dir(
                 "outputs never replace an input: choose another folder with -o"
             )
     if isinstance(outdir, RemotePath):
+        from stiffcli.io.remote import check_remote_output  # the machinery of URLs: loaded for URLs only
+
         check_remote_output(outdir, force=force, ours=ours)
         return
     if outdir.exists() and not outdir.is_dir():
@@ -352,6 +358,8 @@ def _writing_into(outdir: Path) -> Iterator[None]:
 def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...]) -> Iterator[Path]:
     """``staged_dir`` for a folder at a URL: a local temporary folder, uploaded in the final step
     (a stop signal waits for its end), removed however the block ends."""
+    from stiffcli.io.remote import put_folder  # the machinery of URLs: loaded for URLs only
+
     tmp = None
     try:
         with _signals_deferred():  # a folder made is a folder removed
@@ -466,6 +474,8 @@ def _staged_puts(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
     """``staged_files`` for targets at URLs: staged in a temporary folder, then uploaded one by one
     (object stores have no rename), the first target last, so that the log appears after its
     sidecar."""
+    from stiffcli.io.remote import check_remote_file, put_entry  # the machinery of URLs: loaded for URLs only
+
     remote = [p for p in targets if isinstance(p, RemotePath)]
     if len(remote) != len(targets):
         raise OutputError(f"cannot write {remote[0]} together with local files; write them in separate runs")
@@ -568,6 +578,8 @@ def check_output_file(path: Path, *, force: bool, folder: bool = False, example:
     ``example`` names a file the message suggests inside a folder given by mistake. ``path``
     itself is not touched. A ``path`` at a URL is checked there."""
     if isinstance(path, RemotePath):
+        from stiffcli.io.remote import check_remote_file  # the machinery of URLs: loaded for URLs only
+
         check_remote_file(path, force=force, folder=folder)
         return
     if path.is_dir() and not folder:
