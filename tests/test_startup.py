@@ -16,6 +16,12 @@ SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 
 # loaded by other commands and formats, never by estimate -e coba --no-plots on a CSV log
 HEAVY = ("pandas", "pyarrow", "matplotlib", "scipy", "numba", "torch", "mcap", "rosbags")
+try:  # polars reads and writes plain-number CSV only where the compiled reader was not built
+    import stiffcli.io._csvio  # noqa: F401
+
+    HEAVY += ("polars",)
+except ImportError:
+    pass
 
 _PROGRAM = """
 import sys
