@@ -19,6 +19,9 @@ PASS/FAIL against the bound (4x) for both logs; the exit status is 1 if a log mi
     python benchmarks/bench_estimate_csv.py [--rows 3000000] [--repeat 5] [--plots]
 
 ``--plots`` also draws stiffness.png (matplotlib's import and the figure: not part of the bound).
+Before timing, stiffcli's modules are compiled to bytecode, as ``pip install`` does for an installed
+package: an editable install under ``PYTHONDONTWRITEBYTECODE=1`` would otherwise compile every
+module from source in every run (about 0.1 s of each).
 The log is a seeded 20 s teleoperation run of the simulator (stiffness 1000 N/m, sensor noise
 0.04 N) tiled to the length, on a uniform time base, so it passes every time-stamp check.
 """
@@ -26,6 +29,7 @@ The log is a seeded 20 s teleoperation run of the simulator (stiffness 1000 N/m,
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
 import statistics
 import subprocess
@@ -88,6 +92,9 @@ def main() -> None:
 
     import pandas as pd
 
+    import stiffcli
+
+    compileall.compile_dir(Path(stiffcli.__file__).parent, quiet=1)  # what an installed package has
     with tempfile.TemporaryDirectory(prefix="stiffcli-bench-") as tmp:
         t0 = time.perf_counter()
         logs = _write_logs(Path(tmp), args.rows)
