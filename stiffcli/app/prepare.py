@@ -4,6 +4,7 @@ the log's notes or in the error."""
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -16,7 +17,8 @@ from stiffcli.errors import BadSamplesError, TimeStampError, UnavailableSignalEr
 from stiffcli.estimators import registry
 from stiffcli.estimators.base import Estimator, require_signals
 from stiffcli.io import Log, TimeInfo, check_timebase
-from stiffcli.io.timebase import resample_uniform, stamp_statistics
+from stiffcli.io.medians import median as median_of
+from stiffcli.io.timebase import Periods, periods_of, resample_uniform, stamp_statistics
 from stiffcli.model.aob import replay_active_state
 from stiffcli.model.params import MAX_STIFFNESS
 
@@ -178,25 +180,28 @@ def on_time_base(path: Path, log: Log, config: Config, estimators: Sequence[Esti
             estimator needs them (naming the estimators that can run on them), or, on the log's
             own stamps, stamps that are not finite or go backwards.
     """
-    stamps = stamp_statistics(log.t)  # summary.json keeps the recorded stamps' irregularity
+    periods = periods_of(log.t)  # one difference of the stamps for every look at them
+    stamps = stamp_statistics(log.t, periods=periods)  # summary.json keeps the recorded stamps' irregularity
     rows = log.kind == "csv"
     if config.log.resample:
         t, signals, note = resample_uniform(log.t, log.signals, config.model.ts)
         log = replace(log, t=t, signals=signals, notes=log.notes + (note,))
+        periods = None  # of the stamps before resampling
     elif all(not registry.spec(est.name).uniform_period for est in estimators):
         with contextlib.suppress(TimeStampError):  # uniform at ts: described as for every estimator
             return log, replace(
-                check_timebase(log.t, config.model.ts, rows=rows, first_row=log.first_row), stamps=stamps
+                check_timebase(log.t, config.model.ts, rows=rows, first_row=log.first_row, periods=periods),
+                stamps=stamps,
             )
-        time = own_stamps(path, log.t, rows=rows, first_row=log.first_row)
-        dt = np.diff(log.t)
+        time = own_stamps(path, log.t, rows=rows, first_row=log.first_row, periods=periods)
+        low, high = (periods.min, periods.max) if periods is not None else (math.nan, math.nan)
         note = (
             f"{', '.join(est.name for est in estimators)} ran on the log's own time stamps (periods "
-            f"{float(dt.min()):.3g} to {float(dt.max()):.3g} s, median {time.median_period:.3g} s)"
+            f"{low:.3g} to {high:.3g} s, median {time.median_period:.3g} s)"
         )
         return replace(log, notes=log.notes + (note,)), replace(time, stamps=stamps)
     try:
-        time = check_timebase(log.t, config.model.ts, rows=rows, first_row=log.first_row)
+        time = check_timebase(log.t, config.model.ts, rows=rows, first_row=log.first_row, periods=periods)
     except TimeStampError as err:
         model_based = [est.name for est in estimators if registry.spec(est.name).uniform_period]
         raise TimeStampError(
@@ -207,9 +212,11 @@ def on_time_base(path: Path, log: Log, config: Config, estimators: Sequence[Esti
     return log, replace(time, stamps=stamps)
 
 
-def own_stamps(path: Path, t: np.ndarray, *, rows: bool, first_row: int) -> TimeInfo:
+def own_stamps(
+    path: Path, t: np.ndarray, *, rows: bool, first_row: int, periods: Periods | None = None
+) -> TimeInfo:
     """The log's own stamps described (rate and spread against their median period), for
-    estimators that run on them as they are.
+    estimators that run on them as they are; ``periods``: ``periods_of(t)`` where the caller has it.
 
     Raises:
         TimeStampError: fewer than two samples, a stamp that is not finite or goes backwards, or
@@ -217,7 +224,7 @@ def own_stamps(path: Path, t: np.ndarray, *, rows: bool, first_row: int) -> Time
     """
     if t.shape[0] < 2:
         raise TimeStampError(f"{path}: the log has {t.shape[0]} sample(s); at least 2 are needed")
-    dt = np.diff(t)
+    dt = periods.dt if periods is not None else np.diff(t)
     bad = ~np.isfinite(t)
     bad[1:] |= ~(dt >= 0)
     if bad.any():
@@ -227,7 +234,7 @@ def own_stamps(path: Path, t: np.ndarray, *, rows: bool, first_row: int) -> Time
         raise TimeStampError(
             f"{path}: the time stamp at {where} ({t[i]:.6g} s) {what}; sort the log by time, or pass --resample"
         )
-    median = float(np.median(dt))
+    median = periods.median if periods is not None else median_of(dt)
     if not median > 0:
         raise TimeStampError(
             f"{path}: most time stamps repeat (median period 0 s); check the time column, or pass --resample"

@@ -7,10 +7,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from stiffcli.errors import TimeStampError
+from stiffcli.io.medians import median as _median_of
 
 __all__ = [
+    "Periods",
     "StampStats",
     "TimeInfo",
+    "periods_of",
     "stamp_statistics",
     "check_timebase",
     "resample_uniform",
@@ -34,6 +37,35 @@ GAP_FACTOR = 1.5  # a period longer than this many median periods is a gap
 
 
 @dataclass(frozen=True)
+class Periods:
+    """The periods between a log's stamps, all finite, taken once for every look at them
+    (``stamp_statistics``, ``check_timebase``, the log's own stamps): a full-length difference
+    and median each, not one per look.
+
+    Attributes:
+        dt: ``np.diff(t)`` [s], in the order of the stamps; shape (N - 1,).
+        median, min, max: of ``dt`` [s] (``np.median``'s value).
+    """
+
+    dt: np.ndarray
+    median: float
+    min: float
+    max: float
+
+
+def periods_of(t: np.ndarray) -> Periods | None:
+    """The periods of the stamps ``t`` [s], or None with fewer than two or a stamp not finite
+    (each look then finds its own problem)."""
+    if t.shape[0] < 2 or not np.isfinite(t).all():
+        return None
+    return _periods(np.diff(t))
+
+
+def _periods(dt: np.ndarray) -> Periods:
+    return Periods(dt, _median_of(dt), float(dt.min()), float(dt.max()))
+
+
+@dataclass(frozen=True)
 class StampStats:
     """The periods of a log's own stamps, as recorded (before any resampling).
 
@@ -53,22 +85,24 @@ class StampStats:
     largest_gap_s: float | None
 
 
-def stamp_statistics(t: np.ndarray, *, unit: float = 1.0) -> StampStats:
+def stamp_statistics(t: np.ndarray, *, unit: float = 1.0, periods: Periods | None = None) -> StampStats:
     """Min, median and max period and the gaps of the stamps ``t``, in the order given, in seconds;
-    ``unit``: seconds per unit of ``t`` (1e-9 for integer nanoseconds, differenced exactly)."""
+    ``unit``: seconds per unit of ``t`` (1e-9 for integer nanoseconds, differenced exactly);
+    ``periods``: ``periods_of(t)`` where the caller has it (stamps in seconds)."""
     t = np.asarray(t)
-    if t.dtype.kind == "f":
-        t = t[np.isfinite(t)]
-    if t.shape[0] < 2:
-        return StampStats(int(t.shape[0]), None, None, None, 0, None)
-    dt = np.diff(t) * unit
-    median = float(np.median(dt))
-    long = dt[dt > GAP_FACTOR * median] if median > 0 else dt[:0]
+    if periods is None:
+        if t.dtype.kind == "f" and not np.isfinite(t).all():
+            t = t[np.isfinite(t)]
+        if t.shape[0] < 2:
+            return StampStats(int(t.shape[0]), None, None, None, 0, None)
+        periods = _periods(np.diff(t) * unit)
+    median = periods.median
+    long = periods.dt[periods.dt > GAP_FACTOR * median] if median > 0 else periods.dt[:0]
     return StampStats(
         samples=int(t.shape[0]),
-        period_min_s=float(dt.min()),
+        period_min_s=periods.min,
         period_median_s=median,
-        period_max_s=float(dt.max()),
+        period_max_s=periods.max,
         gaps=int(long.shape[0]),
         largest_gap_s=float(long.max()) if long.shape[0] else None,
     )
@@ -99,27 +133,31 @@ def _at(t: np.ndarray, i: int, rows: bool, first_row: int = 2) -> str:
     return f"force sample {i} (t = {t[i]:.6g} s)"
 
 
-def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True, first_row: int = 2) -> TimeInfo:
+def check_timebase(
+    t: np.ndarray, ts: float, *, rows: bool = True, first_row: int = 2, periods: Periods | None = None
+) -> TimeInfo:
     """Check that ``t`` [s] increases uniformly at ``ts`` [s]; tolerate and count small jitter.
 
     ``rows``: name places as CSV rows, sample 0 being file line ``first_row`` (2 below a header
-    line; lines counted from 1), else as force samples of a message log.
+    line; lines counted from 1), else as force samples of a message log. ``periods``:
+    ``periods_of(t)`` where the caller has it.
 
     Raises:
         TimeStampError: non-finite stamps, stamps that repeat or go backwards, gaps, a rate that
             disagrees with ``ts``, or irregular stamps; the message says where and what to do.
     """
-    if t.shape[0] < 2:
-        raise TimeStampError(f"the log has {t.shape[0]} sample(s); at least 2 are needed")
-    if not np.isfinite(t).all():
-        i = int(np.argmax(~np.isfinite(t)))
-        where = f"row {i + first_row}" if rows else f"force sample {i}"
-        raise TimeStampError(f"time stamp at {where} is {t[i]}; every time stamp must be a finite number")
-    dt = np.diff(t)
-    if dt.min() >= (1 - JITTER_TOLERANCE) * ts and dt.max() <= (1 + JITTER_TOLERANCE) * ts:
+    if periods is None:
+        if t.shape[0] < 2:
+            raise TimeStampError(f"the log has {t.shape[0]} sample(s); at least 2 are needed")
+        if not np.isfinite(t).all():
+            i = int(np.argmax(~np.isfinite(t)))
+            where = f"row {i + first_row}" if rows else f"force sample {i}"
+            raise TimeStampError(f"time stamp at {where} is {t[i]}; every time stamp must be a finite number")
+        periods = _periods(np.diff(t))
+    dt, median = periods.dt, periods.median
+    if periods.min >= (1 - JITTER_TOLERANCE) * ts and periods.max <= (1 + JITTER_TOLERANCE) * ts:
         # every period is regular (the common case): only the rate check and the jitter count remain
-        # the median may reorder dt in place: the jitter figures do not depend on the order
-        return _info(dt, ts, float(np.median(dt, overwrite_input=True)))
+        return _info(dt, ts, median)
     back = dt < 0
     if back.any():
         i = int(np.argmax(back)) + 1
@@ -134,7 +172,6 @@ def check_timebase(t: np.ndarray, ts: float, *, rows: bool = True, first_row: in
             f"duplicate time stamp at {_at(t, i, rows, first_row)} ({int(same.sum())} in all); "
             "remove repeated samples, or pass --resample"
         )
-    median = float(np.median(dt))
     _info(dt, ts, median)  # a wrong rate is named before the irregular periods it causes
     irregular = (dt < (1 - JITTER_TOLERANCE) * ts) | ((dt > (1 + JITTER_TOLERANCE) * ts) & (dt < 1.5 * ts))
     if irregular.any():
