@@ -1,7 +1,9 @@
-"""The one compiled part of stiffcli, COBA's fused batch loop (stiffcli/estimators/_coba_c.c).
+"""The one compiled part of stiffcli, COBA's fused batch loop and its regressor's scan
+(stiffcli/estimators/_coba_c.c).
 
-It is optional: without a C compiler the install goes on and COBA runs the numba kernel, which
-gives the same numbers and only starts slower. Everything else is configured in pyproject.toml.
+It is optional: without a C compiler the install goes on, COBA runs the numba kernel and the scan
+runs in numpy, which give the same numbers and only start or run slower. Everything else is
+configured in pyproject.toml.
 """
 
 import sys

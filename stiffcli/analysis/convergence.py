@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stiffcli.analysis.contact import Episode
+from stiffcli.estimators.recursions import unit_displacement
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 
@@ -83,10 +84,8 @@ def model_displacement(command: np.ndarray, model: ModelParams) -> np.ndarray:
     (the regressor of COBA's observers, eq. 4.9, and of coba-window's fit); shape (N,).
 
     The force block of Phi with K_s = 1 is [[1, a], [0, c]] (a = (1 - c)/K_D, c = e^(-K_D T_s)) on
-    (X, V) with input column (g0, g1), driven by the command delayed by d + 1 samples:
-    V_k = c V_{k-1} + g1 v_k by a doubling scan (V_k += c^s V_{k-s}, s = 1, 2, 4, ... while c^s
-    matters: every term decays, so rounding does not grow), then X_k = X_{k-1} + a V_{k-1} + g0 v_k
-    by a cumulative sum. Plain numpy: no filter library to load for a check.
+    (X, V) with input column (g0, g1), driven by the command delayed by d + 1 samples
+    (``stiffcli.estimators.recursions.unit_displacement``: a doubling scan and a cumulative sum).
     """
     u = np.asarray(command, dtype=float)
     N, d = u.shape[0], model.delay
@@ -96,17 +95,7 @@ def model_displacement(command: np.ndarray, model: ModelParams) -> np.ndarray:
     Phi = discretize(1.0, K_D=model.kd, T_s=model.ts, d=d).Phi
     a, c = float(Phi[0, 1]), float(Phi[1, 1])
     g0, g1 = float(Phi[0, 2]), float(Phi[1, 2])
-    V = g1 * v
-    s, power = 1, c
-    scaled = np.empty(N)  # power * V[:-s], taken before V[s:] changes (the two overlap)
-    while s < N and abs(power) > 1e-18:
-        np.multiply(V[:-s], power, out=scaled[: N - s])
-        V[s:] += scaled[: N - s]
-        s, power = 2 * s, power * power
-    del scaled
-    step = g0 * v
-    step[1:] += a * V[:-1]
-    return np.cumsum(step)
+    return unit_displacement(v, a=a, c=c, g0=g0, g1=g1)
 
 
 _CHUNK = 1 << 16  # samples per pass of the centred sums: bounded temporaries on long contacts

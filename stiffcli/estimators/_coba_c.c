@@ -2,12 +2,19 @@
  * numba's start-up (about 0.3 s to import it and load a cached kernel). Built at install time when
  * a C compiler is there; stiffcli falls back to the numba kernel otherwise.
  *
+ * And the model plant's displacement under the command, COBA's regressor (eq. 4.9), by the doubling
+ * scan of stiffcli.estimators.recursions.unit_displacement: its numpy passes, reordered to run a
+ * block of the log at a time in cache, and its cumulative sum fused; every element sees the same
+ * products and sums in the same order, so the bits are numpy's.
+ *
  * Compiled without floating-point contraction (-ffp-contract=off): every product and sum is rounded
  * as in Python and numba, so the three kernels give the same bits.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stdlib.h>
+#include <string.h>
 
 /* e_k = p (y_k - y_{k-1}) + p e_{k-1}, s_k = b_s0 v_j + b_s1 v_{j-1} + c s_{k-1} (j = k - head),
  * g_k = s_k + p g_{k-1}, each in scipy.signal.lfilter's transposed direct form II; K_k = e_k / g_k
@@ -105,14 +112,131 @@ done:
     return result;
 }
 
+/* The doubling scan's passes V_k += w_p V_{k-s_p} (s_p = 2^p, over the values before the pass), for
+ * the passes with s_p < SMALL_SHIFT: a block [lo, hi) depends only on the values of
+ * [lo - H, hi) before the scan (H = the sum of those shifts), so the blocks are done from the last
+ * one back, each on a copy of its window in cache, and written back. */
+#define BLOCK 32768
+#define SMALL_SHIFT 4096
+
+static void scan_pass(double *V, Py_ssize_t n, Py_ssize_t s, double w)
+{
+    for (Py_ssize_t k = n - 1; k >= s; --k) /* downwards: V[k - s] is still the value before the pass */
+        V[k] = V[k] + w * V[k - s];
+}
+
+static int decay_scan(double *V, Py_ssize_t N, const double *w, int passes)
+{
+    int small = 0;
+    while (small < passes && ((Py_ssize_t)1 << small) < SMALL_SHIFT)
+        ++small;
+    Py_ssize_t halo = ((Py_ssize_t)1 << small) - 1;
+    if (small > 0 && N > BLOCK) {
+        double *buf = (double *)malloc(sizeof(double) * (size_t)(BLOCK + halo));
+        if (buf == NULL)
+            return -1;
+        for (Py_ssize_t hi = N; hi > 0;) {
+            Py_ssize_t lo = hi > BLOCK ? hi - BLOCK : 0;
+            Py_ssize_t from = lo > halo ? lo - halo : 0;
+            Py_ssize_t n = hi - from;
+            memcpy(buf, V + from, sizeof(double) * (size_t)n);
+            /* from a window inside the log, buf[j] for j < s lacks its term: only j >= halo is kept */
+            for (int p = 0; p < small; ++p)
+                scan_pass(buf, n, (Py_ssize_t)1 << p, w[p]);
+            memcpy(V + lo, buf + (lo - from), sizeof(double) * (size_t)(hi - lo));
+            hi = lo;
+        }
+        free(buf);
+    } else {
+        for (int p = 0; p < small; ++p)
+            scan_pass(V, N, (Py_ssize_t)1 << p, w[p]);
+    }
+    for (int p = small; p < passes; ++p)
+        scan_pass(V, N, (Py_ssize_t)1 << p, w[p]);
+    return 0;
+}
+
+/* X = cumsum(step), step_0 = g0 v_0, step_k = g0 v_k + a V_{k-1}. */
+static void displacement_loop(const double *v, const double *V, Py_ssize_t N, double a, double g0, double *X)
+{
+    if (N == 0)
+        return;
+    double x = g0 * v[0];
+    X[0] = x;
+    for (Py_ssize_t k = 1; k < N; ++k) {
+        double step = g0 * v[k] + a * V[k - 1];
+        x = x + step;
+        X[k] = x;
+    }
+}
+
+static PyObject *unit_displacement(PyObject *self, PyObject *args)
+{
+    PyObject *ov, *oV, *ow, *oX;
+    double a, g0;
+    if (!PyArg_ParseTuple(args, "OOOddO:unit_displacement", &ov, &oV, &ow, &a, &g0, &oX))
+        return NULL;
+    Py_buffer v, V, w, X;
+    int got = 0;
+    PyObject *result = NULL;
+    if (PyObject_GetBuffer(ov, &v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        goto done;
+    got = 1;
+    if (PyObject_GetBuffer(oV, &V, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
+        goto done;
+    got = 2;
+    if (PyObject_GetBuffer(ow, &w, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        goto done;
+    got = 3;
+    if (PyObject_GetBuffer(oX, &X, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
+        goto done;
+    got = 4;
+    if (!is_float64_vector(&v, "v") || !is_float64_vector(&V, "V") || !is_float64_vector(&w, "powers") ||
+        !is_float64_vector(&X, "X"))
+        goto done;
+    Py_ssize_t N = v.shape[0];
+    Py_ssize_t passes = w.shape[0];
+    if (V.shape[0] != N || X.shape[0] != N || passes > 62 || (passes > 0 && ((Py_ssize_t)1 << (passes - 1)) >= N)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "unit_displacement: V and X need len(v) samples, and every pass's shift 2^p must be < len(v)");
+        goto done;
+    }
+    int failed;
+    Py_BEGIN_ALLOW_THREADS
+    failed = decay_scan((double *)V.buf, N, (const double *)w.buf, (int)passes);
+    if (!failed)
+        displacement_loop((const double *)v.buf, (const double *)V.buf, N, a, g0, (double *)X.buf);
+    Py_END_ALLOW_THREADS
+    if (failed) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    if (got >= 4)
+        PyBuffer_Release(&X);
+    if (got >= 3)
+        PyBuffer_Release(&w);
+    if (got >= 2)
+        PyBuffer_Release(&V);
+    if (got >= 1)
+        PyBuffer_Release(&v);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"coba_fused", coba_fused, METH_VARARGS,
      "coba_fused(y, v, head, p, b_s0, b_s1, c, z_e, g_min, initial, estimate, quality)\n\n"
      "Fill estimate and quality in place; see stiffcli.estimators._coba_kernels.coba_fused."},
+    {"unit_displacement", unit_displacement, METH_VARARGS,
+     "unit_displacement(v, V, powers, a, g0, X)\n\n"
+     "Scan V in place (V_k += powers[p] V_{k-2^p}, p = 0, 1, ...) and fill X with its displacement; see "
+     "stiffcli.estimators.recursions.unit_displacement."},
     {NULL, NULL, 0, NULL},
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_coba_c", "COBA's fused batch loop, compiled.", -1,
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_coba_c", "COBA's fused batch loop and its regressor's scan, compiled.", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__coba_c(void) { return PyModule_Create(&module); }

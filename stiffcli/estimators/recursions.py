@@ -1,12 +1,13 @@
 """The recursions COBA and coba-window share: the second-order linear filter of their observers,
-run as first-order passes, and the held estimate of a gated estimator.
+run as first-order passes, the held estimate of a gated estimator, and the model plant's
+displacement under the command (their regressor).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fill_held", "hold_last", "linear_recursion"]
+__all__ = ["fill_held", "hold_last", "linear_recursion", "unit_displacement"]
 
 
 def linear_recursion(M: np.ndarray, x: np.ndarray, b: np.ndarray, z0: np.ndarray) -> np.ndarray:
@@ -86,3 +87,47 @@ def fill_held(out: np.ndarray, accept: np.ndarray, initial: float) -> None:
     if starts[0] == 0:
         held[0] = initial
     out[reject] = np.repeat(held, stops - starts)
+
+
+def unit_displacement(v: np.ndarray, *, a: float, c: float, g0: float, g1: float) -> np.ndarray:
+    """The displacement X [m] of the force block [[1, a], [0, c]] on (X, V) with input column
+    (g0, g1), from rest, driven by ``v`` (shape (N,), the command as the plant sees it)::
+
+        V_k = c V_{k-1} + g1 v_k,    X_k = X_{k-1} + a V_{k-1} + g0 v_k
+
+    V by a doubling scan (V_k += c^s V_{k-s}, s = 1, 2, 4, ... while c^s matters: every term
+    decays, so rounding does not grow), then X by a cumulative sum. The compiled kernel (built with
+    COBA's, ``_coba_c.c``) runs the same passes a block of the log at a time in cache; without it,
+    numpy runs them over the whole log: the same products and sums, so the same bits.
+    """
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    N = v.shape[0]
+    powers = []
+    s, power = 1, c
+    while s < N and abs(power) > 1e-18:
+        powers.append(power)
+        s, power = 2 * s, power * power
+    V = g1 * v
+    kernel = _compiled_displacement()
+    if kernel is not None:
+        X = np.empty(N)
+        kernel(v, V, np.array(powers, dtype=np.float64), a, g0, X)
+        return X
+    scaled = np.empty(N)  # power * V[:-s], taken before V[s:] changes (the two overlap)
+    for p, power in enumerate(powers):
+        s = 1 << p
+        np.multiply(V[:-s], power, out=scaled[: N - s])
+        V[s:] += scaled[: N - s]
+    del scaled
+    step = g0 * v
+    step[1:] += a * V[:-1]
+    return np.cumsum(step)
+
+
+def _compiled_displacement():  # type: ignore[no-untyped-def]
+    """The C kernel of ``unit_displacement`` where the install built it, else None."""
+    try:
+        from stiffcli.estimators._coba_c import unit_displacement as kernel
+    except ImportError:
+        return None
+    return kernel

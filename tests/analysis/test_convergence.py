@@ -136,3 +136,48 @@ def test_model_displacement_is_the_plant_stepped_sample_by_sample():
         X[k] = x
     got = model_displacement(u, model)
     assert np.max(np.abs(got - X)) <= 1e-9 * np.max(np.abs(X))
+
+
+def _displacement_by_numpy_scan(command: np.ndarray, model: ModelParams) -> np.ndarray:
+    """model_displacement as numpy computed it before the compiled scan: the reference bits."""
+    from stiffcli.model.plant import discretize
+
+    u = np.asarray(command, dtype=float)
+    N, d = u.shape[0], model.delay
+    v = np.zeros(N)
+    if N > d + 1:
+        v[d + 1 :] = u[: N - d - 1]
+    Phi = discretize(1.0, K_D=model.kd, T_s=model.ts, d=d).Phi
+    a, c = float(Phi[0, 1]), float(Phi[1, 1])
+    g0, g1 = float(Phi[0, 2]), float(Phi[1, 2])
+    V = g1 * v
+    s, power = 1, c
+    while s < N and abs(power) > 1e-18:
+        V[s:] += V[:-s] * power
+        s, power = 2 * s, power * power
+    step = g0 * v
+    step[1:] += a * V[:-1]
+    return np.cumsum(step)
+
+
+@pytest.mark.parametrize("kd", [10.0, 0.05, 400.0])  # 12 doublings, 22 (the whole log), 5
+@pytest.mark.parametrize("n", [0, 1, 2, 3, 7, 4096, 40_961, 250_003])
+@pytest.mark.parametrize("path", ["compiled", "numpy"])
+def test_model_displacement_gives_the_numpy_scans_bits(monkeypatch, kd, n, path) -> None:
+    """The compiled scan (blocks of the log in cache, the cumulative sum fused) and the numpy one
+    it falls back to without a C compiler round every product and sum as the numpy scan did."""
+    from stiffcli.estimators import recursions
+
+    if path == "numpy":
+        monkeypatch.setattr(recursions, "_compiled_displacement", lambda: None)
+    elif recursions._compiled_displacement() is None:
+        pytest.skip("the C kernel was not built")
+    rng = np.random.default_rng([n, int(kd * 100)])
+    u = rng.standard_normal(n) * 1e-2
+    u[n // 3 : n // 2] = 0.0  # a held command: the scan's values decay towards zero
+    u[rng.integers(0, max(n, 1), size=n // 50)] *= 1e6
+    model = ModelParams(kd=kd)
+    expected = _displacement_by_numpy_scan(u, model)
+    got = model_displacement(u, model)
+    assert got.dtype == np.float64 and got.shape == (n,)
+    np.testing.assert_array_equal(got.view(np.int64), expected.view(np.int64))
