@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stiffcli.io.medians import median, row_medians
+
 __all__ = ["CONTACT_ENTER", "CONTACT_EXIT", "MIN_EPISODE", "Contact", "Episode", "detect_contact", "free_space_force"]
 
 CONTACT_ENTER = 0.5  # |force - free-space level| [N] above which a contact episode starts
@@ -71,18 +73,18 @@ def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float, peri
     if n == 0:
         return 0.0
     if period is None:
-        period = float(np.median(np.diff(t))) if n > 1 else 0.0
+        period = median(np.diff(t), vectorised=True) if n > 1 else 0.0
     width = max(MIN_STRETCH_SAMPLES, int(round(STRETCH / period)) if period > 0 else 1)
     width = min(width, n)
     stretches = force[: n - n % width].reshape(-1, width)
     spread = stretches.std(axis=1)
-    level = np.median(stretches, axis=1)
+    level = row_medians(stretches)
     floor = float(np.percentile(spread, 10))
     # the first 50 ms are a candidate too: a noise-free log may leave free space within a stretch
-    head = np.median(force[t <= t[0] + STRETCH])
+    head = median(force[t <= t[0] + STRETCH])
     candidates = np.append(level[spread <= 2.0 * floor + 1e-12], head)
     low = np.abs(candidates)
-    return float(np.median(candidates[low <= low.min() + tolerance]))
+    return median(candidates[low <= low.min() + tolerance])
 
 
 def detect_contact(

@@ -10,6 +10,7 @@ import numpy as np
 from stiffcli.analysis.contact import CONTACT_ENTER, CONTACT_EXIT, MIN_EPISODE, Episode, detect_contact
 from stiffcli.analysis.convergence import Convergence
 from stiffcli.analysis.percent import pct
+from stiffcli.io.medians import median
 
 __all__ = [
     "Episode",
@@ -47,12 +48,24 @@ def settling_time(
     Samples before index ``start`` and samples where the truth is not positive (free space) are
     not judged.
     """
-    judged = truth > 0
+    error = np.subtract(estimate, truth)
+    return _settling_time(t, _outside_band(np.abs(error, out=error), truth, band), truth > 0, start)
+
+
+def _outside_band(error: np.ndarray, truth: np.ndarray, band: float) -> np.ndarray:
+    """Where ``error`` = |estimate - truth| is not within band * truth (a NaN is outside)."""
+    with np.errstate(invalid="ignore"):
+        outside = np.less_equal(error, band * truth)
+    return np.logical_not(outside, out=outside)
+
+
+def _settling_time(t: np.ndarray, outside: np.ndarray, positive: np.ndarray, start: int) -> float | None:
+    """``settling_time`` from where the estimate is outside the band (changed) and the truth is
+    positive."""
+    judged = positive.copy()
     judged[:start] = False
     if not judged.any():
         return None
-    with np.errstate(divide="ignore", invalid="ignore"):
-        outside = ~(np.abs(estimate - truth) <= band * truth)
     outside &= judged
     if not outside.any():
         return float(t[np.argmax(judged)])
@@ -137,12 +150,12 @@ def summarize_estimate(
     median_in_contact = None
     if episodes:
         in_contact = np.concatenate([estimate[e.start : e.stop] for e in episodes])
-        median_in_contact = _finite_or_none(float(np.median(in_contact, overwrite_input=True)))
+        median_in_contact = _finite_or_none(median(in_contact, overwrite_input=True))
     medians = tuple(
         EpisodeMedian(
             start_s=float(t[e.start]),
             end_s=float(t[e.stop - 1]),
-            median=_finite_or_none(float(np.median(estimate[e.start : e.stop]))),
+            median=_finite_or_none(median(estimate[e.start : e.stop])),
         )
         for e in episodes
     )
@@ -151,15 +164,24 @@ def summarize_estimate(
 
 
 def _truth_score(t: np.ndarray, estimate: np.ndarray, episodes: list[Episode], truth: np.ndarray) -> TruthScore:
+    # |K_hat - K| once, for the band (time_to_band_from_contact) and the relative error
+    error = np.subtract(estimate, truth)
+    np.abs(error, out=error)
+    positive = truth > 0
     # judged from the first contact on: before it an estimator can only hold its initial value
-    within = time_to_band_from_contact(t, estimate, truth, episodes)
+    within = None
+    if episodes:
+        first = episodes[0].start
+        settled = _settling_time(t, _outside_band(error, truth, SETTLING_BAND), positive, first)
+        within = None if settled is None else float(settled - t[first])
     # judged where the robot pushes; elsewhere an estimator can only hold a value
     judged = np.zeros(truth.shape[0], dtype=bool)
     for e in episodes:
         judged[e.start : e.stop] = True
-    judged &= truth > 0
-    error = None
+    judged &= positive
+    score = None
     if judged.any():
-        rel = np.abs(estimate[judged] - truth[judged]) / truth[judged]
-        error = pct(float(np.median(rel)))
-    return TruthScore(within, error, judged=bool(judged.any()))
+        with np.errstate(divide="ignore", invalid="ignore"):  # where K <= 0: not judged
+            np.divide(error, truth, out=error)
+        score = pct(median(error[judged], overwrite_input=True))
+    return TruthScore(within, score, judged=bool(judged.any()))

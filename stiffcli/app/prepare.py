@@ -212,9 +212,7 @@ def on_time_base(path: Path, log: Log, config: Config, estimators: Sequence[Esti
     return log, replace(time, stamps=stamps)
 
 
-def own_stamps(
-    path: Path, t: np.ndarray, *, rows: bool, first_row: int, periods: Periods | None = None
-) -> TimeInfo:
+def own_stamps(path: Path, t: np.ndarray, *, rows: bool, first_row: int, periods: Periods | None = None) -> TimeInfo:
     """The log's own stamps described (rate and spread against their median period), for
     estimators that run on them as they are; ``periods``: ``periods_of(t)`` where the caller has it.
 
@@ -234,7 +232,7 @@ def own_stamps(
         raise TimeStampError(
             f"{path}: the time stamp at {where} ({t[i]:.6g} s) {what}; sort the log by time, or pass --resample"
         )
-    median = periods.median if periods is not None else median_of(dt)
+    median = periods.median if periods is not None else median_of(dt, vectorised=True)
     if not median > 0:
         raise TimeStampError(
             f"{path}: most time stamps repeat (median period 0 s); check the time column, or pass --resample"

@@ -1,10 +1,17 @@
-"""Medians of long arrays, equal to ``np.median``'s to the bit and cheaper.
+"""Medians of long arrays, equal to ``np.median``'s to the bit, without its extra work.
 
-``np.median`` partitions at the middle element(s) and at the last one (where a NaN would be), and
-on an axis partitions row by row; here one partition at the upper middle element gives the same
-element, the lower middle one of an even size is the largest below it, and the two are averaged
-by ``np.mean`` as ``np.median`` does (so -0.0 and the rounding of the mean come out the same). A
-NaN anywhere gives NaN, as in ``np.median``. Rows are sorted at once, not partitioned one by one.
+``np.median`` partitions at the middle element(s) and at the last one (where a NaN would be) and
+then checks and averages through the general machinery of ``np.mean``; on an axis it partitions
+row by row. Here the middle element(s) come from one partition, a NaN anywhere gives NaN (as in
+``np.median``), the two middle ones of an even size are averaged by ``np.mean`` as ``np.median``
+does (so -0.0 and the rounding of the mean come out the same), and rows are sorted at once.
+Arrays of another type than float64 go to ``np.median`` itself (it averages in their own type).
+
+Which partition is cheaper depends on the values: numpy's vectorised select (one position, numpy
+>= 2 on x86) is about three times faster on values spread out, such as the periods of time stamps
+or noise, and up to twice slower where one value repeats across the middle, such as an estimate
+held for long; by default the partition is np.median's own (introselect at the middle and the
+last positions), as fast whatever the values, and only np.median's overhead is saved.
 """
 
 from __future__ import annotations
@@ -16,29 +23,43 @@ import numpy as np
 __all__ = ["median", "row_medians"]
 
 
-def median(values: np.ndarray, *, overwrite_input: bool = False) -> float:
-    """``float(np.median(values))`` of a 1-D float array; NaN if any value is NaN or it is empty.
-    With ``overwrite_input`` the array may be reordered in place (as ``np.median``'s option)."""
-    a = np.asarray(values, dtype=np.float64)
+def median(values: np.ndarray, *, overwrite_input: bool = False, vectorised: bool = False) -> float:
+    """``float(np.median(values))`` of a 1-D array; NaN if any value is NaN or it is empty.
+
+    ``overwrite_input``: the array may be reordered in place (as ``np.median``'s option).
+    ``vectorised``: partition with numpy's vectorised select (for spread-out values, see above).
+    """
+    a = np.asarray(values)
+    if a.dtype != np.float64:
+        return float(np.median(a, overwrite_input=overwrite_input))
     n = a.shape[0]
     if n == 0:
         return math.nan
     h = n // 2
+    if vectorised:
+        kth = [h]
+    else:  # np.median's own positions: its partition's speed, whatever the values
+        kth = [h, n - 1] if n % 2 else [h - 1, h, n - 1]
     if overwrite_input and a.flags.writeable:
-        a.partition(h)
+        a.partition(kth)
         part = a
     else:
-        part = np.partition(a, h)
-    # NaN sorts last: any NaN is at the middle or above it
-    if math.isnan(part[h:].max()):
+        part = np.partition(a, kth)
+    # NaN sorts last: without the last position, any NaN is at the middle or above it
+    if math.isnan(part[h:].max() if vectorised else part[-1]):
         return math.nan
-    middle = part[h : h + 1] if n % 2 else np.array([part[:h].max(), part[h]])
-    return float(np.mean(middle))
+    if n % 2:
+        return float(np.mean(part[h : h + 1]))
+    lower = part[:h].max() if vectorised else part[h - 1]
+    return float(np.mean(np.array([lower, part[h]])))
 
 
 def row_medians(rows: np.ndarray) -> np.ndarray:
-    """``np.median(rows, axis=1)`` of a 2-D float array with at least one column, shape (rows,)."""
-    ordered = np.sort(np.asarray(rows, dtype=np.float64), axis=1)
+    """``np.median(rows, axis=1)`` of a 2-D array with at least one column, shape (rows,)."""
+    rows = np.asarray(rows)
+    if rows.dtype != np.float64:
+        return np.asarray(np.median(rows, axis=1))
+    ordered = np.sort(rows, axis=1)
     n = ordered.shape[1]
     h = n // 2
     out = np.mean(ordered[:, h : h + 1] if n % 2 else ordered[:, h - 1 : h + 1], axis=1)

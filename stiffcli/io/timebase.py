@@ -62,7 +62,7 @@ def periods_of(t: np.ndarray) -> Periods | None:
 
 
 def _periods(dt: np.ndarray) -> Periods:
-    return Periods(dt, _median_of(dt), float(dt.min()), float(dt.max()))
+    return Periods(dt, _median_of(dt, vectorised=True), float(dt.min()), float(dt.max()))
 
 
 @dataclass(frozen=True)

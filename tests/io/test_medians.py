@@ -36,15 +36,16 @@ def _samples(rng: np.random.Generator, n: int, kind: str) -> np.ndarray:
 KINDS = ["normal", "repeats", "nan", "mostly_nan", "inf"]
 
 
+@pytest.mark.parametrize("vectorised", [False, True])
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 10, 101, 1000, 4097])
-def test_median_is_np_median_to_the_bit(kind, n):
+def test_median_is_np_median_to_the_bit(kind, n, vectorised):
     rng = np.random.default_rng([n, KINDS.index(kind)])
     for _ in range(20):
         x = _samples(rng, n, kind)
         before = x.copy()
         expected = np.median(x)
-        got = median(x)
+        got = median(x, vectorised=vectorised)
         assert isinstance(got, float)
         assert np.isnan(got) == np.isnan(expected)
         if not np.isnan(expected):
@@ -52,12 +53,13 @@ def test_median_is_np_median_to_the_bit(kind, n):
         assert np.array_equal(_bits(x), _bits(before))  # not reordered
 
 
+@pytest.mark.parametrize("vectorised", [False, True])
 @pytest.mark.parametrize("n", [2, 5, 1000, 1001])
-def test_median_may_reorder_its_input_when_told(n):
+def test_median_may_reorder_its_input_when_told(n, vectorised):
     rng = np.random.default_rng(n)
     x = rng.standard_normal(n)
     before, expected = x.copy(), np.median(x)
-    assert _bits(median(x, overwrite_input=True)) == _bits(expected)
+    assert _bits(median(x, overwrite_input=True, vectorised=vectorised)) == _bits(expected)
     assert np.array_equal(np.sort(x), np.sort(before))  # the same values, perhaps reordered
 
 
@@ -80,3 +82,12 @@ def test_row_medians_are_np_median_along_rows_to_the_bit(kind, width):
     keep = ~np.isnan(expected)
     assert np.array_equal(_bits(got[keep]), _bits(expected[keep]))
     assert np.array_equal(_bits(rows), _bits(before))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.int64])
+def test_other_types_are_np_medians_own(dtype):
+    """np.median averages a float32 array's middle values in float32: that value, not float64's."""
+    x = (np.random.default_rng(5).standard_normal(1000) * 1000).astype(dtype)
+    assert median(x) == float(np.median(x))
+    rows = x.reshape(100, 10)
+    np.testing.assert_array_equal(row_medians(rows), np.median(rows, axis=1))
