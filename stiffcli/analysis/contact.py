@@ -100,20 +100,33 @@ def detect_contact(
     above ``enter`` [N] and ends at the first sample below ``exit`` [N]; episodes shorter than
     ``min_duration`` [s] are dropped. ``period``: the median period of ``t`` [s], if known."""
     f0 = free_space_force(t, force, tolerance=exit / 2, period=period)
-    return Contact(_hysteresis(t, np.abs(force - f0), enter, exit, min_duration), f0, enter, exit, min_duration)
+    distance = np.subtract(force, f0)
+    np.abs(distance, out=distance)
+    return Contact(_hysteresis(t, distance, enter, exit, min_duration), f0, enter, exit, min_duration)
 
 
 def _hysteresis(t: np.ndarray, f: np.ndarray, enter: float, exit: float, min_duration: float) -> list[Episode]:
     n = f.shape[0]
     above = f > enter
-    # the state is the last threshold crossed; only the samples past a threshold matter
-    marks = np.flatnonzero(above | (f < exit))
-    if marks.size == 0:
+    below = f < exit
+    below &= ~above  # with exit above enter, a sample past both thresholds counts as above
+    # the state is the last threshold crossed: found from the runs of samples past each, not sample by sample
+    up, up_end = _runs(above)
+    if up.size == 0:
         return []
-    entering = above[marks]
-    runs = np.concatenate([[0], np.flatnonzero(entering[1:] != entering[:-1]) + 1])
-    inside = entering[runs]
-    starts = marks[runs][inside]
-    stops = np.append(marks[runs[1:]], n)[inside]  # an episode ends at the first sample below exit
+    down, down_end = _runs(below)
+    # a run above enter starts an episode unless nothing but samples between the thresholds lie
+    # between it and the run before it (the first run above always starts one)
+    after = np.searchsorted(down_end, up_end[:-1], side="right")  # the first run below ending past it
+    crossed = np.append(down, n)[after] < up[1:]
+    starts = up[np.concatenate([[True], crossed])]
+    # ... and it ends at the first sample below exit after its start
+    stops = np.append(down, n)[np.searchsorted(down, starts, side="right")]
     episodes = [Episode(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
     return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The first sample of every run of True in ``mask`` and the sample after its last."""
+    edges = np.diff(mask.view(np.int8), prepend=np.int8(0), append=np.int8(0))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)

@@ -109,3 +109,40 @@ def test_bad_contact_keys_are_one_line_errors(tmp_path, text, parts):
     cfg = tmp_path / "c.toml"
     cfg.write_text(f"[contact]\n{text}\n")
     one_line_error(invoke("estimate", log, "-e", "rls", "-c", cfg, "-o", tmp_path / "out"), *parts)
+
+
+def _hysteresis_by_marks(t, f, enter, exit, min_duration):
+    """The episodes as the rule's first implementation found them (an index of every sample past a
+    threshold): the reference."""
+    from stiffcli.analysis.contact import Episode
+
+    n = f.shape[0]
+    above = f > enter
+    marks = np.flatnonzero(above | (f < exit))
+    if marks.size == 0:
+        return []
+    entering = above[marks]
+    runs = np.concatenate([[0], np.flatnonzero(entering[1:] != entering[:-1]) + 1])
+    inside = entering[runs]
+    starts = marks[runs][inside]
+    stops = np.append(marks[runs[1:]], n)[inside]
+    episodes = [Episode(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+    return [e for e in episodes if t[e.stop - 1] - t[e.start] >= min_duration]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_hysteresis_finds_the_episodes_of_the_rule(seed):
+    """Runs above enter, below exit and between (or NaN) in every order, from the first sample
+    or not, the thresholds crossed often: the episodes of the sample-by-sample rule."""
+    from stiffcli.analysis.contact import _hysteresis
+
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(1, 40, size=200)
+    levels = rng.choice(np.array([0.0, 0.1, 0.4, 0.5, 0.7, 3.0, np.nan]), size=200)
+    f = np.repeat(levels, lengths) + (0.2 * rng.standard_normal(lengths.sum()) if seed % 3 else 0.0)
+    t = np.arange(f.shape[0]) * 1e-3
+    enter, exit = (0.5, 0.25) if seed % 4 else (0.25, 0.5)  # exit above enter: a sample can be both
+    for min_duration in (0.0, 0.01):
+        assert _hysteresis(t, f, enter, exit, min_duration) == _hysteresis_by_marks(t, f, enter, exit, min_duration)
+    assert _hysteresis(t, np.full(10, 0.4), 0.5, 0.25, 0.0) == []
+    assert _hysteresis(t[:0], f[:0], 0.5, 0.25, 0.0) == []
