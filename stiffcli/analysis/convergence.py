@@ -87,15 +87,11 @@ def model_displacement(command: np.ndarray, model: ModelParams) -> np.ndarray:
     (X, V) with input column (g0, g1), driven by the command delayed by d + 1 samples
     (``stiffcli.estimators.recursions.unit_displacement``: a doubling scan and a cumulative sum).
     """
-    u = np.asarray(command, dtype=float)
-    N, d = u.shape[0], model.delay
-    v = np.zeros(N)
-    if N > d + 1:
-        v[d + 1 :] = u[: N - d - 1]
+    d = model.delay
     Phi = discretize(1.0, K_D=model.kd, T_s=model.ts, d=d).Phi
     a, c = float(Phi[0, 1]), float(Phi[1, 1])
     g0, g1 = float(Phi[0, 2]), float(Phi[1, 2])
-    return unit_displacement(v, a=a, c=c, g0=g0, g1=g1)
+    return unit_displacement(np.asarray(command, dtype=float), head=d + 1, a=a, c=c, g0=g0, g1=g1)
 
 
 _CHUNK = 1 << 16  # samples per pass of the centred sums: bounded temporaries on long contacts

@@ -112,10 +112,13 @@ done:
     return result;
 }
 
-/* The doubling scan's passes V_k += w_p V_{k-s_p} (s_p = 2^p, over the values before the pass), for
- * the passes with s_p < SMALL_SHIFT: a block [lo, hi) depends only on the values of
- * [lo - H, hi) before the scan (H = the sum of those shifts), so the blocks are done from the last
- * one back, each on a copy of its window in cache, and written back. */
+/* The plant's input v_k = u_{k - head} (0 before head), as numpy builds it. */
+static double plant_input(const double *u, Py_ssize_t k, Py_ssize_t head) { return k >= head ? u[k - head] : 0.0; }
+
+/* The doubling scan of V_k = g1 v_k: passes V_k += w_p V_{k-s_p} (s_p = 2^p, over the values
+ * before the pass). For the passes with s_p < SMALL_SHIFT a block [lo, hi) depends only on the
+ * values of [lo - H, hi) before the scan (H = the sum of those shifts), so the blocks are done from
+ * the last one back, each on its window filled from u in cache, and written out once. */
 #define BLOCK 32768
 #define SMALL_SHIFT 4096
 
@@ -125,7 +128,15 @@ static void scan_pass(double *V, Py_ssize_t n, Py_ssize_t s, double w)
         V[k] = V[k] + w * V[k - s];
 }
 
-static int decay_scan(double *V, Py_ssize_t N, const double *w, int passes)
+static void fill_scaled_input(double *dst, Py_ssize_t from, Py_ssize_t to, const double *u, Py_ssize_t head,
+                              double g1)
+{
+    for (Py_ssize_t k = from; k < to; ++k)
+        dst[k - from] = g1 * plant_input(u, k, head);
+}
+
+static int decay_scan(double *V, Py_ssize_t N, const double *u, Py_ssize_t head, double g1, const double *w,
+                      int passes)
 {
     int small = 0;
     while (small < passes && ((Py_ssize_t)1 << small) < SMALL_SHIFT)
@@ -139,7 +150,7 @@ static int decay_scan(double *V, Py_ssize_t N, const double *w, int passes)
             Py_ssize_t lo = hi > BLOCK ? hi - BLOCK : 0;
             Py_ssize_t from = lo > halo ? lo - halo : 0;
             Py_ssize_t n = hi - from;
-            memcpy(buf, V + from, sizeof(double) * (size_t)n);
+            fill_scaled_input(buf, from, hi, u, head, g1);
             /* from a window inside the log, buf[j] for j < s lacks its term: only j >= halo is kept */
             for (int p = 0; p < small; ++p)
                 scan_pass(buf, n, (Py_ssize_t)1 << p, w[p]);
@@ -148,6 +159,7 @@ static int decay_scan(double *V, Py_ssize_t N, const double *w, int passes)
         }
         free(buf);
     } else {
+        fill_scaled_input(V, 0, N, u, head, g1);
         for (int p = 0; p < small; ++p)
             scan_pass(V, N, (Py_ssize_t)1 << p, w[p]);
     }
@@ -157,14 +169,15 @@ static int decay_scan(double *V, Py_ssize_t N, const double *w, int passes)
 }
 
 /* X = cumsum(step), step_0 = g0 v_0, step_k = g0 v_k + a V_{k-1}. */
-static void displacement_loop(const double *v, const double *V, Py_ssize_t N, double a, double g0, double *X)
+static void displacement_loop(const double *u, Py_ssize_t head, const double *V, Py_ssize_t N, double a, double g0,
+                              double *X)
 {
     if (N == 0)
         return;
-    double x = g0 * v[0];
+    double x = g0 * plant_input(u, 0, head);
     X[0] = x;
     for (Py_ssize_t k = 1; k < N; ++k) {
-        double step = g0 * v[k] + a * V[k - 1];
+        double step = g0 * plant_input(u, k, head) + a * V[k - 1];
         x = x + step;
         X[k] = x;
     }
@@ -172,14 +185,15 @@ static void displacement_loop(const double *v, const double *V, Py_ssize_t N, do
 
 static PyObject *unit_displacement(PyObject *self, PyObject *args)
 {
-    PyObject *ov, *oV, *ow, *oX;
-    double a, g0;
-    if (!PyArg_ParseTuple(args, "OOOddO:unit_displacement", &ov, &oV, &ow, &a, &g0, &oX))
+    PyObject *ou, *oV, *ow, *oX;
+    Py_ssize_t head;
+    double a, g0, g1;
+    if (!PyArg_ParseTuple(args, "OnOOdddO:unit_displacement", &ou, &head, &oV, &ow, &a, &g0, &g1, &oX))
         return NULL;
-    Py_buffer v, V, w, X;
+    Py_buffer u, V, w, X;
     int got = 0;
     PyObject *result = NULL;
-    if (PyObject_GetBuffer(ov, &v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+    if (PyObject_GetBuffer(ou, &u, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
         goto done;
     got = 1;
     if (PyObject_GetBuffer(oV, &V, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
@@ -191,21 +205,22 @@ static PyObject *unit_displacement(PyObject *self, PyObject *args)
     if (PyObject_GetBuffer(oX, &X, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
         goto done;
     got = 4;
-    if (!is_float64_vector(&v, "v") || !is_float64_vector(&V, "V") || !is_float64_vector(&w, "powers") ||
+    if (!is_float64_vector(&u, "u") || !is_float64_vector(&V, "V") || !is_float64_vector(&w, "powers") ||
         !is_float64_vector(&X, "X"))
         goto done;
-    Py_ssize_t N = v.shape[0];
+    Py_ssize_t N = u.shape[0];
     Py_ssize_t passes = w.shape[0];
-    if (V.shape[0] != N || X.shape[0] != N || passes > 62 || (passes > 0 && ((Py_ssize_t)1 << (passes - 1)) >= N)) {
-        PyErr_SetString(PyExc_ValueError,
-                        "unit_displacement: V and X need len(v) samples, and every pass's shift 2^p must be < len(v)");
+    if (head < 0 || V.shape[0] != N || X.shape[0] != N || passes > 62 ||
+        (passes > 0 && ((Py_ssize_t)1 << (passes - 1)) >= N)) {
+        PyErr_SetString(PyExc_ValueError, "unit_displacement: V and X need len(u) samples, head >= 0, and every "
+                                          "pass's shift 2^p must be < len(u)");
         goto done;
     }
     int failed;
     Py_BEGIN_ALLOW_THREADS
-    failed = decay_scan((double *)V.buf, N, (const double *)w.buf, (int)passes);
+    failed = decay_scan((double *)V.buf, N, (const double *)u.buf, head, g1, (const double *)w.buf, (int)passes);
     if (!failed)
-        displacement_loop((const double *)v.buf, (const double *)V.buf, N, a, g0, (double *)X.buf);
+        displacement_loop((const double *)u.buf, head, (const double *)V.buf, N, a, g0, (double *)X.buf);
     Py_END_ALLOW_THREADS
     if (failed) {
         PyErr_NoMemory();
@@ -221,7 +236,7 @@ done:
     if (got >= 2)
         PyBuffer_Release(&V);
     if (got >= 1)
-        PyBuffer_Release(&v);
+        PyBuffer_Release(&u);
     return result;
 }
 
@@ -230,8 +245,9 @@ static PyMethodDef methods[] = {
      "coba_fused(y, v, head, p, b_s0, b_s1, c, z_e, g_min, initial, estimate, quality)\n\n"
      "Fill estimate and quality in place; see stiffcli.estimators._coba_kernels.coba_fused."},
     {"unit_displacement", unit_displacement, METH_VARARGS,
-     "unit_displacement(v, V, powers, a, g0, X)\n\n"
-     "Scan V in place (V_k += powers[p] V_{k-2^p}, p = 0, 1, ...) and fill X with its displacement; see "
+     "unit_displacement(u, head, V, powers, a, g0, g1, X)\n\n"
+     "Fill V with the scan of g1 v (v_k = u_{k-head}, 0 before; V_k += powers[p] V_{k-2^p}, p = 0, 1, ...) "
+     "and X with its displacement; see "
      "stiffcli.estimators.recursions.unit_displacement."},
     {NULL, NULL, 0, NULL},
 };

@@ -89,9 +89,10 @@ def fill_held(out: np.ndarray, accept: np.ndarray, initial: float) -> None:
     out[reject] = np.repeat(held, stops - starts)
 
 
-def unit_displacement(v: np.ndarray, *, a: float, c: float, g0: float, g1: float) -> np.ndarray:
+def unit_displacement(u: np.ndarray, *, head: int, a: float, c: float, g0: float, g1: float) -> np.ndarray:
     """The displacement X [m] of the force block [[1, a], [0, c]] on (X, V) with input column
-    (g0, g1), from rest, driven by ``v`` (shape (N,), the command as the plant sees it)::
+    (g0, g1), from rest, driven by v_k = u_{k - head} (0 before ``head``; shape (N,): the command
+    as the plant sees it, delayed)::
 
         V_k = c V_{k-1} + g1 v_k,    X_k = X_{k-1} + a V_{k-1} + g0 v_k
 
@@ -100,19 +101,22 @@ def unit_displacement(v: np.ndarray, *, a: float, c: float, g0: float, g1: float
     COBA's, ``_coba_c.c``) runs the same passes a block of the log at a time in cache; without it,
     numpy runs them over the whole log: the same products and sums, so the same bits.
     """
-    v = np.ascontiguousarray(v, dtype=np.float64)
-    N = v.shape[0]
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    N = u.shape[0]
     powers = []
     s, power = 1, c
     while s < N and abs(power) > 1e-18:
         powers.append(power)
         s, power = 2 * s, power * power
-    V = g1 * v
     kernel = _compiled_displacement()
     if kernel is not None:
-        X = np.empty(N)
-        kernel(v, V, np.array(powers, dtype=np.float64), a, g0, X)
+        V, X = np.empty(N), np.empty(N)
+        kernel(u, head, V, np.array(powers, dtype=np.float64), a, g0, g1, X)
         return X
+    v = np.zeros(N)
+    if N > head:
+        v[head:] = u[: N - head]
+    V = g1 * v
     scaled = np.empty(N)  # power * V[:-s], taken before V[s:] changes (the two overlap)
     for p, power in enumerate(powers):
         s = 1 << p
