@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stiffcli.io.medians import median, row_medians
+from stiffcli.io.medians import median, percentile, row_medians
 
 __all__ = ["CONTACT_ENTER", "CONTACT_EXIT", "MIN_EPISODE", "Contact", "Episode", "detect_contact", "free_space_force"]
 
@@ -79,7 +79,7 @@ def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float, peri
     stretches = force[: n - n % width].reshape(-1, width)
     spread = stretches.std(axis=1)
     level = row_medians(stretches)
-    floor = float(np.percentile(spread, 10))
+    floor = percentile(spread, 10)
     # the first 50 ms are a candidate too: a noise-free log may leave free space within a stretch
     head = median(force[t <= t[0] + STRETCH])
     candidates = np.append(level[spread <= 2.0 * floor + 1e-12], head)

@@ -31,6 +31,7 @@ import numpy as np
 
 from stiffcli.analysis.contact import Episode
 from stiffcli.estimators.recursions import unit_displacement
+from stiffcli.io.medians import median as median_of
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 
@@ -161,10 +162,10 @@ def judge_convergence(
     if not np.isfinite(values).all():
         share = float(np.mean(~np.isfinite(values)))
         return Convergence(False, (f"no estimate over {share:.0%} of the last {JUDGED_S:g} s of contact",), *window)
-    median = float(np.median(values))
+    median = median_of(values)
     reasons = []
     half = values.shape[0] // 2
-    trend = float(np.median(values[half:]) - np.median(values[:half])) if half else 0.0
+    trend = median_of(values[half:]) - median_of(values[:half]) if half else 0.0
     drift = abs(trend / median) if median != 0.0 else math.inf
     if not drift <= MAX_DRIFT:
         reasons.append(f"drifts by {drift:.1%} over the last {JUDGED_S:g} s of contact")
@@ -173,7 +174,7 @@ def judge_convergence(
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = standard_error[judged] / np.abs(values)
         ratio = ratio[~np.isnan(ratio)]
-        relative = float(np.median(ratio)) if ratio.size else math.nan
+        relative = median_of(ratio) if ratio.size else math.nan
         if not relative <= MAX_RELATIVE_ERROR:
             reasons.append(
                 f"its standard error is {relative:.1%} of it" if math.isfinite(relative) else "no standard error"

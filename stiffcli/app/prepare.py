@@ -93,8 +93,9 @@ def check_finite(log: Log, names: Sequence[str]) -> None:
     """Raise BadSamplesError naming the first NaN or infinite sample of the signals ``names``."""
     for name in names:
         values = log.signals[name]
-        bad = ~np.isfinite(values)
-        if bad.any():
+        finite = np.isfinite(values)
+        if not finite.all():
+            bad = ~finite
             i = int(np.argmax(bad))
             where = f"row {i + log.first_row}" if log.kind == "csv" else f"force sample {i}"
             source = log.sources.get(name, name)

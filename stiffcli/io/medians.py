@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-__all__ = ["median", "row_medians"]
+__all__ = ["median", "percentile", "row_medians"]
 
 
 def median(values: np.ndarray, *, overwrite_input: bool = False, vectorised: bool = False) -> float:
@@ -52,6 +52,33 @@ def median(values: np.ndarray, *, overwrite_input: bool = False, vectorised: boo
         return float(np.mean(part[h : h + 1]))
     lower = part[:h].max() if vectorised else part[h - 1]
     return float(np.mean(np.array([lower, part[h]])))
+
+
+def percentile(values: np.ndarray, q: float) -> float:
+    """``float(np.percentile(values, q))`` of a 1-D float64 array, by its default (linear) method as
+    numpy computes it since 1.22: the order statistics either side of (n - 1) q / 100, from the
+    same partition, and numpy's interpolation between them (from the nearer one; the tests hold
+    it to np.percentile's bits); NaN if any value is NaN. Without np.percentile's way through
+    np.unique, which loads numpy.ma on the first call of a process (15-40 ms)."""
+    a = np.asarray(values)
+    if a.dtype != np.float64 or a.ndim != 1 or a.shape[0] == 0:
+        return float(np.percentile(a, q))
+    n = a.shape[0]
+    virtual = (n - 1) * (q / 100)
+    if virtual >= n - 1:  # np.percentile's indexes beyond the last: both the last element
+        below = above = -1
+    elif virtual < 0:
+        below = above = 0
+    else:
+        below = math.floor(virtual)
+        above = below + 1
+    gamma = virtual - below
+    part = np.partition(a, sorted({0, n - 1, below % n, above % n}))
+    if math.isnan(part[-1]):  # NaN sorts last
+        return math.nan
+    lo, hi = float(part[below]), float(part[above])
+    diff = hi - lo
+    return hi - diff * (1 - gamma) if gamma >= 0.5 else lo + diff * gamma
 
 
 def row_medians(rows: np.ndarray) -> np.ndarray:

@@ -118,3 +118,19 @@ def test_the_free_space_level_is_the_np_median_one_to_the_bit(seed):
     expected = float(np.median(candidates[low <= low.min() + tolerance]))
     got = free_space_force(t, force, tolerance=tolerance, period=1.2e-3)
     assert np.float64(got).tobytes() == np.float64(expected).tobytes()
+
+
+def test_estimating_a_log_does_not_load_numpy_ma():
+    """np.median and np.percentile load numpy.ma on their first call of a process (15-40 ms, more
+    than the medians themselves on a long log); estimate's numbers take theirs without them (COBA
+    itself loads no library that does)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from pathlib import Path; from stiffcli.app.estimate import estimate_log; "
+        f"estimate_log(Path({str(SAMPLES / 'matched_ks1000.csv')!r}), estimators=['coba']); "
+        "print('numpy.ma' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stiffcli.io.medians import median, row_medians
+from stiffcli.io.medians import median, percentile, row_medians
 
 
 def _bits(x) -> np.ndarray:
@@ -91,3 +91,38 @@ def test_other_types_are_np_medians_own(dtype):
     assert median(x) == float(np.median(x))
     rows = x.reshape(100, 10)
     np.testing.assert_array_equal(row_medians(rows), np.median(rows, axis=1))
+
+
+@pytest.mark.parametrize("q", [10, 10.0, 25, 50, 90, 95, 0, 100, 33.3])
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 11, 101, 4096])
+def test_percentile_is_np_percentile_to_the_bit(q, kind, n):
+    """np.percentile's default (linear) method: the same two order statistics, the same weight
+    and the same interpolation, so the same bits; NaN wherever it gives NaN."""
+    rng = np.random.default_rng([n, KINDS.index(kind), 2])
+    for _ in range(10):
+        x = _samples(rng, n, kind)
+        before = x.copy()
+        with np.errstate(invalid="ignore"):
+            expected = np.percentile(x, q)
+            got = percentile(x, q)
+        assert isinstance(got, float)
+        assert np.isnan(got) == np.isnan(expected)
+        if not np.isnan(expected):
+            assert _bits(got) == _bits(expected), (got, expected)
+        assert np.array_equal(_bits(x), _bits(before))
+
+
+def test_percentile_does_not_load_numpy_ma():
+    """np.percentile's interpolating path imports numpy.ma (np.unique asks whether its input is
+    masked), 15-40 ms on the first call of a run; this one does not."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np; from stiffcli.io.medians import percentile, median, row_medians; "
+        "x = np.random.default_rng(0).standard_normal(1001); percentile(x, 10); median(x); median(x[1:]); "
+        "row_medians(x[1:].reshape(100, 10)); print('numpy.ma' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
