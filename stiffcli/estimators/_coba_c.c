@@ -168,59 +168,61 @@ static int decay_scan(double *V, Py_ssize_t N, const double *u, Py_ssize_t head,
     return 0;
 }
 
-/* X = cumsum(step), step_0 = g0 v_0, step_k = g0 v_k + a V_{k-1}. */
-static void displacement_loop(const double *u, Py_ssize_t head, const double *V, Py_ssize_t N, double a, double g0,
-                              double *X)
+/* X = cumsum(step), step_0 = g0 v_0, step_k = g0 v_k + a V_{k-1}, written over V (VX holds V on
+ * entry, X on return: each V_k is read before X_k takes its place). */
+static void displacement_loop(const double *u, Py_ssize_t head, double *VX, Py_ssize_t N, double a, double g0)
 {
     if (N == 0)
         return;
+    double V_prev = VX[0];
     double x = g0 * plant_input(u, 0, head);
-    X[0] = x;
+    VX[0] = x;
     for (Py_ssize_t k = 1; k < N; ++k) {
-        double step = g0 * plant_input(u, k, head) + a * V[k - 1];
+        double V_k = VX[k];
+        double step = g0 * plant_input(u, k, head) + a * V_prev;
         x = x + step;
-        X[k] = x;
+        VX[k] = x;
+        V_prev = V_k;
     }
 }
 
 static PyObject *unit_displacement(PyObject *self, PyObject *args)
 {
-    PyObject *ou, *oV, *ow, *oX;
+    PyObject *ou, *ow, *oX;
     Py_ssize_t head;
     double a, g0, g1;
-    if (!PyArg_ParseTuple(args, "OnOOdddO:unit_displacement", &ou, &head, &oV, &ow, &a, &g0, &g1, &oX))
+    if (!PyArg_ParseTuple(args, "OnOdddO:unit_displacement", &ou, &head, &ow, &a, &g0, &g1, &oX))
         return NULL;
-    Py_buffer u, V, w, X;
+    Py_buffer u, w, X;
     int got = 0;
     PyObject *result = NULL;
     if (PyObject_GetBuffer(ou, &u, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
         goto done;
     got = 1;
-    if (PyObject_GetBuffer(oV, &V, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
-        goto done;
-    got = 2;
     if (PyObject_GetBuffer(ow, &w, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
         goto done;
-    got = 3;
+    got = 2;
     if (PyObject_GetBuffer(oX, &X, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
         goto done;
-    got = 4;
-    if (!is_float64_vector(&u, "u") || !is_float64_vector(&V, "V") || !is_float64_vector(&w, "powers") ||
-        !is_float64_vector(&X, "X"))
+    got = 3;
+    if (!is_float64_vector(&u, "u") || !is_float64_vector(&w, "powers") || !is_float64_vector(&X, "X"))
         goto done;
     Py_ssize_t N = u.shape[0];
     Py_ssize_t passes = w.shape[0];
-    if (head < 0 || V.shape[0] != N || X.shape[0] != N || passes > 62 ||
-        (passes > 0 && ((Py_ssize_t)1 << (passes - 1)) >= N)) {
-        PyErr_SetString(PyExc_ValueError, "unit_displacement: V and X need len(u) samples, head >= 0, and every "
+    if (head < 0 || X.shape[0] != N || passes > 62 || (passes > 0 && ((Py_ssize_t)1 << (passes - 1)) >= N)) {
+        PyErr_SetString(PyExc_ValueError, "unit_displacement: X needs len(u) samples, head >= 0, and every "
                                           "pass's shift 2^p must be < len(u)");
+        goto done;
+    }
+    if (X.buf == u.buf && N > 0) {
+        PyErr_SetString(PyExc_ValueError, "unit_displacement: X must not be u");
         goto done;
     }
     int failed;
     Py_BEGIN_ALLOW_THREADS
-    failed = decay_scan((double *)V.buf, N, (const double *)u.buf, head, g1, (const double *)w.buf, (int)passes);
+    failed = decay_scan((double *)X.buf, N, (const double *)u.buf, head, g1, (const double *)w.buf, (int)passes);
     if (!failed)
-        displacement_loop((const double *)u.buf, head, (const double *)V.buf, N, a, g0, (double *)X.buf);
+        displacement_loop((const double *)u.buf, head, (double *)X.buf, N, a, g0);
     Py_END_ALLOW_THREADS
     if (failed) {
         PyErr_NoMemory();
@@ -229,12 +231,10 @@ static PyObject *unit_displacement(PyObject *self, PyObject *args)
     result = Py_None;
     Py_INCREF(result);
 done:
-    if (got >= 4)
-        PyBuffer_Release(&X);
     if (got >= 3)
-        PyBuffer_Release(&w);
+        PyBuffer_Release(&X);
     if (got >= 2)
-        PyBuffer_Release(&V);
+        PyBuffer_Release(&w);
     if (got >= 1)
         PyBuffer_Release(&u);
     return result;
@@ -245,9 +245,9 @@ static PyMethodDef methods[] = {
      "coba_fused(y, v, head, p, b_s0, b_s1, c, z_e, g_min, initial, estimate, quality)\n\n"
      "Fill estimate and quality in place; see stiffcli.estimators._coba_kernels.coba_fused."},
     {"unit_displacement", unit_displacement, METH_VARARGS,
-     "unit_displacement(u, head, V, powers, a, g0, g1, X)\n\n"
-     "Fill V with the scan of g1 v (v_k = u_{k-head}, 0 before; V_k += powers[p] V_{k-2^p}, p = 0, 1, ...) "
-     "and X with its displacement; see "
+     "unit_displacement(u, head, powers, a, g0, g1, X)\n\n"
+     "Fill X with the displacement of the scan of g1 v (v_k = u_{k-head}, 0 before; V_k += powers[p] "
+     "V_{k-2^p}, p = 0, 1, ...); see "
      "stiffcli.estimators.recursions.unit_displacement."},
     {NULL, NULL, 0, NULL},
 };

@@ -110,8 +110,8 @@ def unit_displacement(u: np.ndarray, *, head: int, a: float, c: float, g0: float
         s, power = 2 * s, power * power
     kernel = _compiled_displacement()
     if kernel is not None:
-        V, X = np.empty(N), np.empty(N)
-        kernel(u, head, V, np.array(powers, dtype=np.float64), a, g0, g1, X)
+        X = np.empty(N)  # holds V until X takes its place, sample by sample
+        kernel(u, head, np.array(powers, dtype=np.float64), a, g0, g1, X)
         return X
     v = np.zeros(N)
     if N > head:

@@ -40,23 +40,24 @@ def test_hold_last_keeps_the_last_accepted_value_from_the_initial_one():
 
 
 def test_the_compiled_displacement_refuses_what_it_cannot_scan():
-    """Arrays of another type or length, a negative delay, or a pass whose shift reaches past the
-    log, are refused before the loop runs (it would read or write outside them)."""
+    """Arrays of another type or length, a negative delay, a pass whose shift reaches past the
+    log, or the output over the command, are refused before the loop runs (it would read or write
+    outside them, or read what it wrote)."""
     _coba_c = pytest.importorskip("stiffcli.estimators._coba_c", reason="the C kernel was not built")
-    u, V, X = np.ones(8), np.empty(8), np.empty(8)
+    u, X = np.ones(8), np.empty(8)
     powers = np.array([0.9, 0.81, 0.6561])  # shifts 1, 2, 4 < 8
-    _coba_c.unit_displacement(u, 2, V, powers, 0.1, 0.2, 0.3, X)
+    _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, X)
     with pytest.raises(TypeError):
-        _coba_c.unit_displacement(u.astype(np.float32), 2, V, powers, 0.1, 0.2, 0.3, X)
+        _coba_c.unit_displacement(u.astype(np.float32), 2, powers, 0.1, 0.2, 0.3, X)
     with pytest.raises(ValueError):
-        _coba_c.unit_displacement(u, 2, V[:5], powers, 0.1, 0.2, 0.3, X)
+        _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, X[:7])
     with pytest.raises(ValueError):
-        _coba_c.unit_displacement(u, 2, V, powers, 0.1, 0.2, 0.3, X[:7])
+        _coba_c.unit_displacement(u, -1, powers, 0.1, 0.2, 0.3, X)
     with pytest.raises(ValueError):
-        _coba_c.unit_displacement(u, -1, V, powers, 0.1, 0.2, 0.3, X)
+        _coba_c.unit_displacement(u, 2, np.append(powers, 0.43), 0.1, 0.2, 0.3, X)  # shift 8
     with pytest.raises(ValueError):
-        _coba_c.unit_displacement(u, 2, V, np.append(powers, 0.43), 0.1, 0.2, 0.3, X)  # shift 8
+        _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, u)
     frozen = np.empty(8)
     frozen.flags.writeable = False
     with pytest.raises((ValueError, BufferError)):
-        _coba_c.unit_displacement(u, 2, V, powers, 0.1, 0.2, 0.3, frozen)
+        _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, frozen)
