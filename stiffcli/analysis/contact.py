@@ -66,6 +66,10 @@ class Contact:
         return f"|force - {self.free_space_force:.2g} N| above {self.enter:g} N, until below {self.exit:g} N"
 
 
+_ROWS = 1 << 11  # stretches per block of free_space_force
+_SLICE = 1 << 16  # samples per slice of the distance from the free-space level
+
+
 def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float, period: float | None = None) -> float:
     """The free-space force level [N] of a log (see the module's docstring); 0 for an empty one.
     ``period``: the median of ``np.diff(t)`` [s] where the caller has it already."""
@@ -77,8 +81,10 @@ def free_space_force(t: np.ndarray, force: np.ndarray, *, tolerance: float, peri
     width = max(MIN_STRETCH_SAMPLES, int(round(STRETCH / period)) if period > 0 else 1)
     width = min(width, n)
     stretches = force[: n - n % width].reshape(-1, width)
-    spread = stretches.std(axis=1)
-    level = row_medians(stretches)
+    # a block of stretches at a time: their temporaries stay in cache (each row's numbers alone)
+    blocks = [stretches[lo : lo + _ROWS] for lo in range(0, stretches.shape[0], _ROWS)]
+    spread = np.concatenate([b.std(axis=1) for b in blocks])
+    level = np.concatenate([row_medians(b) for b in blocks])
     floor = percentile(spread, 10)
     # the first 50 ms are a candidate too: a noise-free log may leave free space within a stretch
     head = median(force[t <= t[0] + STRETCH])
@@ -100,15 +106,31 @@ def detect_contact(
     above ``enter`` [N] and ends at the first sample below ``exit`` [N]; episodes shorter than
     ``min_duration`` [s] are dropped. ``period``: the median period of ``t`` [s], if known."""
     f0 = free_space_force(t, force, tolerance=exit / 2, period=period)
-    distance = np.subtract(force, f0)
-    np.abs(distance, out=distance)
-    return Contact(_hysteresis(t, distance, enter, exit, min_duration), f0, enter, exit, min_duration)
+    above, below = _past_thresholds(force, f0, enter, exit)
+    return Contact(_episodes(t, above, below, min_duration), f0, enter, exit, min_duration)
+
+
+def _past_thresholds(force: np.ndarray, f0: float, enter: float, exit: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where |force - f0| is above ``enter`` and below ``exit``, a slice at a time (no full-length
+    |force - f0|)."""
+    n = force.shape[0]
+    above, below = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    for lo in range(0, n, _SLICE):
+        distance = np.subtract(force[lo : lo + _SLICE], f0)
+        np.abs(distance, out=distance)
+        np.greater(distance, enter, out=above[lo : lo + _SLICE])
+        np.less(distance, exit, out=below[lo : lo + _SLICE])
+    return above, below
 
 
 def _hysteresis(t: np.ndarray, f: np.ndarray, enter: float, exit: float, min_duration: float) -> list[Episode]:
-    n = f.shape[0]
-    above = f > enter
-    below = f < exit
+    """The episodes of ``f`` = |force - free-space level| by the hysteresis rule."""
+    return _episodes(t, f > enter, f < exit, min_duration)
+
+
+def _episodes(t: np.ndarray, above: np.ndarray, below: np.ndarray, min_duration: float) -> list[Episode]:
+    """The episodes from where the distance is above enter and below exit (``below`` is changed)."""
+    n = above.shape[0]
     below &= ~above  # with exit above enter, a sample past both thresholds counts as above
     # the state is the last threshold crossed: found from the runs of samples past each, not sample by sample
     up, up_end = _runs(above)

@@ -52,11 +52,16 @@ def settling_time(
     return _settling_time(t, _outside_band(np.abs(error, out=error), truth, band), truth > 0, start)
 
 
+_SLICE = 1 << 16  # samples per slice of band * truth: no full-length temporary
+
+
 def _outside_band(error: np.ndarray, truth: np.ndarray, band: float) -> np.ndarray:
     """Where ``error`` = |estimate - truth| is not within band * truth (a NaN is outside)."""
+    inside = np.empty(error.shape[0], dtype=bool)
     with np.errstate(invalid="ignore"):
-        outside = np.less_equal(error, band * truth)
-    return np.logical_not(outside, out=outside)
+        for lo in range(0, error.shape[0], _SLICE):
+            np.less_equal(error[lo : lo + _SLICE], band * truth[lo : lo + _SLICE], out=inside[lo : lo + _SLICE])
+    return np.logical_not(inside, out=inside)
 
 
 def _settling_time(t: np.ndarray, outside: np.ndarray, positive: np.ndarray, start: int) -> float | None:

@@ -146,3 +146,18 @@ def test_the_hysteresis_finds_the_episodes_of_the_rule(seed):
         assert _hysteresis(t, f, enter, exit, min_duration) == _hysteresis_by_marks(t, f, enter, exit, min_duration)
     assert _hysteresis(t, np.full(10, 0.4), 0.5, 0.25, 0.0) == []
     assert _hysteresis(t[:0], f[:0], 0.5, 0.25, 0.0) == []
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_detect_contact_on_a_long_log_is_the_rule_on_the_whole_distance(seed):
+    """|force - f0| is taken a slice at a time: the episodes are those of the whole of it."""
+    rng = np.random.default_rng([seed, 7])
+    lengths = rng.integers(50, 3000, size=300)
+    force = np.repeat(rng.choice(np.array([0.0, 0.3, 0.6, -4.0, np.nan]), size=300), lengths)
+    force = force + 0.1 * rng.standard_normal(force.shape[0])
+    t = np.arange(force.shape[0]) * 1.2e-3
+    assert force.shape[0] > 3 * (1 << 16)
+    contact = detect_contact(t, force, period=1.2e-3)
+    f = np.abs(force - contact.free_space_force)
+    assert contact.episodes == _hysteresis_by_marks(t, f, contact.enter, contact.exit, contact.min_duration)
+    assert len(contact.episodes) > 10

@@ -103,7 +103,7 @@ def test_the_free_space_level_is_the_np_median_one_to_the_bit(seed):
     from stiffcli.analysis.contact import STRETCH, free_space_force
 
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(5000, 50000))
+    n = int(rng.integers(5000, 300_000))  # up to 7000 stretches: several blocks of them
     t = np.arange(n) * 1.2e-3
     force = 0.05 * rng.standard_normal(n) + np.where(rng.random(n) < 0.5, 0.0, -4.0)
     force[rng.integers(0, n, size=n // 20)] = np.round(force[: n // 20], 1)  # ties and signed zeros
