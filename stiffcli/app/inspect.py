@@ -13,10 +13,11 @@ from stiffcli.config import CANONICAL_SIGNALS, CommandLine, Resolver, UserConfig
 from stiffcli.errors import MissingSignalError, StiffcliError
 from stiffcli.io import AXES, Log, LogOptions, on_local_copy, open_message_log, read_log, sidecar_path, sniff
 from stiffcli.io.csv import csv_columns
+from stiffcli.io.medians import median
 from stiffcli.io.messages import MessageLog, resolve_signal_map
 from stiffcli.io.messages.topics import TopicData, numeric_fields
 from stiffcli.io.options import AXIS_PLACEHOLDER, NORMAL
-from stiffcli.io.timebase import StampStats, stamp_statistics
+from stiffcli.io.timebase import StampStats, periods_of, stamp_statistics
 
 __all__ = ["CsvInspection", "MessageLogInspection", "TopicInspection", "inspect_log"]
 
@@ -74,8 +75,11 @@ class MessageLogInspection:
     problem: str | None
 
 
-def _rate(dt: np.ndarray) -> float | None:
-    return float(1 / np.median(dt)) if dt.size and np.median(dt) > 0 else None
+def _rate(dt: np.ndarray, period: float | None = None) -> float | None:
+    """1 / the median period of ``dt`` [Hz] (``period``: that median, where the caller has it)."""
+    if period is None:
+        period = median(dt, vectorised=True) if dt.size else None
+    return 1 / period if period is not None and period > 0 else None
 
 
 @on_local_copy  # a log at a URL: read from its local copy
@@ -93,19 +97,20 @@ def inspect_log(
     sidecar = str(side) if side.is_file() else None
     if kind == "csv":
         log, signal_map = _csv_signal_map(path, reading.signals, reading.log)
+        periods = periods_of(log.t)  # one difference of the stamps for the rate and their statistics
         return CsvInspection(
             log=str(path),
             format=kind,
             sidecar=sidecar,
             samples=len(log),
             duration_s=float(log.t[-1] - log.t[0]) if len(log) else 0.0,
-            rate_hz=_rate(np.diff(log.t)),
+            rate_hz=_rate(np.diff(log.t)) if periods is None else _rate(periods.dt, periods.median),
             time_source=f"column {log.sources['t']!r}",
             columns=csv_columns(path),
             comment_lines=log.first_row - 2,
             signal_map=signal_map,
             missing=[s for s in CANONICAL_SIGNALS[1:] if s not in signal_map],
-            periods=stamp_statistics(log.t),
+            periods=stamp_statistics(log.t, periods=periods),
         )
     mlog = open_message_log(path, kind)
     data = mlog.load(set(mlog.topics))

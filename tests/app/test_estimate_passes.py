@@ -134,3 +134,33 @@ def test_estimating_a_log_does_not_load_numpy_ma():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("log", ["matched_ks1000.csv", "sponge_contact_ks500.mcap"])
+def test_inspect_and_the_message_clock_take_no_np_median_over_long_arrays(monkeypatch, log):
+    """inspect's rate took the median of the periods twice (and the stamps' statistics a third
+    time, from a second np.diff); a message log's timing took its with np.median (the lag of its
+    signals, integer nanoseconds, keeps np.median's integer path)."""
+    from stiffcli.app.inspect import inspect_log
+
+    median = np.median
+    diff = np.diff
+    sizes: list[int] = []
+    diffs: list[np.ndarray] = []
+
+    def counting(a, *args, **kwargs):
+        if np.asarray(a).dtype == np.float64:
+            sizes.append(int(np.size(a)))
+        return median(a, *args, **kwargs)
+
+    def differencing(a, *args, **kwargs):
+        diffs.append(np.array(a, copy=True))
+        return diff(a, *args, **kwargs)
+
+    monkeypatch.setattr(np, "median", counting)
+    monkeypatch.setattr(np, "diff", differencing)
+    inspect_log(SAMPLES / log)
+    t = estimate_log(SAMPLES / log, estimators=["coba"]).t
+    assert [n for n in sizes if n >= 500] == []
+    if log.endswith(".csv"):  # once for inspect, once for estimate
+        assert len([a for a in diffs if a.shape == t.shape and np.array_equal(a, t)]) == 2

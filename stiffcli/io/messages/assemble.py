@@ -21,6 +21,7 @@ import numpy as np
 
 from stiffcli.errors import ConfigError, LogFormatError, MissingSignalError, TimeStampError
 from stiffcli.io.log import Log
+from stiffcli.io.medians import median
 from stiffcli.io.messages.merge import time_order
 from stiffcli.io.messages.paths import SignalPath, parse_path
 from stiffcli.io.messages.topics import TopicData, TopicInfo, extract
@@ -295,7 +296,7 @@ def _on_force_clock(
     samples = np.where(held >= 0, last_value[np.maximum(held, 0)], np.nan)
     first_valid = int(np.argmax(held >= 0)) if (held >= 0).any() else n
     after = ~before
-    lag = float(np.median(stamps[after] - t_ns[idx[after]])) / 1e9 if after.any() else None
+    lag = median(stamps[after] - t_ns[idx[after]]) / 1e9 if after.any() else None
     return samples, first_valid, lag, dropped
 
 
@@ -334,7 +335,7 @@ def _force_clock(
 
 def _timing(path: SignalPath, source: str, stamps: np.ndarray, lag: float | None, dropped: int) -> dict[str, Any]:
     dt = np.diff(stamps) / 1e9
-    med = float(np.median(dt)) if dt.size else float("nan")
+    med = median(dt, vectorised=True) if dt.size else float("nan")
     return {
         "path": str(path),
         "stamps": source,
