@@ -7,11 +7,12 @@ row by row. Here the middle element(s) come from one partition, a NaN anywhere g
 does (so -0.0 and the rounding of the mean come out the same), and rows are sorted at once.
 Arrays of another type than float64 go to ``np.median`` itself (it averages in their own type).
 
-Which partition is cheaper depends on the values: numpy's vectorised select (one position, numpy
->= 2 on x86) is about three times faster on values spread out, such as the periods of time stamps
-or noise, and up to twice slower where one value repeats across the middle, such as an estimate
-held for long; by default the partition is np.median's own (introselect at the middle and the
-last positions), as fast whatever the values, and only np.median's overhead is saved.
+Which partition is cheaper depends on the values: numpy's vectorised select (one position; the
+SIMD select of numpy 2 where the CPU has one) is about three times faster on values spread out,
+such as the periods of time stamps or noise, and up to twice slower where one value repeats
+across the middle, such as an estimate held for long; by default the partition is np.median's
+own (introselect at the middle and the last positions), as fast whatever the values, and only
+np.median's overhead is saved. The percentile is np.percentile's, also without numpy.ma.
 """
 
 from __future__ import annotations
@@ -55,11 +56,12 @@ def median(values: np.ndarray, *, overwrite_input: bool = False, vectorised: boo
 
 
 def percentile(values: np.ndarray, q: float) -> float:
-    """``float(np.percentile(values, q))`` of a 1-D float64 array, by its default (linear) method as
-    numpy computes it since 1.22: the order statistics either side of (n - 1) q / 100, from the
-    same partition, and numpy's interpolation between them (from the nearer one; the tests hold
-    it to np.percentile's bits); NaN if any value is NaN. Without np.percentile's way through
-    np.unique, which loads numpy.ma on the first call of a process (15-40 ms)."""
+    """``float(np.percentile(values, q))`` of a 1-D float64 array, by its default (linear) method:
+    the order statistics either side of (n - 1) q / 100, from the same partition, and numpy's
+    interpolation between them, from the nearer one (the formula of numpy's ``_lerp``; the tests
+    hold it to the installed np.percentile's bits); NaN if any value is NaN. Without
+    np.percentile's way through np.unique, which loads numpy.ma on the first call of a process
+    (15-40 ms)."""
     a = np.asarray(values)
     if a.dtype != np.float64 or a.ndim != 1 or a.shape[0] == 0:
         return float(np.percentile(a, q))
