@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stiffcli.analysis.contact import Episode
+from stiffcli.estimators.recursions import unit_displacement
+from stiffcli.io.medians import median as median_of
 from stiffcli.model.params import ModelParams
 from stiffcli.model.plant import discretize
 
@@ -83,30 +85,14 @@ def model_displacement(command: np.ndarray, model: ModelParams) -> np.ndarray:
     (the regressor of COBA's observers, eq. 4.9, and of coba-window's fit); shape (N,).
 
     The force block of Phi with K_s = 1 is [[1, a], [0, c]] (a = (1 - c)/K_D, c = e^(-K_D T_s)) on
-    (X, V) with input column (g0, g1), driven by the command delayed by d + 1 samples:
-    V_k = c V_{k-1} + g1 v_k by a doubling scan (V_k += c^s V_{k-s}, s = 1, 2, 4, ... while c^s
-    matters: every term decays, so rounding does not grow), then X_k = X_{k-1} + a V_{k-1} + g0 v_k
-    by a cumulative sum. Plain numpy: no filter library to load for a check.
+    (X, V) with input column (g0, g1), driven by the command delayed by d + 1 samples
+    (``stiffcli.estimators.recursions.unit_displacement``: a doubling scan and a cumulative sum).
     """
-    u = np.asarray(command, dtype=float)
-    N, d = u.shape[0], model.delay
-    v = np.zeros(N)
-    if N > d + 1:
-        v[d + 1 :] = u[: N - d - 1]
+    d = model.delay
     Phi = discretize(1.0, K_D=model.kd, T_s=model.ts, d=d).Phi
     a, c = float(Phi[0, 1]), float(Phi[1, 1])
     g0, g1 = float(Phi[0, 2]), float(Phi[1, 2])
-    V = g1 * v
-    s, power = 1, c
-    scaled = np.empty(N)  # power * V[:-s], taken before V[s:] changes (the two overlap)
-    while s < N and abs(power) > 1e-18:
-        np.multiply(V[:-s], power, out=scaled[: N - s])
-        V[s:] += scaled[: N - s]
-        s, power = 2 * s, power * power
-    del scaled
-    step = g0 * v
-    step[1:] += a * V[:-1]
-    return np.cumsum(step)
+    return unit_displacement(np.asarray(command, dtype=float), head=d + 1, a=a, c=c, g0=g0, g1=g1)
 
 
 _CHUNK = 1 << 16  # samples per pass of the centred sums: bounded temporaries on long contacts
@@ -176,10 +162,10 @@ def judge_convergence(
     if not np.isfinite(values).all():
         share = float(np.mean(~np.isfinite(values)))
         return Convergence(False, (f"no estimate over {share:.0%} of the last {JUDGED_S:g} s of contact",), *window)
-    median = float(np.median(values))
+    median = median_of(values)
     reasons = []
     half = values.shape[0] // 2
-    trend = float(np.median(values[half:]) - np.median(values[:half])) if half else 0.0
+    trend = median_of(values[half:]) - median_of(values[:half]) if half else 0.0
     drift = abs(trend / median) if median != 0.0 else math.inf
     if not drift <= MAX_DRIFT:
         reasons.append(f"drifts by {drift:.1%} over the last {JUDGED_S:g} s of contact")
@@ -188,7 +174,7 @@ def judge_convergence(
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = standard_error[judged] / np.abs(values)
         ratio = ratio[~np.isnan(ratio)]
-        relative = float(np.median(ratio)) if ratio.size else math.nan
+        relative = median_of(ratio) if ratio.size else math.nan
         if not relative <= MAX_RELATIVE_ERROR:
             reasons.append(
                 f"its standard error is {relative:.1%} of it" if math.isfinite(relative) else "no standard error"

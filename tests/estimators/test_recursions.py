@@ -37,3 +37,27 @@ def test_hold_last_keeps_the_last_accepted_value_from_the_initial_one():
     accept = np.array([False, True, False, False, True, False])
     np.testing.assert_array_equal(hold_last(values, accept, 5.0), [5.0, 1.0, 1.0, 1.0, 2.0, 2.0])
     assert values[0] == 9.0  # a new array
+
+
+def test_the_compiled_displacement_refuses_what_it_cannot_scan():
+    """Arrays of another type or length, a negative delay, a pass whose shift reaches past the
+    log, or the output over the command, are refused before the loop runs (it would read or write
+    outside them, or read what it wrote)."""
+    _coba_c = pytest.importorskip("stiffcli.estimators._coba_c", reason="the C kernel was not built")
+    u, X = np.ones(8), np.empty(8)
+    powers = np.array([0.9, 0.81, 0.6561])  # shifts 1, 2, 4 < 8
+    _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, X)
+    with pytest.raises(TypeError):
+        _coba_c.unit_displacement(u.astype(np.float32), 2, powers, 0.1, 0.2, 0.3, X)
+    with pytest.raises(ValueError):
+        _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, X[:7])
+    with pytest.raises(ValueError):
+        _coba_c.unit_displacement(u, -1, powers, 0.1, 0.2, 0.3, X)
+    with pytest.raises(ValueError):
+        _coba_c.unit_displacement(u, 2, np.append(powers, 0.43), 0.1, 0.2, 0.3, X)  # shift 8
+    with pytest.raises(ValueError):
+        _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, u)
+    frozen = np.empty(8)
+    frozen.flags.writeable = False
+    with pytest.raises((ValueError, BufferError)):
+        _coba_c.unit_displacement(u, 2, powers, 0.1, 0.2, 0.3, frozen)
