@@ -11,7 +11,10 @@ then times, per log and in this one run, alternating (so load from other work fa
 
 - pandas ``read_csv`` on that file (default C engine, default options);
 - the command ``stiffcli estimate -e coba LOG -o OUT --no-plots`` as a **subprocess** (interpreter
-  start-up, imports, reading, checks, COBA, the summary, estimates.csv and summary.json),
+  start-up, imports, reading, checks, COBA, the summary, estimates.csv and summary.json), OUT a new
+  folder in each run, as each log of a fleet has its own; and the same with ``--force`` into the
+  folder of the first run, replacing its outputs (printed, not part of the bound: on ext4 replacing
+  a file frees the old one's blocks and flushes the new one, about 0.1-0.2 s for 148 MB),
 
 ``--repeat`` times each, and prints the best and the median of each, the ratio of the bests and
 PASS/FAIL against the bound (4x) for both logs; the exit status is 1 if a log misses it:
@@ -31,6 +34,7 @@ from __future__ import annotations
 import argparse
 import compileall
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -76,8 +80,10 @@ def _wall(fn: Callable[[], object]) -> float:
     return time.perf_counter() - t0
 
 
-def _command(log: Path, out: Path, *, plots: bool) -> Callable[[], object]:
-    cli = [sys.executable, "-m", "stiffcli", "estimate", "-e", "coba", str(log), "-q", "--force", "-o", str(out)]
+def _command(log: Path, out: Path, *, plots: bool, force: bool = False) -> Callable[[], object]:
+    cli = [sys.executable, "-m", "stiffcli", "estimate", "-e", "coba", str(log), "-q", "-o", str(out)]
+    if force:
+        cli.append("--force")
     if not plots:
         cli.append("--no-plots")
     return lambda: subprocess.run(cli, check=True, env={**os.environ, "MPLBACKEND": "Agg"})
@@ -105,22 +111,28 @@ def main() -> None:
 
         times: dict[tuple[str, str], list[float]] = {}
         written: dict[str, list[str]] = {}
-        for _ in range(args.repeat):
+        for i in range(args.repeat):
             for name, log in logs.items():
-                out = Path(tmp) / f"out-{name}"
+                out = Path(tmp) / f"out-{name}-{i}"  # a new folder, as each log of a fleet has its own
                 times.setdefault((name, "read_csv"), []).append(_wall(lambda log=log: pd.read_csv(log)))
                 times.setdefault((name, "estimate"), []).append(_wall(_command(log, out, plots=args.plots)))
                 written[name] = sorted(p.name for p in out.iterdir())
+                # the same into the folder of the run before, replacing its outputs
+                times.setdefault((name, "force"), []).append(
+                    _wall(_command(log, Path(tmp) / f"out-{name}-0", plots=args.plots, force=True))
+                )
+                if i:
+                    shutil.rmtree(out, ignore_errors=True)
                 # what does not depend on the log's length: start-up, imports
                 times.setdefault((name, "fixed"), []).append(
-                    _wall(_command(small[name], Path(tmp) / "small-out", plots=args.plots))
+                    _wall(_command(small[name], Path(tmp) / f"small-out-{name}-{i}", plots=args.plots))
                 )
 
     failed = False
     what = "estimate -e coba" + ("" if args.plots else " --no-plots")
     print(f"best and median of {args.repeat} runs each [s]; the command runs as a subprocess")
     for name in logs:
-        read, run, fixed = (times[(name, k)] for k in ("read_csv", "estimate", "fixed"))
+        read, run, force, fixed = (times[(name, k)] for k in ("read_csv", "estimate", "force", "fixed"))
         ratio = min(run) / min(read)
         failed |= ratio > BOUND
         print(f"{name} log:")
@@ -132,6 +144,7 @@ def main() -> None:
         print(
             f"    of which fixed (the same command on a 2000-row log): {min(fixed):.2f}  {statistics.median(fixed):.2f}"
         )
+        print(f"  {'  with --force over an earlier output':38s}{min(force):6.2f}  {statistics.median(force):6.2f}")
         print(
             f"  ratio estimate / read_csv: {ratio:.2f}x best, {statistics.median(run) / statistics.median(read):.2f}x"
             f" median (bound {BOUND:g}x on the best): {'FAIL' if ratio > BOUND else 'PASS'}"
