@@ -1,11 +1,13 @@
 // Plain-number CSV text to float64 columns and back, on every core and without the GIL.
 //
-// The conversions are the C++ standard library's: std::from_chars (correctly rounded, as polars'
-// and pandas' readers) and std::to_chars (the shortest digits that read back to the same double).
-// read_plain accepts only the plainest files (see its comment) and returns None for anything
-// else, which the Python readers then define; format_rows lays the shortest digits out as polars'
-// CSV writer does (stiffcli/io/csv.py says how), so that the text is the same with or without
-// this module.
+// Reading: a cell of at most 19 significant digits without an exponent is one correctly rounded
+// division (exact_quotient); std::from_chars (correctly rounded, as polars' and pandas' readers)
+// reads the rest. read_plain accepts only the plainest files (see its comment) and returns False
+// for anything else, which the Python readers then define. Writing: the shortest digits that read
+// back to the same double, found on exact 128-bit products in the fixed-point range
+// (shortest_regular) and by std::to_chars beyond it, laid out as polars' CSV writer does
+// (stiffcli/io/csv.py says how), so that the text is the same with or without this module.
+// The text is assembled in little-endian words.
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -28,6 +30,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cerrno>
+#include <cfloat>
 #include <cstring>
 #include <memory>
 #include <string>
@@ -35,17 +38,119 @@
 #include <thread>
 #include <vector>
 
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "_csvio assembles text in little-endian words; stiffcli falls back to polars without it"
+#endif
+
 namespace {
 
 // ---------------------------------------------------------------- reading
 
+// Powers of ten that a double (up to 10^22) or an x87 extended double (up to 10^27: 5^27 < 2^63)
+// holds exactly.
+constexpr double kExactPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                  1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+#if LDBL_MANT_DIG == 64
+constexpr long double kExactPow10L[] = {1e0L,  1e1L,  1e2L,  1e3L,  1e4L,  1e5L,  1e6L,  1e7L,  1e8L,  1e9L,
+                                        1e10L, 1e11L, 1e12L, 1e13L, 1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L,
+                                        1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L};
+#endif
+
+inline bool is_digit(char c) { return static_cast<unsigned char>(c - '0') < 10; }
+
+// Whether the 8 bytes of w (little-endian) are all ASCII digits: each byte's high nibble is 3 and
+// adding 6 to it does not carry into the high nibble.
+inline bool eight_are_digits(uint64_t w) {
+    return ((w & 0xF0F0F0F0F0F0F0F0) | (((w + 0x0606060606060606) & 0xF0F0F0F0F0F0F0F0) >> 4)) ==
+           0x3333333333333333;
+}
+
+// The value of 8 ASCII digits (the first byte the most significant) in three multiplications:
+// pairs of digits, then pairs of pairs, then the two halves.
+inline uint32_t eight_digit_value(uint64_t w) {
+    w -= 0x3030303030303030;
+    w = w * 10 + (w >> 8);  // byte 2k: digits 2k and 2k+1 as a number below 100
+    const uint64_t pairs = w & 0x000000FF000000FF, next = (w >> 16) & 0x000000FF000000FF;
+    return static_cast<uint32_t>((pairs * (100 + (1000000ull << 32)) + next * (1 + (10000ull << 32))) >> 32);
+}
+
+// Digits from q on, appended to *m (wrapping past 19 digits, which the caller refuses) and counted
+// in *count; returns the position after the last digit.
+inline const char* append_digits(const char* q, const char* end, uint64_t* m, int* count) {
+    uint64_t v = *m;
+    int n = *count;
+    while (end - q >= 8) {
+        uint64_t w;
+        std::memcpy(&w, q, 8);
+        if (!eight_are_digits(w)) break;
+        v = v * 100000000 + eight_digit_value(w);
+        q += 8;
+        n += 8;
+    }
+    for (; q < end && is_digit(*q); ++q, ++n) v = v * 10 + static_cast<unsigned>(*q - '0');
+    *m = v;
+    *count = n;
+    return q;
+}
+
+// The decimal m * 10^-k correctly rounded, where one rounding makes it so; false otherwise.
+//
+// Clinger's fast path: m < 2^53 and 10^k (k <= 22) are doubles, and one division rounds once. On
+// x87 (64-bit significands) m < 2^64 and 10^k (k <= 27) are exact too, and the quotient rounded to
+// 64 bits, then to 53, is the quotient rounded to 53 unless the 64-bit one lies exactly halfway
+// between two doubles (its low 11 bits 10000000000): no halfway point can lie strictly between
+// the quotient and its nearest 64-bit value, which is nearer. That one case is left to from_chars.
+inline bool exact_quotient(uint64_t m, int k, double* out) {
+    if (m <= (uint64_t{1} << 53) && k <= 22) {
+        *out = static_cast<double>(m) / kExactPow10[k];
+        return true;
+    }
+#if LDBL_MANT_DIG == 64
+    if (k <= 27) {
+        const long double q = static_cast<long double>(m) / kExactPow10L[k];
+        uint64_t significand;
+        std::memcpy(&significand, &q, sizeof significand);
+        if ((significand & 0x7FF) == 0x400) return false;
+        *out = static_cast<double>(q);
+        return true;
+    }
+#endif
+    return false;
+}
+
 // One cell: [-](digits[.digits] | .digits)[(e|E)[+-]digits], ended by ',' (more cells to come) or
 // the end of the row. Anything else (a sign '+', spaces, quotes, inf, nan, an empty cell) is not
 // plain. Returns the position after the cell's text, or nullptr.
+//
+// A cell of at most 19 significant digits without an exponent is read here (exact_quotient);
+// std::from_chars reads the rest and any cell that exact_quotient cannot round, and defines where
+// a cell ends.
 const char* parse_cell(const char* p, const char* end, double* out) {
     const char* q = p;
-    if (q < end && *q == '-') ++q;
-    if (q >= end || !((*q >= '0' && *q <= '9') || *q == '.')) return nullptr;  // no inf, nan, +1
+    const bool negative = q < end && *q == '-';
+    if (negative) ++q;
+    if (q >= end || !(is_digit(*q) || *q == '.')) return nullptr;  // no inf, nan, +1
+    const char* start = q;
+    while (q < end && *q == '0') ++q;  // leading zeros are not significant
+    bool any = q > start;
+    uint64_t m = 0;
+    int significant = 0, fraction = 0;
+    q = append_digits(q, end, &m, &significant);
+    any |= significant > 0;
+    if (q < end && *q == '.') {
+        const char* first = ++q;
+        if (significant == 0) {
+            while (q < end && *q == '0') ++q;
+        }
+        q = append_digits(q, end, &m, &significant);
+        fraction = static_cast<int>(q - first);
+        any |= fraction > 0;
+    }
+    double x;
+    if (any && significant <= 19 && !(q < end && (*q == 'e' || *q == 'E')) && exact_quotient(m, fraction, &x)) {
+        *out = negative ? -x : x;
+        return q;
+    }
     auto r = std::from_chars(p, end, *out, std::chars_format::general);
     if (r.ec != std::errc()) return nullptr;  // not a number, or beyond the range of a double
     return r.ptr;
@@ -258,59 +363,110 @@ PyObject* read_plain(PyObject*, PyObject* args) {
 // ---------------------------------------------------------------- writing
 
 // "-1.7976931348623157e+308" and a delimiter is 25 bytes; format_value may write scratch bytes up to
-// 40 past where it starts (fixed-size copies), which kSlack leaves room for at the end of a block
+// 34 past where it starts (words of 8 and 16 bytes), which kSlack leaves room for at the end of a block
 constexpr size_t kMaxCell = 26;
-constexpr size_t kSlack = 48;
+constexpr size_t kSlack = 64;
 
-constexpr char kTwoDigits[] =
-    "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
-    "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
-    "8081828384858687888990919293949596979899";
-
-// The 8 decimal digits of x < 10^8, zero-padded, into d[0..7].
-inline void eight_digits(uint32_t x, char* d) {
-    const uint32_t hi = x / 10000, lo = x % 10000;
-    std::memcpy(d, kTwoDigits + 2 * (hi / 100), 2);
-    std::memcpy(d + 2, kTwoDigits + 2 * (hi % 100), 2);
-    std::memcpy(d + 4, kTwoDigits + 2 * (lo / 100), 2);
-    std::memcpy(d + 6, kTwoDigits + 2 * (lo % 100), 2);
+// The 8 decimal digits of x < 10^8, zero-padded, as the bytes of a word in memory order (the first
+// digit in the lowest byte), in parallel lanes: the halves of 4 digits in 32-bit lanes, split into
+// pairs in 16-bit lanes, split into digits in bytes. Each lane divides by a multiplication and a
+// shift that is exact for its range (v * 10486 >> 20 is v / 100 for v < 10^4, h * 103 >> 10 is
+// h / 10 for h < 100), and no lane's product reaches the next lane's bits that are kept.
+inline uint64_t ascii8(uint32_t x) {
+    const uint64_t halves = (x / 10000) | (uint64_t{x % 10000} << 32);
+    const uint64_t high_pairs = ((halves * 10486) >> 20) & ((uint64_t{0x7F} << 32) | 0x7F);
+    const uint64_t pairs = high_pairs | ((halves - 100 * high_pairs) << 16);
+    const uint64_t tens = ((pairs * 103) >> 10) & 0x000F000F000F000Full;
+    return (tens | ((pairs - 10 * tens) << 8)) + 0x3030303030303030ull;
 }
 
-// The decimal digits of 0 < x < 10^17 into d[0..n-1] (d has room for 24); n. Split into parts of 8
-// digits, whose 32-bit divisions do not wait on one another.
-inline int decimal_digits(uint64_t x, char* d) {
-    char tmp[24];
-    const uint32_t low = static_cast<uint32_t>(x % 100000000);
-    const uint64_t rest = x / 100000000;
-    const uint32_t mid = static_cast<uint32_t>(rest % 100000000), top = static_cast<uint32_t>(rest / 100000000);
-    eight_digits(top, tmp);  // top < 10
-    eight_digits(mid, tmp + 8);
-    eight_digits(low, tmp + 16);
-    int skip = 0;  // the leading zeros
-    while (skip < 23 && tmp[skip] == '0') ++skip;
-    std::memcpy(d, tmp + skip, 24 - skip);
-    return 24 - skip;
+inline void store8(char* o, uint64_t word) { std::memcpy(o, &word, 8); }
+
+constexpr uint64_t kPowers10[] = {1ull,
+                                  10ull,
+                                  100ull,
+                                  1000ull,
+                                  10000ull,
+                                  100000ull,
+                                  1000000ull,
+                                  10000000ull,
+                                  100000000ull,
+                                  1000000000ull,
+                                  10000000000ull,
+                                  100000000000ull,
+                                  1000000000000ull,
+                                  10000000000000ull,
+                                  100000000000000ull,
+                                  1000000000000000ull,
+                                  10000000000000000ull,
+                                  100000000000000000ull,
+                                  1000000000000000000ull};
+
+// The number of decimal digits of 0 < x < 10^18.
+inline int digit_count(uint64_t x) {
+#if defined(__GNUC__) || defined(__clang__)
+    const int bits = 64 - __builtin_clzll(x);
+#else
+    int bits = 0;
+    for (uint64_t y = x; y != 0; y >>= 1) ++bits;
+#endif
+    const int t = (bits * 1233) >> 12;  // floor(log10(2^bits)), nearly: x has t or t + 1 digits
+    return t + (x >= kPowers10[t]);
 }
 
-// The digits d[0..n-1] times 10^(point - n) fixed-point (-5 < point <= 16): 0.000ddd, dd.ddd,
-// ddd00.0. The copies have fixed sizes: o needs 40 bytes of room, of which the result uses at most 23.
-inline char* fixed_point(const char* d, int n, int point, char* o) {
+// The digits of 0 < x < 10^17, zero-padded to 24, as three words of text (ascii8) and zeros after:
+// at(j) is the 8 bytes from byte j on, shifted out of two words in registers. Text is built from
+// such words and stored 8 bytes at a time, never read back from memory: a load of bytes that
+// smaller or other stores just wrote waits for them to reach the cache.
+class DigitText {
+  public:
+    DigitText(uint64_t x, int n) {
+        if (n <= 8) {
+            w_[2] = ascii8(static_cast<uint32_t>(x));
+        } else {
+            w_[2] = ascii8(static_cast<uint32_t>(x % 100000000));
+            const uint64_t rest = x / 100000000;
+            if (n <= 16) {
+                w_[1] = ascii8(static_cast<uint32_t>(rest));
+            } else {
+                w_[1] = ascii8(static_cast<uint32_t>(rest % 100000000));
+                w_[0] = ascii8(static_cast<uint32_t>(rest / 100000000));
+            }
+        }
+    }
+    // 0 <= j < 40
+    uint64_t at(int j) const {
+        const int i = j >> 3, r = (j & 7) * 8;
+        return (w_[i] >> r) | ((w_[i + 1] << 1) << (63 - r));  // two shifts: no shift by 64 where r is 0
+    }
+
+  private:
+    uint64_t w_[6] = {0x3030303030303030ull, 0x3030303030303030ull, 0, 0, 0, 0};
+};
+
+// The n digits of x times 10^(point - n), fixed-point (-5 < point <= 16): 0.000ddd, dd.ddd or
+// ddd00.0, from words of text (DigitText). o needs 40 bytes of room, of which the text uses at most 23.
+inline char* fixed_point(uint64_t x, int n, int point, char* o) {
+    const DigitText digits(x, n);
+    const int first = 24 - n;  // the byte of the first digit
     if (point <= 0) {
         std::memcpy(o, "0.00000", 8);
         o += 2 - point;
-        std::memcpy(o, d, 24);
+        store8(o, digits.at(first));
+        store8(o + 8, digits.at(first + 8));
+        store8(o + 16, digits.at(first + 16));
         return o + n;
     }
+    store8(o, digits.at(first));  // point <= 16 digits before the point
+    store8(o + 8, digits.at(first + 8));
     if (n <= point) {
-        std::memcpy(o, d, 24);
         std::memset(o + n, '0', 16);
-        o += point;
-        std::memcpy(o, ".0", 2);
-        return o + 2;
+        std::memcpy(o + point, ".0", 2);
+        return o + point + 2;
     }
-    std::memcpy(o, d, 24);
     o[point] = '.';
-    std::memcpy(o + point + 1, d + point, 24 - point > 17 ? 17 : 24 - point);
+    store8(o + point + 1, digits.at(first + point));  // n - point <= 16 digits after it
+    store8(o + point + 9, digits.at(first + point + 8));
     return o + n + 1;
 }
 
@@ -442,6 +598,70 @@ void shortest_fixed(double v, uint64_t* digits, int* exponent) {
     *exponent = removed - s;
 }
 
+// d without its trailing zeros (d > 0, d < 10^17), their number added to *exponent: 16, 8, 4, 2 and
+// 1 at a time, so that 0 to 16 of them take five tests.
+inline uint64_t without_trailing_zeros(uint64_t d, int* exponent) {
+    if (d % 10000000000000000ull == 0) {
+        d /= 10000000000000000ull;
+        *exponent += 16;
+    }
+    if (d % 100000000 == 0) {
+        d /= 100000000;
+        *exponent += 8;
+    }
+    if (d % 10000 == 0) {
+        d /= 10000;
+        *exponent += 4;
+    }
+    if (d % 100 == 0) {
+        d /= 100;
+        *exponent += 2;
+    }
+    if (d % 10 == 0) {
+        d /= 10;
+        *exponent += 1;
+    }
+    return d;
+}
+
+// shortest_fixed for v = c * 2^q whose neighbours are equally far (c is not 2^52), on the same
+// exact products: the choice of Schubfach (R. Giulietti, "The Schubfach way to render doubles",
+// 2020). With 10^k <= 2^q < 10^(k+1), v / 10^k lies in an interval of decimals reading back to v
+// that is 1 to 10 units wide: at most one multiple of 10 lies in it, and if one does, it is the
+// shortest (its trailing zeros removed); else the shortest is the nearer of the two whole units
+// around v that lie in it (a tie to even). Quantities are 4 times the units, rounded to odd: a
+// product that is not whole becomes odd, which compares with multiples of 4 as the exact value.
+void shortest_regular(uint64_t c, int q, uint64_t* digits, int* exponent) {
+    typedef unsigned __int128 u128;
+    const int k = floor_log10_pow2(q);  // -21 <= k <= 0 for 1e-5 <= |v| < 1e16
+    const int shift = -k + q;           // 4 v / 10^k = 4c * 5^-k * 2^shift
+    const auto scaled = [&](uint64_t m4) -> uint64_t {
+        const u128 x = u128{m4} * kPow5[-k];
+        if (shift >= 0) return static_cast<uint64_t>(x << shift);
+        const u128 low = (u128{1} << -shift) - 1;
+        return static_cast<uint64_t>(x >> -shift) | ((x & low) != 0 ? 1 : 0);
+    };
+    const uint64_t vb = scaled(4 * c), vbl = scaled(4 * c - 2), vbr = scaled(4 * c + 2);
+    const uint64_t out = c & 1;  // the bounds read back to v (to even) only where c is even
+    const uint64_t s = vb >> 2;
+    const uint64_t sp10 = s / 10 * 10, tp10 = sp10 + 10;
+    const bool upin = vbl + out <= sp10 << 2, wpin = (tp10 << 2) + out <= vbr;
+    if (upin != wpin) {
+        *exponent = k + 1;
+        *digits = without_trailing_zeros((upin ? sp10 : tp10) / 10, exponent);
+        return;
+    }
+    const uint64_t t = s + 1;
+    const bool uin = vbl + out <= s << 2, win = (t << 2) + out <= vbr;
+    *exponent = k;
+    if (uin != win) {
+        *digits = uin ? s : t;
+        return;
+    }
+    const uint64_t mid = (s + t) << 1;  // 4 times halfway between s and t
+    *digits = vb < mid || (vb == mid && (s & 1) == 0) ? s : t;
+}
+
 // One float as polars' CSV writer writes it: the shortest digits that read back to the same
 // double, fixed-point for 1e-5 <= |v| < 1e16 (with ".0" after a whole number), else
 // d.ddde-X / d.ddde+X; 0.0, -0.0, inf, -inf; NaN as nothing (an empty cell).
@@ -451,11 +671,18 @@ char* format_value(double v, char* o) {
     if (magnitude >= 1e-5 && magnitude < 1e16) {
         uint64_t value;
         int exponent;
-        shortest_fixed(v, &value, &exponent);
-        char digits[24];
-        const int n = decimal_digits(value, digits);
+        uint64_t bits;
+        std::memcpy(&bits, &v, sizeof bits);
+        const uint64_t fraction = bits & ((uint64_t{1} << 52) - 1);
+        if (fraction != 0) {
+            const int q = static_cast<int>((bits >> 52) & 0x7FF) - 1075;
+            shortest_regular(fraction | (uint64_t{1} << 52), q, &value, &exponent);
+        } else {
+            shortest_fixed(v, &value, &exponent);  // a power of two
+        }
+        const int n = digit_count(value);
         if (v < 0) *o++ = '-';
-        return fixed_point(digits, n, n + exponent, o);
+        return fixed_point(value, n, n + exponent, o);
     }
     if (std::isinf(v)) {
         const char* s = v < 0 ? "-inf" : "inf";

@@ -146,8 +146,8 @@ def _compiled() -> Any:
 def _compiled_plain(path: Path, comments: int, names: list[str]) -> dict[str, np.ndarray] | None:
     """The columns as the compiled reader reads them: rows of plain decimal numbers only
     (``-1.5e-3``, ``.5``; no ``+``, ``inf``, ``nan``, space, quote, empty cell or blank line),
-    every number converted by ``std::from_chars``; None where it was not built or the file is
-    not that plain."""
+    every number rounded correctly, as polars and pandas round it; None where it was not built or
+    the file is not that plain."""
     csvio = _compiled()
     if csvio is None:
         return None

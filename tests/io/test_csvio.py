@@ -70,6 +70,21 @@ def test_every_value_reads_back_and_has_the_shortest_digits():
         assert _digits(cell) == _digits(repr(v)), (cell, repr(v))
 
 
+def test_fixed_point_cells_are_python_repr():
+    """Where repr writes fixed-point too (1e-4 <= |v| < 1e16), the cell is repr's text: values of
+    every digit count from 1 to 17, time stamps of an 833 Hz log, powers of two and their neighbours."""
+    rng = np.random.default_rng(20261225)
+    n = 60_000
+    full = rng.uniform(-1.0, 1.0, n) * 10.0 ** rng.integers(-4, 16, n)
+    rounded = np.array([round(float(x), int(d)) for x, d in zip(full, rng.integers(-3, 17, n), strict=True)])
+    stamps = np.arange(n) * 0.0012
+    powers = np.ldexp(1.0, rng.integers(-13, 53, n // 10))
+    values = np.concatenate([full, rounded, stamps, powers, np.nextafter(powers, 0.0), np.nextafter(powers, 1e300)])
+    values = values[(np.abs(values) >= 1e-4) & (np.abs(values) < 1e16)]
+    cells = csvio.format_rows([values], 0, values.shape[0], 2).decode().splitlines()
+    assert cells == [repr(v) for v in values.tolist()]
+
+
 def _digits(text: str) -> tuple[str, int]:
     """The significant digits of a decimal and the exponent of its first one."""
     mantissa, _, exp = text.lower().lstrip("-").partition("e")
@@ -167,6 +182,43 @@ def test_random_decimals_read_as_polars_and_pandas_read_them(tmp_path, monkeypat
     assert taken and taken[0] is not None  # the compiled reader read it
     assert _same_bits(compiled, _read(path, monkeypatch, "polars"))
     assert _same_bits(compiled, _read(path, monkeypatch, "pandas"))
+
+
+def _near_halfway(rng: np.random.Generator, n: int) -> list[str]:
+    """Decimals of 15 to 19 significant digits within a rounding of the point halfway between two
+    neighbouring doubles, whole numbers on and beside such points beyond 2**53, and cells at the
+    limits of one-rounding reading (19 and 20 digits, 22 and 23, 27 and 28 after the point)."""
+    from decimal import Decimal, localcontext
+    from fractions import Fraction
+
+    cells = []
+    with localcontext() as context:
+        context.prec = 60
+        for d in rng.uniform(-1.0, 1.0, n) * 10.0 ** rng.integers(-8, 12, n):
+            half = (Fraction(float(d)) + Fraction(math.nextafter(float(d), math.inf))) / 2
+            exact = Decimal(half.numerator) / Decimal(half.denominator)
+            rounded = (format(Decimal(f"{exact:.{k}g}"), "f") for k in range(15, 20))
+            cells += list(rounded)  # without an exponent, as loggers write them
+    for k in range(54, 64):
+        for middle in (2**k + 2 ** (k - 53), 2**k + 3 * 2 ** (k - 53)):
+            cells += [str(middle + step) for step in (-1, 0, 1)] + [f"{middle}.0"]
+    cells += ["9007199254740993", "9007199254740993.5", "1234567890123456789", "12345678901234567891"]
+    cells += ["0." + "0" * 21 + "7", "0." + "0" * 22 + "7", "0." + "0" * 26 + "7", "0." + "0" * 27 + "7"]
+    cells += ["-0.0", "0", ".5", "-.5", "5.", "000123.4500", "-0.000"]
+    return cells
+
+
+def test_decimals_near_halfway_between_doubles_read_as_python_float(tmp_path):
+    """CPython's float() rounds correctly: the compiled reader's one-rounding paths must match it
+    to the bit where rounding twice (to 64 bits, then to 53) would go the wrong way."""
+    rng = np.random.default_rng(19)
+    cells = _near_halfway(rng, 20_000)
+    path = tmp_path / "near.csv"
+    path.write_text("x\n" + "".join(c + "\n" for c in cells))
+    columns: list[np.ndarray] = []
+    assert csvio.read_plain(os.fsencode(path), 1, 1, 2, lambda rows: columns.extend([np.empty(rows)]) or columns)
+    expected = np.array([float(c) for c in cells])
+    assert np.array_equal(columns[0].view(np.int64), expected.view(np.int64))
 
 
 _NOT_PLAIN = {
