@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -136,6 +136,7 @@ def estimate_log(
     user: UserConfig | None = None,
     cli: CommandLine | None = None,
     online: bool = False,
+    on_estimates: Callable[[EstimateResult], object] | None = None,
 ) -> EstimateResult:
     """Read one log (CSV, MCAP, ROS 1 or ROS 2 bag), check it, and run every estimator over it.
 
@@ -143,7 +144,9 @@ def estimate_log(
     it needs (the position) ``registry.DEFAULT_WITHOUT_POSITION``, with a note saying so.
     ``user`` is the ``-c`` file, ``cli`` the command line's options (see ``stiffcli.config``).
     With ``online``, every estimator is also replayed sample by sample through ``step()``, as a
-    controller would run it, and timed (``AxisEstimate.online``).
+    controller would run it, and timed (``AxisEstimate.online``). ``on_estimates``, where given,
+    is called with the result once every estimator has run and before the estimates are judged
+    (no summaries, replays or warnings yet), so that estimates.csv can be written meanwhile.
 
     Raises:
         StiffcliError: (subclasses) for every problem with the log, the config or the signals.
@@ -172,15 +175,23 @@ def estimate_log(
     # (the stamps are checked with the time base)
     needed = {ax: sorted({n for e in b for n in e.required_signals} - {STAMPS}) for ax, (_, _, b) in prepared.items()}
     start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
-    results = []
+    estimated = []
     for ax, (log, config, built) in prepared.items():
         with _on_axis(ax, several):
             trimmed = trim_leading(log, needed[ax], start)
-            on_axis = _estimate_axis(path, ax, trimmed, config, built, needed[ax], online=online)
-            results.append(replace(on_axis, normal=normal))
-    if several and not all(np.array_equal(r.log.t, results[0].log.t) for r in results[1:]):
+            on_axis, signals = _estimate_axis(path, ax, trimmed, config, built, needed[ax])
+            estimated.append((replace(on_axis, normal=normal), built, signals))
+    axes = [a for a, _, _ in estimated]
+    if several and not all(np.array_equal(a.log.t, axes[0].log.t) for a in axes[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
-    return EstimateResult(path=path, config=base if several else results[0].config, axes=tuple(results))
+    config = base if several else axes[0].config
+    if on_estimates is not None:
+        on_estimates(EstimateResult(path=path, config=config, axes=tuple(axes)))
+    judged = []
+    for on_axis, built, signals in estimated:
+        with _on_axis(on_axis.axis, several):
+            judged.append(_judge_axis(on_axis, built, signals, online=online))
+    return EstimateResult(path=path, config=config, axes=tuple(judged))
 
 
 def _default_estimator(logs: dict[str, Log], config: Config) -> tuple[tuple[str, ...], dict[str, Log]]:
@@ -227,8 +238,10 @@ def _prepare_axis(log: Log, base: Config, names: Sequence[str]) -> tuple[Log, Co
 
 
 def _estimate_axis(
-    path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str], *, online: bool
-) -> AxisEstimate:
+    path: Path, axis: str, log: Log, config: Config, built: list[Estimator], needed: list[str]
+) -> tuple[AxisEstimate, Mapping[str, np.ndarray]]:
+    """One axis on its time base, its contact episodes and every estimator's trace (not judged
+    yet: no summaries), and the signals the estimators saw."""
     log, time = on_time_base(path, log, config, built)
     check_finite(log, needed)
     force = log.signals.get("force")
@@ -242,19 +255,25 @@ def _estimate_axis(
     log, signals = _with_force_sign(log, built, contact, config.contact.force_sign)
     traces = [est.run(signals) for est in built]
     log = with_extrapolation_notes(log, {tr.name: tr.extra for tr in traces})
-    truth = finite_truth(log)
-    summaries = {tr.name: summarize_estimate(log.t, tr.estimate, episodes, truth) for tr in traces}
-    judged = _convergence(log.t, signals, config, built, traces, episodes)
+    return AxisEstimate(axis, log, config, time, traces, episodes, {}, contact=contact), signals
+
+
+def _judge_axis(
+    a: AxisEstimate, built: list[Estimator], signals: Mapping[str, np.ndarray], *, online: bool
+) -> AxisEstimate:
+    """The axis with its estimates summarised (against the truth where the log has it), judged for
+    convergence and trust, and with ``online`` replayed sample by sample."""
+    truth = finite_truth(a.log)
+    summaries = {tr.name: summarize_estimate(a.log.t, tr.estimate, a.episodes, truth) for tr in a.traces}
+    judged = _convergence(a.log.t, signals, a.config, built, a.traces, a.episodes)
     summaries = {name: replace(s, convergence=judged[name]) for name, s in summaries.items()}
     replays = (
-        {est.name: _replay_online(est, signals, tr.estimate) for est, tr in zip(built, traces, strict=True)}
+        {est.name: _replay_online(est, signals, tr.estimate) for est, tr in zip(built, a.traces, strict=True)}
         if online
         else {}
     )
-    warnings = _warnings(axis, log, config, built, contact, summaries)
-    return AxisEstimate(
-        axis, log, config, time, traces, episodes, summaries, online=replays, contact=contact, warnings=warnings
-    )
+    warnings = _warnings(a.axis, a.log, a.config, built, a.contact, summaries)
+    return replace(a, summaries=summaries, online=replays, warnings=warnings)
 
 
 def _convergence(

@@ -186,15 +186,24 @@ def _estimate_one(path: Path, target: Path, bar: Any, run: _Run) -> dict[str, An
     print its lines (on stderr with --json); its entry of the --json document. Nothing of the log
     is kept after it: memory does not grow with the logs."""
     from stiffcli.app.estimate import estimate_log
-    from stiffcli.report.estimate_files import OUTPUT_FILES, write_estimate_outputs
+    from stiffcli.report.estimate_files import OUTPUT_FILES, estimate_outputs
     from stiffcli.report.json_doc import estimate_entry
     from stiffcli.report.text import estimate_lines, source_lines, warning_lines
 
     bar.label = f"estimating {path.name}"
-    result = estimate_log(path, estimators=run.estimators or None, user=run.user, cli=run.cli, online=run.online)
-    bar.update(1)
-    bar.label = f"writing {target}"
-    write_estimate_outputs(result, target, plots=run.plots, pictures=run.pictures, force=run.force)
+    # estimates.csv is written while the estimates are judged
+    with estimate_outputs(target, plots=run.plots, pictures=run.pictures, force=run.force) as outputs:
+        result = estimate_log(
+            path,
+            estimators=run.estimators or None,
+            user=run.user,
+            cli=run.cli,
+            online=run.online,
+            on_estimates=outputs.start_table,
+        )
+        bar.update(1)
+        bar.label = f"writing {target}"
+        outputs.finish(result)
     run.keep(result, target.name)
     bar.update(1)
     warnings = list(warning_lines(result))

@@ -316,7 +316,9 @@ def _holds_more(outdir: Path, ours: tuple[str, ...]) -> bool:
 
 
 @contextlib.contextmanager
-def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: tuple[str, ...] = ()) -> Iterator[Path]:
+def staged_dir(
+    outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: tuple[str, ...] = (), reading: bool = False
+) -> Iterator[Path]:
     """Yield a staging folder beside ``outdir``; on success its entries move into ``outdir``.
 
     Entries may be files or folders; a folder replaces the old entry of its name whole. Entries
@@ -328,23 +330,27 @@ def staged_dir(outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: 
     raises OutputError; with ``force`` the folder holds the whole output of one of them. Entries
     named in ``ours`` (this run's own, written there meanwhile) count in neither check and stay.
 
+    An OSError of the block becomes the OutputError that names ``outdir``; with ``reading`` (a block
+    that also reads a log) the block's errors pass as they are, and it wraps its own writing in
+    ``writing_into(outdir)``.
+
     An ``outdir`` at a URL is staged in the temporary folder and uploaded file by file in the final
     step (``stiffcli.io.remote.put_folder``: summary.json last).
     """
     check_output_dir(outdir, force=force, ours=ours)
     if isinstance(outdir, RemotePath):
-        with _staged_upload(outdir, force=force, owned=owned, ours=ours) as tmp:
+        with _staged_upload(outdir, force=force, owned=owned, ours=ours, reading=reading) as tmp:
             yield tmp
         return
     with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
-        with _writing_into(outdir):
+        with contextlib.nullcontext() if reading else writing_into(outdir):
             yield tmp
         with _signals_deferred(), _locked([outdir]):
             _commit_dir(tmp, outdir, force=force, owned=owned, ours=ours)
 
 
 @contextlib.contextmanager
-def _writing_into(outdir: Path) -> Iterator[None]:
+def writing_into(outdir: Path) -> Iterator[None]:
     """An OSError of the block (writing the staged outputs) as the OutputError that names ``outdir``."""
     try:
         yield
@@ -355,7 +361,9 @@ def _writing_into(outdir: Path) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...]) -> Iterator[Path]:
+def _staged_upload(
+    outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...], reading: bool
+) -> Iterator[Path]:
     """``staged_dir`` for a folder at a URL: a local temporary folder, uploaded in the final step
     (a stop signal waits for its end), removed however the block ends."""
     from stiffcli.io.remote import put_folder  # the machinery of URLs: loaded for URLs only
@@ -364,7 +372,7 @@ def _staged_upload(outdir: RemotePath, *, force: bool, owned: tuple[str, ...], o
     try:
         with _signals_deferred():  # a folder made is a folder removed
             tmp = Path(tempfile.mkdtemp(prefix="stiffcli-upload-"))
-        with _writing_into(outdir):
+        with contextlib.nullcontext() if reading else writing_into(outdir):
             yield tmp
         with _signals_deferred():
             put_folder(tmp, outdir, force=force, owned=owned, ours=ours)

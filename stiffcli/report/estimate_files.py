@@ -3,10 +3,11 @@ or not at all."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
-from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +18,19 @@ from stiffcli.analysis.summary import EstimateSummary
 from stiffcli.app.estimate import AxisEstimate, EstimateResult
 from stiffcli.config import PICTURE_FORMATS, PlotOptions
 from stiffcli.io import csv_text
-from stiffcli.io.atomic import staged_dir
+from stiffcli.io.atomic import staged_dir, writing_into
 from stiffcli.io.csv import write_csv_columns
 from stiffcli.io.timebase import TimeInfo
 
-__all__ = ["OUTPUT_FILES", "estimate_columns", "estimates_table", "summary_json", "write_estimate_outputs"]
+__all__ = [
+    "OUTPUT_FILES",
+    "EstimateOutputs",
+    "estimate_columns",
+    "estimate_outputs",
+    "estimates_table",
+    "summary_json",
+    "write_estimate_outputs",
+]
 
 # every format stiffness.* can be written in: a rerun with other formats (or --no-plots) leaves no stale one
 OUTPUT_FILES = ("estimates.csv", "summary.json", *(f"stiffness.{fmt}" for fmt in PICTURE_FORMATS))
@@ -130,6 +139,60 @@ def summary_json(result: EstimateResult) -> dict[str, Any]:
     return out
 
 
+class EstimateOutputs:
+    """The outputs of one log being staged (``estimate_outputs``): estimates.csv, started from the
+    estimates alone, then summary.json and the figure from the judged result."""
+
+    def __init__(
+        self, folder: Path, outdir: Path, pool: ThreadPoolExecutor, *, plots: bool, pictures: PlotOptions | None
+    ) -> None:
+        self._folder = folder
+        self._outdir = outdir
+        self._pool = pool
+        self._plots = plots
+        self._pictures = pictures
+        self._table: Future[None] | None = None
+
+    def start_table(self, result: EstimateResult) -> None:
+        """Start writing estimates.csv on a thread (the CSV writer releases the GIL): it needs
+        only the time stamps and the estimates, which ``estimate_log`` hands over before judging
+        them (its ``on_estimates``)."""
+        self._table = self._pool.submit(
+            write_csv_columns, self._folder / "estimates.csv", result.t, estimate_columns(result)
+        )
+
+    def finish(self, result: EstimateResult) -> None:
+        """summary.json and, with plots, the figure; then wait for estimates.csv (started here if
+        it was not)."""
+        if self._table is None:
+            self.start_table(result)
+        assert self._table is not None
+        with writing_into(self._outdir):
+            summary = json.dumps(summary_json(result), indent=2, allow_nan=False) + "\n"
+            (self._folder / "summary.json").write_text(summary)
+            if self._plots:
+                title = f"{result.axes[0].log.path.name} — stiffness estimate"
+                draw_stiffness(result.axes, self._folder / "stiffness.png", title=title, pictures=self._pictures)
+            self._table.result()
+
+
+@contextlib.contextmanager
+def estimate_outputs(
+    outdir: Path, *, plots: bool = True, pictures: PlotOptions | None = None, force: bool = False
+) -> Iterator[EstimateOutputs]:
+    """Stage estimates.csv, summary.json and (with ``plots``) stiffness.png (or the formats and dpi
+    ``pictures`` asks for: stiffness.pdf, ...) for ``outdir``: when the block ends they move into
+    it, whole; on any exception, nothing does. ``outdir`` is checked first, before the block
+    runs; the block may read the log (its errors pass as they are). ``finish`` must be called in
+    the block.
+
+    Raises:
+        OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
+    """
+    with staged_dir(outdir, force=force, owned=OUTPUT_FILES, reading=True) as tmp, ThreadPoolExecutor(1) as pool:
+        yield EstimateOutputs(tmp, outdir, pool, plots=plots, pictures=pictures)
+
+
 def write_estimate_outputs(
     result: EstimateResult,
     outdir: Path,
@@ -138,20 +201,14 @@ def write_estimate_outputs(
     pictures: PlotOptions | None = None,
     force: bool = False,
 ) -> None:
-    """Write estimates.csv, summary.json and (with ``plots``) stiffness.png (or the formats and
-    dpi ``pictures`` asks for: stiffness.pdf, ...) into ``outdir``, whole or not at all.
+    """Write the outputs of a judged result into ``outdir``, whole or not at all
+    (``estimate_outputs``; the figure is drawn while estimates.csv is written).
 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
     """
-    with staged_dir(outdir, force=force, owned=OUTPUT_FILES) as tmp, ThreadPoolExecutor(1) as pool:
-        # the CSV writer releases the GIL: format the table while the figure is drawn
-        table = pool.submit(write_csv_columns, tmp / "estimates.csv", result.t, estimate_columns(result))
-        (tmp / "summary.json").write_text(json.dumps(summary_json(result), indent=2, allow_nan=False) + "\n")
-        if plots:
-            title = f"{result.axes[0].log.path.name} — stiffness estimate"
-            draw_stiffness(result.axes, tmp / "stiffness.png", title=title, pictures=pictures)
-        table.result()
+    with estimate_outputs(outdir, plots=plots, pictures=pictures, force=force) as outputs:
+        outputs.finish(result)
 
 
 def _settled(a: AxisEstimate) -> dict[str, float]:

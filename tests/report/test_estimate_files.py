@@ -67,3 +67,42 @@ def test_every_float_is_written_in_its_shortest_round_trip_form(tmp_path):
 
     for cell, v in zip(cells, values, strict=True):
         assert digits(cell) == digits(repr(float(v))), (cell, repr(float(v)))
+
+
+def test_the_table_started_before_judging_holds_the_judged_estimates(tmp_path):
+    """estimate_log hands its estimates over once, before any summary exists; the folder written
+    from them equals the one written from the judged result."""
+    from stiffcli.report.estimate_files import estimate_outputs
+
+    handed = []
+    with estimate_outputs(tmp_path / "early", plots=False) as outputs:
+
+        def start(early):
+            handed.append(early)
+            assert all(a.summaries == {} and a.warnings == () for a in early.axes)
+            outputs.start_table(early)
+
+        result = estimate_log(SAMPLES / "sponge_contact_ks500.csv", estimators=("coba", "asba"), on_estimates=start)
+        outputs.finish(result)
+    assert len(handed) == 1 and all(a.summaries for a in result.axes)
+    write_estimate_outputs(result, tmp_path / "late", plots=False)
+    for name in ("estimates.csv", "summary.json"):
+        assert (tmp_path / "early" / name).read_bytes() == (tmp_path / "late" / name).read_bytes(), name
+
+
+def test_an_error_while_judging_leaves_no_output_and_keeps_its_own_message(tmp_path, monkeypatch):
+    """The table is being written when the judging fails: the folder is not made, no staging
+    folder stays behind, and the error is the judging's, though an OSError (not a failure to write)."""
+    import stiffcli.app.estimate as app_estimate
+    from stiffcli.errors import LogNotFoundError, OutputError
+    from stiffcli.report.estimate_files import estimate_outputs
+
+    def fail(*args, **kwargs):
+        raise LogNotFoundError("the estimates could not be judged: a file they need is gone")
+
+    monkeypatch.setattr(app_estimate, "_judge_axis", fail)
+    with pytest.raises(LogNotFoundError) as caught:
+        with estimate_outputs(tmp_path / "out", plots=False) as outputs:
+            outputs.finish(estimate_log(SAMPLES / "sponge_contact_ks500.csv", on_estimates=outputs.start_table))
+    assert not isinstance(caught.value, OutputError) and "judged" in str(caught.value)
+    assert list(tmp_path.iterdir()) == []
