@@ -171,16 +171,7 @@ def estimate_log(
     for ax, log in logs.items():
         with _on_axis(ax, several):
             prepared[ax] = _prepare_axis(log, base, names)
-    # every axis starts where the last of them has all its signals, so that they share one time base
-    # (the stamps are checked with the time base)
-    needed = {ax: sorted({n for e in b for n in e.required_signals} - {STAMPS}) for ax, (_, _, b) in prepared.items()}
-    start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
-    estimated = []
-    for ax, (log, config, built) in prepared.items():
-        with _on_axis(ax, several):
-            trimmed = trim_leading(log, needed[ax], start)
-            on_axis, signals = _estimate_axis(path, ax, trimmed, config, built, needed[ax])
-            estimated.append((replace(on_axis, normal=normal), built, signals))
+    estimated = _estimate_axes(path, prepared, normal)
     axes = [a for a, _, _ in estimated]
     if several and not all(np.array_equal(a.log.t, axes[0].log.t) for a in axes[1:]):
         raise TimeStampError(f"{path}: the axes have different force clocks; estimate them one at a time")
@@ -192,6 +183,24 @@ def estimate_log(
         with _on_axis(on_axis.axis, several):
             judged.append(_judge_axis(on_axis, built, signals, online=online))
     return EstimateResult(path=path, config=config, axes=tuple(judged))
+
+
+def _estimate_axes(
+    path: Path, prepared: dict[str, tuple[Log, Config, list[Estimator]]], normal: ContactNormal | None
+) -> list[tuple[AxisEstimate, list[Estimator], Mapping[str, np.ndarray]]]:
+    """Every prepared axis estimated (``_estimate_axis``), with its estimators and the signals they
+    saw. Every axis starts where the last of them has all its signals, so that they share one time
+    base (the stamps are checked with the time base)."""
+    several = len(prepared) > 1
+    needed = {ax: sorted({n for e in b for n in e.required_signals} - {STAMPS}) for ax, (_, _, b) in prepared.items()}
+    start = max(max((log.first_valid.get(n, 0) for n in needed[ax]), default=0) for ax, (log, _, _) in prepared.items())
+    estimated = []
+    for ax, (log, config, built) in prepared.items():
+        with _on_axis(ax, several):
+            trimmed = trim_leading(log, needed[ax], start)
+            on_axis, signals = _estimate_axis(path, ax, trimmed, config, built, needed[ax])
+            estimated.append((replace(on_axis, normal=normal), built, signals))
+    return estimated
 
 
 def _default_estimator(logs: dict[str, Log], config: Config) -> tuple[tuple[str, ...], dict[str, Log]]:
