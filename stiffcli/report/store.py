@@ -478,6 +478,8 @@ class ResultsStore:
         ``formats`` (the path with their suffixes); each file written there is renamed onto
         ``picture(..., fmt)`` (uploaded as it) when the block succeeds."""
         folder = self.pictures(content, config)
+        # the folders made for it, removed again if it ends before a picture is in (a stop, an error)
+        made = [] if self.remote else [p for p in (folder.parent, folder) if not p.is_dir()]
         try:
             if not self.remote:
                 folder.mkdir(parents=True, exist_ok=True)
@@ -492,6 +494,9 @@ class ResultsStore:
             raise OutputError(f"cannot write the results store {self.path}: {err.strerror or err}") from err
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+            for made_here in reversed(made):
+                with contextlib.suppress(OSError):  # not empty: a picture is in
+                    made_here.rmdir()
 
     def copy_picture(self, content: str, config: str, label: str, fmt: str, target: Path) -> None:
         """Put a stored picture at the local path ``target``: a hard link where the file system

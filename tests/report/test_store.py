@@ -255,3 +255,19 @@ def test_the_pictures_across_logs_drawn_from_the_store_are_those_of_the_whole_lo
     assert (tmp_path / "track-whole.png").read_bytes() == (tmp_path / "track-stored.png").read_bytes()
     # and the stand-ins are small: no log's samples
     assert all(s.scatter.force_t is None or s.scatter.force_t.size < 2000 for s in stored)
+
+
+def test_a_picture_stopped_before_it_is_in_leaves_no_folder_in_the_store(tmp_path: Path) -> None:
+    """A stop (here an exception) while a log's picture is drawn leaves the store as it was: the
+    folders made for the picture go again; a picture that is in keeps its folder."""
+    store = store_module.ResultsStore(tmp_path / "results")
+    (tmp_path / "results").mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        with store.new_pictures("c0ffee", "f00d", "run1", ("png",)) as path:
+            path.write_bytes(b"half a picture")
+            raise KeyboardInterrupt
+    assert [p.name for p in (tmp_path / "results").iterdir()] == []
+    with store.new_pictures("c0ffee", "f00d", "run1", ("png",)) as path:
+        path.write_bytes(b"a picture")
+    assert store.picture("c0ffee", "f00d", "run1").read_bytes() == b"a picture"
+    assert [p.name for p in store.pictures("c0ffee", "f00d").iterdir()] == ["run1.png"]
