@@ -3,8 +3,8 @@ pure-Python path runs instead, with the same results and only slower.
 
 - stiffcli/estimators/_coba_c.c: COBA's fused batch loop and its regressor's scan (else the numba
   kernel, which starts ~0.3 s slower, and the scan in numpy);
-- stiffcli/io/_csvio.cpp: plain-number CSV reading and writing with the C++ standard library's
-  from_chars/to_chars on every core (else polars, whose import alone takes ~0.2-0.3 s).
+- stiffcli/io/_csvio.cpp: plain-number CSV reading (correctly rounded) and writing (shortest
+  round-trip digits) on every core (else polars, whose import alone takes ~0.2-0.3 s).
 
 Everything else is configured in pyproject.toml.
 """

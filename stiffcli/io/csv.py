@@ -200,7 +200,8 @@ def _maybe_integers(values: np.ndarray) -> bool:
 class _Table:
     """The columns of a CSV file, converted to float arrays on demand.
 
-    A file of plain numbers up to ``WHOLE_FILE_BYTES`` is read by polars (``_plain_numbers``).
+    A file of plain numbers up to ``WHOLE_FILE_BYTES`` is read by the compiled reader, else by
+    polars (``_plain_numbers``).
     Every other file is parsed with pandas' default C parser: in one go up to ``WHOLE_FILE_BYTES``,
     else in chunks of rows with each numeric column kept as float64 pieces, so memory stays near
     the size of the arrays themselves on long logs. A used column that did not parse as numbers (in
