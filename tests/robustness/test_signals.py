@@ -26,6 +26,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 HANG = 120  # seconds: a command that has not stopped by then hangs
+EXITING = 2.0  # seconds for the processes of a command that has ended to finish exiting
 RNG_SEED = 14
 
 
@@ -141,6 +142,12 @@ def _stop(proc: subprocess.Popen, *, after: float | None = None, when=None, sign
     if proc.poll() is None:
         proc.send_signal(signum)
     _, err = proc.communicate(timeout=HANG)
+    # a process may still be in the kernel's last steps of its exit (state R, no command line): the
+    # resource tracker of compare's spawned workers ends only once compare has ended and closed
+    # its end of the tracker's pipe
+    deadline = time.monotonic() + EXITING
+    while _group(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert _group(proc.pid) == [], f"left behind: {_group(proc.pid)}"
     return proc.returncode, err
 
