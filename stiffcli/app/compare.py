@@ -394,9 +394,15 @@ def _watch_parent(parent: int) -> None:
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started, end the workers (SIGTERM, then SIGKILL those that linger) and
-    reap them."""
+    """Cancel what has not started, end the workers (SIGTERM, then SIGKILL those that linger), reap
+    them, and close this process's end of the pipe they send results through.
+
+    The executor's thread that reads results may be in the middle of a message whose worker was
+    just ended; it would wait for the rest for ever (this process holds the pipe's writing end
+    too), and Python's exit waits for that thread: the stopped command would never end. With the
+    writing end closed, the read ends at once."""
     processes = list(getattr(pool, "_processes", {}).values())  # the executor has no public list
+    results = getattr(pool, "_result_queue", None)  # nor a public pipe; shutdown forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         with contextlib.suppress(OSError, ValueError):
@@ -407,6 +413,8 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
             if process.is_alive():
                 process.kill()
                 process.join(5)
+    with contextlib.suppress(AttributeError, OSError):
+        results._writer.close()  # type: ignore[union-attr]
 
 
 def _check_estimators(names: Sequence[str], user: UserConfig, cli: CommandLine) -> None:

@@ -181,8 +181,10 @@ def _times(n: int, high: float) -> list[float]:
     return sorted(np.random.default_rng(RNG_SEED).uniform(0.3, high, size=n).round(2).tolist())
 
 
-def _staging_appears(parent: Path):
-    return lambda: any(p.name.startswith(".") for p in parent.iterdir())
+def _staging_appears(parent: Path, holding: str | None = None):
+    """Whether a staging folder (hidden) is in ``parent``; with ``holding``, one with that entry
+    (estimate stages its folder before it reads the log, and writes estimates.csv into it later)."""
+    return lambda: any(p.name.startswith(".") and (holding is None or (p / holding).exists()) for p in parent.iterdir())
 
 
 def test_sigterm_during_estimate_leaves_the_earlier_output(logs, tmp_path):
@@ -196,7 +198,7 @@ def test_sigterm_during_estimate_leaves_the_earlier_output(logs, tmp_path):
     trials = [(at[0], signal.SIGTERM), (None, signal.SIGTERM), (None, signal.SIGHUP), (at[1], signal.SIGINT)]
     for after, signum in trials:
         proc = _stiffcli("estimate", logs / "long.csv", "-o", out, "--force", cwd=logs)
-        when = None if after is not None else _staging_appears(tmp_path)
+        when = None if after is not None else _staging_appears(tmp_path, "estimates.csv")
         code, err = _stop(proc, after=after, when=when, signum=signum)
         _check(code, err, target=out, earlier=earlier, whole=whole, signum=signum)
         if code == 0:
@@ -227,6 +229,39 @@ def test_the_workers_of_a_killed_compare_die_with_it(logs, tmp_path):
     proc.communicate(timeout=HANG)
     _wait_for(lambda: _group(proc.pid) == [], "end of the workers")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_workers_stopped_while_one_was_sending_a_result_let_the_process_end(tmp_path):
+    """A worker ended in the middle of sending a result left the executor's reading thread waiting
+    for the rest of the message, and Python's exit waits for that thread: a compare stopped that
+    way printed its one line and never ended (seen once in a few runs of the test above)."""
+    code = (
+        "import multiprocessing, time\n"
+        "from concurrent.futures import ProcessPoolExecutor\n"
+        "from stiffcli.app.compare import _stop_workers\n"
+        "from tests.worker_faults import half_a_result\n"
+        "pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn'))\n"
+        "pool.submit(half_a_result)\n"
+        "while not any(p.exitcode is not None for p in list(pool._processes.values())):\n"
+        "    time.sleep(0.02)\n"
+        "_stop_workers(pool)\n"
+        "print('stopped', flush=True)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"the process did not end after its workers were stopped (printed {out!r})")
+    assert out.splitlines() == ["stopped"] and proc.returncode == 0, err
 
 
 def test_sigterm_during_simulate_leaves_the_earlier_log(logs, tmp_path):
