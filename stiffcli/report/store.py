@@ -479,7 +479,7 @@ class ResultsStore:
         ``picture(..., fmt)`` (uploaded as it) when the block succeeds."""
         folder = self.pictures(content, config)
         # the folders made for it, removed again if it ends before a picture is in (a stop, an error)
-        made = [] if self.remote else [p for p in (folder.parent, folder) if not p.is_dir()]
+        made = [] if self.remote else [p for p in (self.path, folder.parent, folder) if not p.is_dir()]
         try:
             if not self.remote:
                 folder.mkdir(parents=True, exist_ok=True)

@@ -261,10 +261,14 @@ def test_a_picture_stopped_before_it_is_in_leaves_no_folder_in_the_store(tmp_pat
     """A stop (here an exception) while a log's picture is drawn leaves the store as it was: the
     folders made for the picture go again; a picture that is in keeps its folder."""
     store = store_module.ResultsStore(tmp_path / "results")
-    (tmp_path / "results").mkdir()
     with pytest.raises(KeyboardInterrupt):
         with store.new_pictures("c0ffee", "f00d", "run1", ("png",)) as path:
             path.write_bytes(b"half a picture")
+            raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []  # not even the store's own folder, which it made
+    (tmp_path / "results").mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        with store.new_pictures("c0ffee", "f00d", "run1", ("png",)) as path:
             raise KeyboardInterrupt
     assert [p.name for p in (tmp_path / "results").iterdir()] == []
     with store.new_pictures("c0ffee", "f00d", "run1", ("png",)) as path:
