@@ -191,7 +191,7 @@ def _estimate_one(path: Path, target: Path, bar: Any, run: _Run) -> dict[str, An
     from stiffcli.report.text import estimate_lines, source_lines, warning_lines
 
     bar.label = f"estimating {path.name}"
-    # estimates.csv is written while the estimates are judged
+    # estimates.csv is written while the estimates are judged; not while --online times step()
     with estimate_outputs(target, plots=run.plots, pictures=run.pictures, force=run.force) as outputs:
         result = estimate_log(
             path,
@@ -199,7 +199,7 @@ def _estimate_one(path: Path, target: Path, bar: Any, run: _Run) -> dict[str, An
             user=run.user,
             cli=run.cli,
             online=run.online,
-            on_estimates=outputs.start_table,
+            on_estimates=None if run.online else outputs.start_table,
         )
         bar.update(1)
         bar.label = f"writing {target}"
