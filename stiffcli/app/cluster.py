@@ -67,17 +67,22 @@ def run_on_cluster(
 
 
 _BATCH = 64  # results fetched in one round trip, at most
+_BATCH_BYTES = 256 * 2**20  # and no more than this, by the size of the first (one-hour logs: one at a time)
 
 
 def _fetch(client: Any, futures: list[Any], i: int) -> dict[int, Any]:
     """Once future ``i`` is done, the results of it and of the finished ones right after it, those
-    in one round trip (one each costs a round trip per log); nothing where ``i`` failed."""
+    in one round trip (one each costs a round trip per log), as many as ``_BATCH`` and, counted at
+    the first one's size, ``_BATCH_BYTES``; nothing where ``i`` failed."""
+    from dask.sizeof import sizeof
+
     try:
         first = futures[i].result()  # waits for it
     except Exception:  # its error is raised again when its log is taken
         return {}
+    batch = min(_BATCH, max(1, _BATCH_BYTES // max(1, sizeof(first))))
     stop = i + 1
-    while stop < min(len(futures), i + _BATCH) and futures[stop].status == "finished":
+    while stop < min(len(futures), i + batch) and futures[stop].status == "finished":
         stop += 1
     return {i: first} | dict(zip(range(i + 1, stop), client.gather(futures[i + 1 : stop]), strict=True))
 

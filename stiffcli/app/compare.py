@@ -60,6 +60,13 @@ class LogComparison:
     axis: str = "z"
     summary: dict[str, dict[str, Any]] = field(default_factory=dict)
 
+    def __sizeof__(self) -> int:
+        """Bytes held, the per-sample arrays included (each once): what ``sys.getsizeof`` and so
+        Dask's memory accounting and the cluster client's batches of results count for it."""
+        traces = (*self.t.values(), *self.estimates.values(), self.force, self.force_t, self.truth, self.reference)
+        arrays = {id(a): a for a in (*traces, self.designed, self.nominal) if a is not None}
+        return object.__sizeof__(self) + sum(a.nbytes for a in arrays.values())
+
     def without_traces(self) -> LogComparison:
         """This entry without its per-sample arrays: what stays held once a log is written."""
         return replace(

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 import stiffcli
-from stiffcli.app.compare import Comparison, compare_logs
+from stiffcli.app.compare import Comparison, LogComparison, compare_logs
 from stiffcli.config import ClusterOptions, UserConfig, cluster_options, dump_toml
 from stiffcli.errors import ConfigError, StiffcliError
 from stiffcli.report.compare_files import write_comparison
@@ -295,3 +295,65 @@ def test_a_local_worker_killed_in_the_middle_is_one_error_line(fleet):
     ended = r"a --jobs worker process ended abruptly .* before .*log0\d\d\.csv was compared"
     with pytest.raises(StiffcliError, match=ended):
         compare_logs([fleet], **ESTIMATORS, jobs=2, skip_bad=True, progress=progress)
+
+
+class _Finished:
+    """A Dask future whose task is done: what the client's fetching sees of it."""
+
+    status = "finished"
+
+    def __init__(self, value: object) -> None:
+        self.value = value
+
+    def result(self) -> object:
+        return self.value
+
+
+class _Held:
+    """A result that says it holds ``nbytes`` (a log's traces) without holding them."""
+
+    def __init__(self, nbytes: int) -> None:
+        self.nbytes = nbytes
+
+    def __sizeof__(self) -> int:
+        return self.nbytes
+
+
+class _Gathering:
+    def __init__(self) -> None:
+        self.sizes: list[int] = []
+
+    def gather(self, futures: list[_Finished]) -> list[object]:
+        self.sizes.append(len(futures))
+        return [f.result() for f in futures]
+
+
+@pytest.mark.parametrize("nbytes", [110_000, 40 * 2**20, 170 * 2**20, 2**31])
+def test_a_batch_of_finished_results_stays_within_its_bytes(nbytes):
+    """The client takes the finished results after the one it waits for in one round trip, but of
+    one-hour logs (about 170 MB of traces each) not 64 at once: the batch is bounded in bytes too,
+    and has the waited-for result whatever its size."""
+    from stiffcli.app import cluster
+
+    futures = [_Finished([_Held(nbytes)]) for _ in range(200)]
+    client = _Gathering()
+    fetched = cluster._fetch(client, futures, 3)
+    assert list(fetched) == list(range(3, 3 + len(fetched)))
+    assert len(fetched) <= cluster._BATCH
+    assert len(fetched) == 1 or len(fetched) * nbytes <= cluster._BATCH_BYTES
+    assert len(fetched) == min(cluster._BATCH, max(1, cluster._BATCH_BYTES // nbytes))  # no fewer than fit
+
+
+def test_a_log_comparison_counts_its_traces_once():
+    """What Dask and the client count for a log's result: its arrays, a shared time base once."""
+    t = np.zeros(100_000)
+    entry = LogComparison(
+        path=Path("a.csv"),
+        label="a",
+        t={"coba": t, "rls": t},
+        estimates={"coba": np.zeros(100_000)},
+        force=np.zeros(50_000, dtype=np.float32),
+    )
+    traces = 8 * 100_000 * 2 + 4 * 50_000
+    assert traces <= sys.getsizeof(entry) < traces + 1000
+    assert sys.getsizeof(entry.without_traces()) < 1000
