@@ -33,7 +33,7 @@ from stiffcli.errors import ConfigError, StiffcliError, UnavailableSignalError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import find_logs
 
-__all__ = ["Comparison", "LogComparison", "compare_logs", "log_entries"]
+__all__ = ["Comparison", "LogComparison", "LogResult", "Prepare", "compare_logs", "log_entries"]
 
 
 @dataclass
@@ -114,6 +114,24 @@ def _labels(paths: Sequence[Path]) -> list[str]:
     return out
 
 
+Prepare = Callable[[list[LogComparison]], Any]
+"""What is made of a log's entries where they were compared (a ``--jobs`` or a cluster's worker),
+to be sent back with them: ``compare_logs(prepare=)``. It must pickle."""
+
+
+@dataclass
+class LogResult:
+    """What the comparison of one log sends back: its entries (one per axis) and what ``prepare``
+    made of them (None without one)."""
+
+    entries: list[LogComparison]
+    prepared: Any = None
+
+    def __sizeof__(self) -> int:
+        """Bytes held, the entries' traces included: what Dask and the cluster client count."""
+        return object.__sizeof__(self) + sum(sys.getsizeof(e) for e in self.entries) + sys.getsizeof(self.prepared)
+
+
 @dataclass(frozen=True)
 class _Task:
     path: Path
@@ -121,6 +139,8 @@ class _Task:
     names: tuple[str, ...]
     user: UserConfig
     cli: CommandLine
+    prepare: Prepare | None = None
+    traces: bool = True  # the entries come back with their traces
 
 
 def _estimate_each(task: _Task) -> tuple[list[EstimateResult], dict[str, str]]:
@@ -139,11 +159,14 @@ def _estimate_each(task: _Task) -> tuple[list[EstimateResult], dict[str, str]]:
     return results, unavailable
 
 
-def _compare_one(task: _Task) -> list[LogComparison]:
-    """One log's comparison; with several axes one entry per axis, labelled ``<log>-<axis>``."""
+def _compare_one(task: _Task) -> LogResult:
+    """One log's comparison; with several axes one entry per axis, labelled ``<log>-<axis>``; and
+    what ``task.prepare`` makes of it, here, before its traces are dropped (unless ``task.traces``)."""
     results, unavailable = _estimate_each(task)
     axes = None if results else [a.strip() for a in str(task.cli.axis or "z").split(",")]
-    return log_entries(task.path, task.label, results, unavailable, axes=axes)
+    entries = log_entries(task.path, task.label, results, unavailable, axes=axes)
+    prepared = task.prepare(entries) if task.prepare is not None else None
+    return LogResult(entries if task.traces else [e.without_traces() for e in entries], prepared)
 
 
 def log_entries(
@@ -220,20 +243,22 @@ def compare_logs(
     jobs: int = 1,
     skip_bad: bool = False,
     progress: Callable[[str], None] | None = None,
-    on_log: Callable[[list[LogComparison]], None] | None = None,
+    on_log: Callable[[LogResult], None] | None = None,
     keep_traces: bool = True,
     done: Callable[[Path, str], bool] | None = None,
     cluster: ClusterOptions | None = None,
+    prepare: Prepare | None = None,
+    send_traces: bool = True,
 ) -> Comparison:
-    """Run every estimator (and the baseline) on every log; logs in parallel with ``jobs`` processes,
-    or on the Dask cluster of ``cluster.scheduler`` (``stiffcli.app.cluster``), with the same results.
-    An estimator that lacks a signal on a log is reported as unavailable there. A log that cannot be
-    read stops the comparison, or with ``skip_bad`` (implied on a cluster) is left out and reported.
+    """Run every estimator (and the baseline) on every log, in ``jobs`` processes or on the Dask cluster
+    of ``cluster.scheduler`` (``stiffcli.app.cluster``) with the same results. An estimator lacking a
+    signal on a log is unavailable there; a log that cannot be read stops the run, or with ``skip_bad``
+    (implied on a cluster) is left out and reported.
 
-    The logs stream: ``on_log`` gets each log's entries (one per axis) as soon as they are complete,
-    in the order given (not for a log left out; ``progress`` gets every log's label), and without
-    ``keep_traces`` the comparison keeps them without their traces: one log at a time (per worker)
-    is held whole. A log for which ``done(path, label)`` is true is not estimated (``resumed``).
+    The logs stream: ``on_log`` gets each log's ``LogResult`` once complete, in order (not a log left
+    out; ``progress`` gets every label), kept without traces unless ``keep_traces``; a log ``done``
+    says is done is not estimated (``resumed``). ``prepare`` runs where a log is compared, on its
+    entries with traces; they come back with what it returns, and with traces if ``send_traces``.
 
     Raises:
         StiffcliError: for a log that cannot be read (without ``skip_bad``), or unknown estimators.
@@ -242,26 +267,24 @@ def compare_logs(
     skip_bad = _on_cluster(jobs, cluster) or skip_bad  # on a cluster one log of a fleet does not stop the others
     user, cli = user or UserConfig(), cli or CommandLine()
     names = _checked_names([*estimators, *([baseline] if baseline else [])], user, cli)
-    every, resumed = _tasks(paths, names, user, cli, done)
+    every, resumed = _tasks(paths, names, user, cli, done, prepare=prepare, traces=send_traces)
     tasks = [t for t in every if str(t.path) not in resumed]
     results: list[LogComparison] = []
     skipped: dict[str, str] = {}
 
-    def take(task: _Task, run: Callable[[], list[LogComparison]]) -> None:
-        done: list[LogComparison] = []
+    def take(task: _Task, run: Callable[[], LogResult]) -> None:
         try:
             done = run()
         except StiffcliError as err:
             if not skip_bad:
                 if len(every) == 1:
                     raise
-                named = str(err) if str(task.path) in str(err) else f"{task.path}: {err}"
-                raise type(err)(f"{named}; pass --skip-bad to compare the other logs without it") from err
+                raise _not_skipped(err, task.path) from err
             skipped[str(task.path)] = str(err)
         else:
-            if on_log and done:
+            if on_log and done.entries:
                 on_log(done)
-            results.extend(done if keep_traces else [e.without_traces() for e in done])
+            results.extend(done.entries if keep_traces else [e.without_traces() for e in done.entries])
         if progress:
             progress(task.label)
 
@@ -269,7 +292,13 @@ def compare_logs(
     if not results and not resumed:
         raise StiffcliError("no log could be compared: " + "; ".join(skipped.values()))
     labels = {str(t.path): t.label for t in every}
-    return Comparison(list(results), list(names), baseline, skipped=skipped, resumed=resumed, labels=labels)
+    return Comparison(results, list(names), baseline, skipped=skipped, resumed=resumed, labels=labels)
+
+
+def _not_skipped(err: StiffcliError, path: Path) -> StiffcliError:
+    """The error of a log that stops a comparison of several: it names the log, and --skip-bad."""
+    named = str(err) if str(path) in str(err) else f"{path}: {err}"
+    return type(err)(f"{named}; pass --skip-bad to compare the other logs without it")
 
 
 def _tasks(
@@ -278,10 +307,12 @@ def _tasks(
     user: UserConfig,
     cli: CommandLine,
     done: Callable[[Path, str], bool] | None,
+    **options: Any,
 ) -> tuple[list[_Task], dict[str, str]]:
-    """Every log's task, in order, and the labels of those ``done`` says are done already."""
+    """Every log's task (with ``options``: ``_Task``'s prepare and traces), in order, and the labels
+    of those ``done`` says are done already."""
     logs = find_logs(paths)
-    every = [_Task(p, label, names, user, cli) for p, label in zip(logs, _labels(logs), strict=True)]
+    every = [_Task(p, label, names, user, cli, **options) for p, label in zip(logs, _labels(logs), strict=True)]
     return every, {str(t.path): t.label for t in every if done is not None and done(t.path, t.label)}
 
 
@@ -296,7 +327,7 @@ def _run_tasks(
     tasks: Sequence[_Task],
     jobs: int,
     cluster: ClusterOptions | None,
-    take: Callable[[_Task, Callable[[], list[LogComparison]]], None],
+    take: Callable[[_Task, Callable[[], LogResult]], None],
 ) -> None:
     """Compare every log, in this process, in ``jobs`` workers or on the cluster, taking each result
     in order."""
@@ -324,9 +355,7 @@ def _on_cluster(jobs: int, cluster: ClusterOptions | None) -> bool:
     return on_cluster
 
 
-def _in_workers(
-    tasks: Sequence[_Task], jobs: int, take: Callable[[_Task, Callable[[], list[LogComparison]]], None]
-) -> None:
+def _in_workers(tasks: Sequence[_Task], jobs: int, take: Callable[[_Task, Callable[[], LogResult]], None]) -> None:
     """Compare the logs in ``jobs`` worker processes, taking each result in the order of ``tasks``.
     At most ``_AHEAD`` logs per worker are submitted ahead of the one taken: the results of a
     log done early wait for it in memory, so a slow log must not make every later one wait.
@@ -340,7 +369,7 @@ def _in_workers(
         initargs=(os.getpid(),),
     )
     try:
-        pending: deque[Future[list[LogComparison]]] = deque()
+        pending: deque[Future[LogResult]] = deque()
         ahead = iter(tasks)
         for task in itertools.islice(ahead, _AHEAD * jobs):
             pending.append(pool.submit(_compare_one, task))
@@ -362,7 +391,7 @@ def _in_workers(
     pool.shutdown()
 
 
-def _result(future: Future[list[LogComparison]], pool: ProcessPoolExecutor) -> list[LogComparison]:
+def _result(future: Future[LogResult], pool: ProcessPoolExecutor) -> LogResult:
     """The future's result; BrokenProcessPool as soon as a worker has died. The executor alone
     would wait for ever when a worker is killed while it writes a large result into the pipe: the
     reader then waits for the rest of a message that never comes."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Callable
 from dataclasses import replace
@@ -26,7 +27,7 @@ from stiffcli.cli.progress import Progress, say
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
 if TYPE_CHECKING:
-    from stiffcli.app.compare import Comparison
+    from stiffcli.app.compare import Comparison, LogResult
     from stiffcli.config import ClusterOptions, CommandLine, UserConfig
     from stiffcli.report.compare_files import ComparisonWriter
     from stiffcli.report.store import ResultsStore, RunInfo
@@ -120,7 +121,7 @@ def compare(
     from stiffcli.config import PlotOptions, UserConfig, cluster_options
     from stiffcli.io import find_logs
     from stiffcli.report.compare_files import ComparisonWriter
-    from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo
+    from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo, log_part
 
     found = find_logs(logs)
     names, user = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION), UserConfig.load(config_path)
@@ -133,12 +134,16 @@ def compare(
         outdir, results, run, _keys(run, user, cli), force=force or resume, plots=not no_plots, pictures=pictures
     )
     entries: list[dict[str, Any]] = []
+    # each log's part of the store is made where it is compared, and only the pictures need its traces
+    # here; with --resume this process has hashed every log already (to skip those done) and makes them
+    prepare = None if resume else functools.partial(log_part, run=run, user=user, cli=cli)
     with writer.keeping(), Progress("comparing", "compared", "logs", quiet=quiet, total=len(found)) as progress:
         on_log = _each_log(progress, writer, run.estimators, entries, quiet=quiet, as_json=as_json)
         comparison = compare_logs(
             logs, estimators=names, baseline=baseline, user=user, cli=cli, jobs=jobs, cluster=cluster,
             skip_bad=skip_bad, progress=progress.done, on_log=on_log, keep_traces=False,
             done=writer.done if resume else None,
+            prepare=prepare, send_traces=not no_plots or prepare is None,
         )  # fmt: skip
     _finish(writer, comparison, entries, quiet=quiet, as_json=as_json)
 
@@ -204,18 +209,18 @@ def _each_log(
     *,
     quiet: bool,
     as_json: bool,
-) -> Callable[[list[Any]], None]:
+) -> Callable[[LogResult], None]:
     """What ``compare`` does as each log is done: write its pictures and its part of the results
     store, print its lines (on stderr with --json), and keep its entry of the --json document."""
     from stiffcli.report.json_doc import comparison_entry
     from stiffcli.report.text import log_comparison_lines
 
-    def on_log(done: list[Any]) -> None:
-        writer.take(done)
+    def on_log(done: LogResult) -> None:
+        writer.take(done.entries, done.prepared)
         if as_json:
-            entries.extend(comparison_entry(lc) for lc in done)
+            entries.extend(comparison_entry(lc) for lc in done.entries)
         if not quiet:
-            for line in [line for lc in done for line in log_comparison_lines(lc, estimators)]:
+            for line in [line for lc in done.entries for line in log_comparison_lines(lc, estimators)]:
                 progress.echo(line, err=as_json)
 
     return on_log

@@ -31,7 +31,7 @@ from stiffcli.io.atomic import staged_dir
 from stiffcli.io.remote import as_path, read_bytes
 from stiffcli.report.compare_figures import plot_consistency, plot_log, plot_scatter, plot_tracking
 from stiffcli.report.document import episode_summary, render_html, render_markdown, report_document
-from stiffcli.report.store import ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
+from stiffcli.report.store import LogPart, ResultsStore, RunInfo, StoredLog, log_rows, stored_logs
 
 __all__ = [
     "COMPARE_FILES",
@@ -239,6 +239,7 @@ class ComparisonWriter:
         self.outdir, self.store, self.run, self.keys = outdir, store, run, keys
         self.force, self.plots, self.pictures = force, plots, pictures or PlotOptions()
         self.taken = 0
+        self.known: dict[str, tuple[str, str]] = {}  # (content, config) of the logs taken with their part
 
     @contextlib.contextmanager
     def keeping(self) -> Iterator[None]:
@@ -254,17 +255,22 @@ class ComparisonWriter:
                 "add --resume to go on without estimating them again"
             ) from err
 
-    def take(self, entries: list[LogComparison]) -> None:
-        """Draw the per-log pictures of one log's entries, then write its part of the store."""
+    def take(self, entries: list[LogComparison], part: LogPart | None = None) -> None:
+        """Draw the per-log pictures of one log's entries (they need their traces), then write its
+        part of the store: ``part`` where it was made with them (``log_part``), else made here."""
         if not entries:
             return
-        content, config = self.keys(entries[0].path)
+        if part is not None:
+            content, config = self.known[str(entries[0].path)] = part.content, part.config
+        else:
+            content, config = self.keys(entries[0].path)
         if self.plots:
             formats, dpi = self.pictures.formats, self.pictures.dpi
             for lc in entries:
                 with self.store.new_pictures(content, config, lc.label, formats) as tmp:
                     plot_log(tmp, lc, formats=formats, dpi=dpi)
-        self.store.write(log_rows(entries, content=content, config=config, run=self.run), content, config)
+        rows = part.rows if part is not None else log_rows(entries, content=content, config=config, run=self.run)
+        self.store.write(rows, content, config)
         self.taken += 1
 
     def done(self, path: Path, label: str) -> bool:
@@ -282,7 +288,7 @@ class ComparisonWriter:
         for path, label in comp.labels.items():
             if path in comp.skipped:
                 continue
-            content, config = self.keys(as_path(path))  # a URL stays one
+            content, config = self.known.get(path) or self.keys(as_path(path))  # a URL stays one
             entries = stored_logs(self.store.read([(content, config)]))
             for s in entries:  # the part may have been written under other names (by an identical log)
                 _relabel(s, as_path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)

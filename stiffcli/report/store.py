@@ -64,7 +64,9 @@ __all__ = [
     "StoredLog",
     "config_hash",
     "content_hash",
+    "LogPart",
     "log_keys",
+    "log_part",
     "log_rows",
     "stored_logs",
 ]
@@ -206,6 +208,23 @@ class RunInfo:
     baseline: str | None
     run_id: str = field(default_factory=lambda: uuid.uuid4().hex)
     run_time: datetime = field(default_factory=lambda: datetime.now(UTC))
+
+
+@dataclass(frozen=True)
+class LogPart:
+    """One log's part of the store: its keys and its rows (``log_rows``)."""
+
+    content: str
+    config: str
+    rows: pa.Table
+
+
+def log_part(entries: list[LogComparison], *, run: RunInfo, user: UserConfig, cli: CommandLine) -> LogPart:
+    """One log's part of the store from its entries with their traces (``compare_logs(prepare=)``:
+    made where the log was compared, so that the process that writes the store reads no log and
+    gets no traces)."""
+    content, config = log_keys(entries[0].path, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
+    return LogPart(content, config, log_rows(entries, content=content, config=config, run=run))
 
 
 def _number(value: Any) -> float | None:

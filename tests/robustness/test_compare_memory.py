@@ -73,9 +73,9 @@ def test_compare_jobs_holds_a_few_results_ahead_not_every_log(tmp_path: Path, mo
     monkeypatch.setattr(compare_app, "ProcessPoolExecutor", _InlinePool)
     taken = []
 
-    def on_log(entries):  # type: ignore[no-untyped-def]
+    def on_log(result):  # type: ignore[no-untyped-def]
         _InlinePool.last.taken += 1
-        taken.append(entries[0].label)
+        taken.append(result.entries[0].label)
 
     logs = tmp_path / "logs"
     logs.mkdir()
@@ -84,3 +84,46 @@ def test_compare_jobs_holds_a_few_results_ahead_not_every_log(tmp_path: Path, mo
     compare_app.compare_logs([logs], estimators=["rls"], baseline=None, jobs=2, on_log=on_log, keep_traces=False)
     assert taken == [f"press{i:02d}" for i in range(12)]  # in the order given
     assert _InlinePool.last.most_ahead <= 2 * 2, _InlinePool.last.most_ahead
+
+
+def test_without_pictures_a_log_comes_back_as_its_rows_and_the_writer_reads_no_log(tmp_path: Path, monkeypatch) -> None:
+    """At fleet scale the one process that writes the store is the bottleneck: a worker makes a
+    log's part of the store (its hashes read the log's bytes, its rows need the traces) and sends
+    back the part and the entries without traces, so the writer neither hashes a log nor gets
+    megabytes per log. The part is the one the writer would have made from the traces."""
+    import functools
+    import pickle
+
+    from stiffcli.app import compare as compare_app
+    from stiffcli.config import CommandLine, UserConfig
+    from stiffcli.report import store
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(3):
+        press_log(logs / f"press{i}.csv", seed=i, duration=30.0)  # 25 000 samples each
+    user, cli = UserConfig(), CommandLine()
+    run = store.RunInfo(("rls",), None)
+    hashed: list[Path] = []
+    real_hash = store.content_hash
+    monkeypatch.setattr(store, "content_hash", lambda path: hashed.append(path) or real_hash(path))
+    sent: list[int] = []
+    parts: dict[str, store.LogPart] = {}
+
+    def on_log(result: compare_app.LogResult) -> None:
+        sent.append(len(pickle.dumps(result)))
+        parts[result.entries[0].label] = result.prepared
+
+    prepare = functools.partial(store.log_part, run=run, user=user, cli=cli)
+    compare_app.compare_logs(
+        [logs], estimators=["rls"], baseline=None, jobs=2, on_log=on_log, prepare=prepare, send_traces=False
+    )
+    assert hashed == []  # the spawned workers hashed the logs, this process did not
+    whole = compare_app.compare_logs([logs], estimators=["rls"], baseline=None)  # with traces, here
+    traces = min(len(pickle.dumps(lc)) for lc in whole.logs)
+    assert traces > 500_000 and max(sent) < traces / 20, (sent, traces)
+    for lc in whole.logs:
+        content, config = store.log_keys(lc.path, estimators=run.estimators, baseline=None, user=user, cli=cli)
+        part = parts[lc.label]
+        assert (part.content, part.config) == (content, config)
+        assert part.rows.equals(store.log_rows([lc], content=content, config=config, run=run))
