@@ -27,8 +27,8 @@ from stiffcli.cli.progress import Progress, say
 from stiffcli.estimators.registry import DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION
 
 if TYPE_CHECKING:
-    from stiffcli.app.compare import Comparison, LogResult
-    from stiffcli.config import ClusterOptions, CommandLine, UserConfig
+    from stiffcli.app.compare import Comparison, LogResult, Prepare
+    from stiffcli.config import ClusterOptions, CommandLine, PlotOptions, UserConfig
     from stiffcli.report.compare_files import ComparisonWriter
     from stiffcli.report.store import ResultsStore, RunInfo
 
@@ -121,7 +121,7 @@ def compare(
     from stiffcli.config import PlotOptions, UserConfig, cluster_options
     from stiffcli.io import find_logs
     from stiffcli.report.compare_files import ComparisonWriter
-    from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo, log_part
+    from stiffcli.report.store import RESULTS_DIR, ResultsStore, RunInfo
 
     found = find_logs(logs)
     names, user = estimators or (DEFAULT_ESTIMATOR, DEFAULT_WITHOUT_POSITION), UserConfig.load(config_path)
@@ -134,18 +134,27 @@ def compare(
         outdir, results, run, _keys(run, user, cli), force=force or resume, plots=not no_plots, pictures=pictures
     )
     entries: list[dict[str, Any]] = []
-    # each log's part of the store is made where it is compared, and only the pictures need its traces
-    # here; with --resume this process has hashed every log already (to skip those done) and makes them
-    prepare = None if resume else functools.partial(log_part, run=run, user=user, cli=cli)
+    prepare = _prepare(run, user, cli, None if no_plots else pictures, resume=resume)
     with writer.keeping(), Progress("comparing", "compared", "logs", quiet=quiet, total=len(found)) as progress:
         on_log = _each_log(progress, writer, run.estimators, entries, quiet=quiet, as_json=as_json)
         comparison = compare_logs(
             logs, estimators=names, baseline=baseline, user=user, cli=cli, jobs=jobs, cluster=cluster,
             skip_bad=skip_bad, progress=progress.done, on_log=on_log, keep_traces=False,
             done=writer.done if resume else None,
-            prepare=prepare, send_traces=not no_plots or prepare is None,
+            prepare=prepare, send_traces=prepare is None,
         )  # fmt: skip
     _finish(writer, comparison, entries, quiet=quiet, as_json=as_json)
+
+
+def _prepare(
+    run: RunInfo, user: UserConfig, cli: CommandLine, pictures: PlotOptions | None, *, resume: bool
+) -> Prepare | None:
+    """What is made of each log where it is compared: its part of the store, its pictures (in
+    ``pictures``) included, so that its traces stay there. None with --resume: this process has
+    hashed every log already (to skip those done), and makes the parts itself."""
+    from stiffcli.report.store import log_part
+
+    return None if resume else functools.partial(log_part, run=run, user=user, cli=cli, pictures=pictures)
 
 
 def _finish(

@@ -256,8 +256,9 @@ class ComparisonWriter:
             ) from err
 
     def take(self, entries: list[LogComparison], part: LogPart | None = None) -> None:
-        """Draw the per-log pictures of one log's entries (they need their traces), then write its
-        part of the store: ``part`` where it was made with them (``log_part``), else made here."""
+        """Put the per-log pictures of one log's entries into the store, then write its part:
+        ``part`` where it was made where the log was compared (``log_part``; its pictures drawn
+        there too, if it has them), else made here from the entries' traces."""
         if not entries:
             return
         if part is not None:
@@ -268,7 +269,11 @@ class ComparisonWriter:
             formats, dpi = self.pictures.formats, self.pictures.dpi
             for lc in entries:
                 with self.store.new_pictures(content, config, lc.label, formats) as tmp:
-                    plot_log(tmp, lc, formats=formats, dpi=dpi)
+                    if part is not None and lc.label in part.pictures:
+                        for fmt, data in part.pictures[lc.label].items():
+                            (tmp.parent / f"{lc.label}.{fmt}").write_bytes(data)
+                    else:
+                        plot_log(tmp, lc, formats=formats, dpi=dpi)
         rows = part.rows if part is not None else log_rows(entries, content=content, config=config, run=self.run)
         self.store.write(rows, content, config)
         self.taken += 1

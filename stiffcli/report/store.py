@@ -37,7 +37,7 @@ import pyarrow.parquet as pq
 
 from stiffcli import __version__
 from stiffcli.app.compare import LogComparison
-from stiffcli.config import CommandLine, UserConfig
+from stiffcli.config import CommandLine, PlotOptions, UserConfig
 from stiffcli.errors import LogNotFoundError, OutputError, StiffcliError
 from stiffcli.estimators.anne import AnneParams
 from stiffcli.io import readable_copy, sidecar_path
@@ -52,7 +52,7 @@ from stiffcli.io.remote import (
     put_file,
     read_bytes,
 )
-from stiffcli.report.compare_figures import stretch_points
+from stiffcli.report.compare_figures import plot_log, stretch_points
 from stiffcli.report.plot import envelope
 
 __all__ = [
@@ -212,19 +212,36 @@ class RunInfo:
 
 @dataclass(frozen=True)
 class LogPart:
-    """One log's part of the store: its keys and its rows (``log_rows``)."""
+    """One log's part of the store: its keys, its rows (``log_rows``) and, where asked for, its
+    per-log pictures (entry label -> format -> the file's bytes)."""
 
     content: str
     config: str
     rows: pa.Table
+    pictures: dict[str, dict[str, bytes]] = field(default_factory=dict)
 
 
-def log_part(entries: list[LogComparison], *, run: RunInfo, user: UserConfig, cli: CommandLine) -> LogPart:
-    """One log's part of the store from its entries with their traces (``compare_logs(prepare=)``:
-    made where the log was compared, so that the process that writes the store reads no log and
-    gets no traces)."""
+def log_part(
+    entries: list[LogComparison],
+    *,
+    run: RunInfo,
+    user: UserConfig,
+    cli: CommandLine,
+    pictures: PlotOptions | None = None,
+) -> LogPart:
+    """One log's part of the store from its entries with their traces, with its pictures drawn in
+    ``pictures``' formats (``compare_logs(prepare=)``: made where the log was compared, so that the
+    process that writes the store reads no log and gets no traces)."""
     content, config = log_keys(entries[0].path, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
-    return LogPart(content, config, log_rows(entries, content=content, config=config, run=run))
+    drawn = {lc.label: _drawn(lc, pictures) for lc in entries} if pictures is not None else {}
+    return LogPart(content, config, log_rows(entries, content=content, config=config, run=run), drawn)
+
+
+def _drawn(lc: LogComparison, pictures: PlotOptions) -> dict[str, bytes]:
+    """The bytes of ``lc``'s per-log picture in each of ``pictures.formats``."""
+    with tempfile.TemporaryDirectory(prefix="stiffcli-picture-") as folder:
+        plot_log(Path(folder) / "log.png", lc, formats=pictures.formats, dpi=pictures.dpi)
+        return {fmt: (Path(folder) / f"log.{fmt}").read_bytes() for fmt in pictures.formats}
 
 
 def _number(value: Any) -> float | None:

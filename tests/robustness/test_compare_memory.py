@@ -127,3 +127,36 @@ def test_without_pictures_a_log_comes_back_as_its_rows_and_the_writer_reads_no_l
         part = parts[lc.label]
         assert (part.content, part.config) == (content, config)
         assert part.rows.equals(store.log_rows([lc], content=content, config=config, run=run))
+
+
+def test_a_log_s_picture_drawn_on_its_worker_is_the_one_drawn_here(tmp_path: Path) -> None:
+    """With pictures the traces stay on the worker too: it draws the per-log picture and sends its
+    bytes, the same bytes as the picture drawn from the traces in this process."""
+    import functools
+    import pickle
+
+    from stiffcli.app import compare as compare_app
+    from stiffcli.config import CommandLine, PlotOptions, UserConfig
+    from stiffcli.report import store
+    from stiffcli.report.compare_figures import plot_log
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in range(2):
+        press_log(logs / f"press{i}.csv", seed=i, duration=30.0)
+    pictures = PlotOptions(formats=("png", "svg"), dpi=60)
+    run = store.RunInfo(("rls",), None)
+    prepare = functools.partial(store.log_part, run=run, user=UserConfig(), cli=CommandLine(), pictures=pictures)
+    results: list[compare_app.LogResult] = []
+    compare_app.compare_logs(
+        [logs], estimators=["rls"], baseline=None, jobs=2, on_log=results.append, prepare=prepare, send_traces=False
+    )
+    assert all(lc.estimates == {} and lc.force is None for r in results for lc in r.entries)
+    whole = compare_app.compare_logs([logs], estimators=["rls"], baseline=None)
+    for result, lc in zip(results, whole.logs, strict=True):
+        plot_log(tmp_path / f"{lc.label}.png", lc, formats=pictures.formats, dpi=pictures.dpi)
+        drawn = result.prepared.pictures[lc.label]
+        assert set(drawn) == {"png", "svg"} and drawn["png"].startswith(b"\x89PNG")
+        for fmt in pictures.formats:
+            assert drawn[fmt] == (tmp_path / f"{lc.label}.{fmt}").read_bytes(), fmt
+        assert len(pickle.dumps(result)) < len(pickle.dumps(lc))  # the picture, not the traces
