@@ -77,10 +77,20 @@ def _local_cluster():  # -> distributed.LocalCluster
 
 
 def _result_bytes(log: Path) -> int:
-    """The pickled size of one log's comparison: what a worker sends back."""
-    from stiffcli.app.compare import compare_logs
+    """The pickled size of one log's result as compare sends it back without pictures: its part of
+    the store and its entries without traces (``log_part``)."""
+    import functools
 
-    return len(pickle.dumps(compare_logs([log], estimators=["coba"], baseline="rls").logs))
+    from stiffcli.app.compare import compare_logs
+    from stiffcli.config import CommandLine, UserConfig
+    from stiffcli.report.store import RunInfo, log_part
+
+    sent: list[int] = []
+    run = RunInfo(("coba", "rls"), "rls")
+    prepare = functools.partial(log_part, run=run, user=UserConfig(), cli=CommandLine())
+    on_log = lambda result: sent.append(len(pickle.dumps(result)))  # noqa: E731
+    compare_logs([log], estimators=["coba"], baseline="rls", on_log=on_log, prepare=prepare, send_traces=False)
+    return sent[0]
 
 
 def _payload(size: int) -> bytes:
