@@ -72,7 +72,7 @@ def train_anne(
     runs = find_logs(paths)
     if out.resolve() in {p.resolve() for p in runs}:
         raise OutputError(f"{out} is one of the training runs; outputs never replace an input: choose another -o")
-    with reserved_file(out, force=force, example="anne.pt") as tmp:  # checked before the runs are read
+    with reserved_file(out, force=force, example="anne.pt", ending=True) as tmp:  # checked before the runs are read
         read = training_runs(runs, options.labels, user or UserConfig())
         datasets, report = build_datasets(_followed(read, len(runs), on_run), options)
         model = train_bank(datasets, options, report, progress)

@@ -153,7 +153,7 @@ def estimate(
     with click.progressbar(length=2 * len(logs), label="estimating", file=sys.stderr, hidden=not show_bar) as bar:
         for i, (path, target) in enumerate(zip(logs, targets, strict=True)):
             try:
-                entry = _estimate_one(path, target, bar, run)
+                entry = _estimate_one(path, target, bar, run, ending=i == len(logs) - 1)
             except StiffcliError as err:
                 said = _after(err, path, targets[:i], logs[i + 1 :])
                 if said is err:
@@ -181,10 +181,11 @@ class _Run:
     keep: Callable[[EstimateResult, str], None]
 
 
-def _estimate_one(path: Path, target: Path, bar: Any, run: _Run) -> dict[str, Any]:
+def _estimate_one(path: Path, target: Path, bar: Any, run: _Run, *, ending: bool) -> dict[str, Any]:
     """Estimate one log, write its folder (and its rows into the results store, with --store) and
     print its lines (on stderr with --json); its entry of the --json document. Nothing of the log
-    is kept after it: memory does not grow with the logs."""
+    is kept after it: memory does not grow with the logs. ``ending``: the command's last log (a
+    stop signal as its folder moves into place no longer stops the command)."""
     from stiffcli.app.estimate import estimate_log
     from stiffcli.report.estimate_files import OUTPUT_FILES, estimate_outputs
     from stiffcli.report.json_doc import estimate_entry
@@ -192,7 +193,7 @@ def _estimate_one(path: Path, target: Path, bar: Any, run: _Run) -> dict[str, An
 
     bar.label = f"estimating {path.name}"
     # estimates.csv is written while the estimates are judged; not while --online times step()
-    with estimate_outputs(target, plots=run.plots, pictures=run.pictures, force=run.force) as outputs:
+    with estimate_outputs(target, plots=run.plots, pictures=run.pictures, force=run.force, ending=ending) as outputs:
         result = estimate_log(
             path,
             estimators=run.estimators or None,

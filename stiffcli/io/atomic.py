@@ -7,7 +7,9 @@ into the same output, but only when its marker is stiffcli's, from this host, un
 process is gone. The final step (check that the output is still free, then rename) holds the lock
 ``.NAME.lock`` beside the output, so two runs into one output never both succeed without
 ``force``, nor mix their files with it. ``stop_on_signals`` turns SIGINT, SIGTERM and SIGHUP into
-``Interrupted``, so that these clean-ups run; during a final step the signal waits for its end.
+``Interrupted``, so that these clean-ups run; during a final step the signal waits for its end,
+and then stops the command, unless that step was the command's last output (``ending``): a stop
+is never reported over an output the command has just replaced.
 """
 
 from __future__ import annotations
@@ -97,18 +99,24 @@ def stop_on_signals() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """A stop signal that arrives within waits until the end (a final step runs whole)."""
+def _signals_deferred(*, ending: bool = False) -> Iterator[None]:
+    """A stop signal that arrives within waits until the end (a final step runs whole), and then
+    stops the command; with ``ending`` (the step that ends the command's work) it is too late to:
+    the output it put in place stands, and the command ends as it would have, the signals that
+    follow ignored. A stopped command always leaves the earlier output of what it stopped."""
     _Stop.depth += 1
+    done = False
     try:
         yield
+        done = True
     finally:
         _Stop.depth -= 1
         if not _Stop.depth and _Stop.pending is not None:
             signum, _Stop.pending = _Stop.pending, None
             if not _Stop.stopping:
                 _Stop.stopping = True
-                raise Interrupted(signum)
+                if not (ending and done):
+                    raise Interrupted(signum)
 
 
 def _umask() -> int:
@@ -317,7 +325,13 @@ def _holds_more(outdir: Path, ours: tuple[str, ...]) -> bool:
 
 @contextlib.contextmanager
 def staged_dir(
-    outdir: Path, *, force: bool, owned: tuple[str, ...] = (), ours: tuple[str, ...] = (), reading: bool = False
+    outdir: Path,
+    *,
+    force: bool,
+    owned: tuple[str, ...] = (),
+    ours: tuple[str, ...] = (),
+    reading: bool = False,
+    ending: bool = False,
 ) -> Iterator[Path]:
     """Yield a staging folder beside ``outdir``; on success its entries move into ``outdir``.
 
@@ -336,16 +350,20 @@ def staged_dir(
 
     An ``outdir`` at a URL is staged in the temporary folder and uploaded file by file in the final
     step (``stiffcli.io.remote.put_folder``: summary.json last).
+
+    A stop signal in the final step stops the command once the step is done (``Interrupted``);
+    with ``ending`` (the last output of the command: only its lines are left to print) it does
+    not, as the new output is in place: the command ends with its status.
     """
     check_output_dir(outdir, force=force, ours=ours)
     if isinstance(outdir, RemotePath):
-        with _staged_upload(outdir, force=force, owned=owned, ours=ours, reading=reading) as tmp:
+        with _staged_upload(outdir, force=force, owned=owned, ours=ours, reading=reading, ending=ending) as tmp:
             yield tmp
         return
     with _staging([outdir], f"cannot create output folder {outdir}") as tmp:
         with contextlib.nullcontext() if reading else writing_into(outdir):
             yield tmp
-        with _signals_deferred(), _locked([outdir]):
+        with _signals_deferred(ending=ending), _locked([outdir]):
             _commit_dir(tmp, outdir, force=force, owned=owned, ours=ours)
 
 
@@ -362,7 +380,7 @@ def writing_into(outdir: Path) -> Iterator[None]:
 
 @contextlib.contextmanager
 def _staged_upload(
-    outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...], reading: bool
+    outdir: RemotePath, *, force: bool, owned: tuple[str, ...], ours: tuple[str, ...], reading: bool, ending: bool
 ) -> Iterator[Path]:
     """``staged_dir`` for a folder at a URL: a local temporary folder, uploaded in the final step
     (a stop signal waits for its end), removed however the block ends."""
@@ -374,7 +392,7 @@ def _staged_upload(
             tmp = Path(tempfile.mkdtemp(prefix="stiffcli-upload-"))
         with contextlib.nullcontext() if reading else writing_into(outdir):
             yield tmp
-        with _signals_deferred():
+        with _signals_deferred(ending=ending):
             put_folder(tmp, outdir, force=force, owned=owned, ours=ours)
     finally:
         if tmp is not None:
@@ -444,7 +462,7 @@ def _move_entries(src: Path, outdir: Path, *, drop: set[str]) -> None:
 
 
 @contextlib.contextmanager
-def staged_files(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]]:
+def staged_files(targets: Sequence[Path], *, force: bool, ending: bool = False) -> Iterator[list[Path]]:
     """Yield a staging path for each of ``targets``, not yet made: the caller writes a file or a
     folder there. On success each replaces its target (a folder an old folder whole), all in one
     final step under the targets' locks; on any exception (and ``Interrupted``) nothing changes.
@@ -455,7 +473,7 @@ def staged_files(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
     """
     targets = list(targets)
     if any(isinstance(p, RemotePath) for p in targets):
-        with _staged_puts(targets, force=force) as uploads:
+        with _staged_puts(targets, force=force, ending=ending) as uploads:
             yield uploads
         return
     for path in targets:
@@ -473,12 +491,12 @@ def staged_files(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
             raise
         except OSError as err:
             raise OutputError(f"cannot write {targets[0]}: {err.strerror or err}") from err
-        with _signals_deferred(), _locked(targets):
+        with _signals_deferred(ending=ending), _locked(targets):
             _commit_files([(tmps[p.parent] / p.name, p) for p in targets], force=force)
 
 
 @contextlib.contextmanager
-def _staged_puts(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]]:
+def _staged_puts(targets: Sequence[Path], *, force: bool, ending: bool) -> Iterator[list[Path]]:
     """``staged_files`` for targets at URLs: staged in a temporary folder, then uploaded one by one
     (object stores have no rename), the first target last, so that the log appears after its
     sidecar."""
@@ -502,7 +520,7 @@ def _staged_puts(targets: Sequence[Path], *, force: bool) -> Iterator[list[Path]
             raise
         except OSError as err:
             raise OutputError(f"cannot write {remote[0]}: {err.strerror or err}") from err
-        with _signals_deferred():
+        with _signals_deferred(ending=ending):
             for path in remote:
                 check_remote_file(path, force=force, folder=None)  # again: another run may have written it
             for local, path in reversed(list(zip(tmps, remote, strict=True))):
@@ -567,11 +585,11 @@ def _remove(path: Path) -> None:
         path.unlink(missing_ok=True)
 
 
-def write_files_atomically(files: dict[Path, str], *, force: bool) -> None:
+def write_files_atomically(files: dict[Path, str], *, force: bool, ending: bool = False) -> None:
     """Write text files so that they appear whole and together; refuse to overwrite without
-    ``force`` (see ``staged_files``)."""
+    ``force`` (see ``staged_files``, and ``staged_dir`` for ``ending``)."""
     paths = list(files)
-    with staged_files(paths, force=force) as tmps:
+    with staged_files(paths, force=force, ending=ending) as tmps:
         for tmp, path in zip(tmps, paths, strict=True):
             try:
                 tmp.write_text(files[path])
@@ -605,7 +623,7 @@ def check_output_file(path: Path, *, force: bool, folder: bool = False, example:
 
 
 @contextlib.contextmanager
-def reserved_file(path: Path, *, force: bool, example: str = "") -> Iterator[Path]:
+def reserved_file(path: Path, *, force: bool, example: str = "", ending: bool = False) -> Iterator[Path]:
     """Check that ``path`` can be written and hold an empty staged file for it (mode 0666 & ~umask,
     as every output) while the ``with`` block makes the content: long work (a training) starts only
     once its output is known to be writable. The block writes into the yielded path; when it ends
@@ -617,7 +635,7 @@ def reserved_file(path: Path, *, force: bool, example: str = "") -> Iterator[Pat
             the block runs); the file cannot be moved into place.
     """
     check_output_file(path, force=force, example=example)
-    with staged_files([path], force=force) as (tmp,):
+    with staged_files([path], force=force, ending=ending) as (tmp,):
         try:
             tmp.touch(mode=0o666)  # the umask applies, as to every output
         except OSError as err:

@@ -158,7 +158,7 @@ def write_message_log(
         raise ConfigError(f"unknown ROS 2 bag storage {storage!r}; choose sqlite3 or mcap")
     check_output_file(out, force=force, folder=fmt == "rosbag2")
     files = dict(sidecars or {})
-    with staged_files([out, *files], force=force) as (tmp, *side_tmps):
+    with staged_files([out, *files], force=force, ending=True) as (tmp, *side_tmps):
         try:
             topics = _topics(signals)
             if fmt == "mcap":

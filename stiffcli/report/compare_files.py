@@ -184,7 +184,7 @@ def _staged(outdir: Path, *, force: bool, labels: Sequence[str], ours: tuple[str
     (those of an earlier comparison too), ``ours`` (the results store inside) is left alone."""
     stems = ("estimated_vs_true", "consistency", "tracking", *labels)
     owned = COMPARE_FILES + _every_format(stems) + _every_format(_previous_pictures(outdir))
-    with staged_dir(outdir, force=force, owned=owned, ours=ours) as tmp:
+    with staged_dir(outdir, force=force, owned=owned, ours=ours, ending=True) as tmp:  # the command's last output
         yield tmp
 
 

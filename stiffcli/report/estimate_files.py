@@ -178,18 +178,19 @@ class EstimateOutputs:
 
 @contextlib.contextmanager
 def estimate_outputs(
-    outdir: Path, *, plots: bool = True, pictures: PlotOptions | None = None, force: bool = False
+    outdir: Path, *, plots: bool = True, pictures: PlotOptions | None = None, force: bool = False, ending: bool = False
 ) -> Iterator[EstimateOutputs]:
     """Stage estimates.csv, summary.json and (with ``plots``) stiffness.png (or the formats and dpi
     ``pictures`` asks for: stiffness.pdf, ...) for ``outdir``: when the block ends they move into
     it, whole; on any exception, nothing does. ``outdir`` is checked first, before the block
     runs; the block may read the log (its errors pass as they are). ``finish`` must be called in
-    the block.
+    the block. ``ending``: the command's last output (``staged_dir``'s).
 
     Raises:
         OutputError: if ``outdir`` is not empty and ``force`` is False, or cannot be written.
     """
-    with staged_dir(outdir, force=force, owned=OUTPUT_FILES, reading=True) as tmp, ThreadPoolExecutor(1) as pool:
+    staged = staged_dir(outdir, force=force, owned=OUTPUT_FILES, reading=True, ending=ending)
+    with staged as tmp, ThreadPoolExecutor(1) as pool:
         yield EstimateOutputs(tmp, outdir, pool, plots=plots, pictures=pictures)
 
 

@@ -95,7 +95,7 @@ def simulate_to_file(
     header = "Written by stiffcli simulate: the model parameters of this log (read by stiffcli estimate)."
     toml_text = dump_toml(sim_tables(config, scenario), header=header)
     if fmt == "csv":
-        write_files_atomically({out: csv_text(result.t, result.signals), side: toml_text}, force=force)
+        write_files_atomically({out: csv_text(result.t, result.signals), side: toml_text}, force=force, ending=True)
         return result
     ts_ns = round(config.model.ts * 1e9)
     t_ns = EPOCH_NS + np.arange(result.t.shape[0], dtype=np.int64) * ts_ns

@@ -181,7 +181,7 @@ def palpation_to_file(
     header = "Written by stiffcli simulate --scenario palpation: how this log was made, and its true stiffness."
     toml_text = dump_toml(palpation_tables(config), header=header)
     if fmt == "csv":
-        write_files_atomically({out: csv_text(run.t, run.signals), side: toml_text}, force=force)
+        write_files_atomically({out: csv_text(run.t, run.signals), side: toml_text}, force=force, ending=True)
         return run
     t_ns = EPOCH_NS + np.round(run.t * 1e9).astype(np.int64)
     write_message_log(

@@ -169,7 +169,7 @@ def write_anne_suite(
 
     from stiffcli.io.atomic import staged_dir  # the writers load only when a suite is written
 
-    with staged_dir(outdir, force=force, owned=(*_SPLITS, SUITE_FILE)) as tmp:
+    with staged_dir(outdir, force=force, owned=(*_SPLITS, SUITE_FILE), ending=True) as tmp:
         runs = _write_runs(tmp, plans, seed, teleop, outdir, progress)
         n = plans[0][0][1].n_samples
         manifest = _manifest(

@@ -266,3 +266,35 @@ def test_an_ignored_sighup_stays_ignored(tmp_path):
             assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
     finally:
         signal.signal(signal.SIGHUP, old)
+
+
+@pytest.mark.parametrize("ending", [False, True])
+def test_a_stop_signal_in_the_final_step_waits_for_it_and_stops_only_what_follows(tmp_path, monkeypatch, ending):
+    """A signal as the staged folder moves into place cannot undo the move: it stops the command
+    after it (what would follow is not done), but when the step ends the command's work (the last
+    log's folder: ``ending``) the new output stands and the command ends as it would have. Never a
+    stop reported over an output it replaced."""
+    from stiffcli.io import atomic
+
+    real = atomic._commit_dir
+
+    def signalled(*args, **kwargs):  # type: ignore[no-untyped-def]
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs now, inside the final step
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(atomic, "_commit_dir", signalled)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("earlier")
+    with stop_on_signals():
+        ended = []
+        try:
+            with staged_dir(out, force=True, ending=ending) as tmp:
+                (tmp / "summary.json").write_text("new")
+            ended.append("ended")
+            os.kill(os.getpid(), signal.SIGTERM)  # after an ending step, the command finishes
+            ended.append("finished")
+        except Interrupted as stop:
+            ended.append(stop.name)
+    assert (out / "summary.json").read_text() == "new"  # the step ran whole either way
+    assert ended == (["ended", "finished"] if ending else ["SIGTERM"])
