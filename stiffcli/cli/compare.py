@@ -196,18 +196,10 @@ def _check_outputs(
 
 
 def _keys(run: RunInfo, user: UserConfig, cli: CommandLine) -> Callable[[Path], tuple[str, str]]:
-    """A log's (content hash, config hash) in the store, each found once per log (a log at a URL is
-    fetched for them once)."""
+    """A log's (content hash, config hash) in the store (the writer asks once per log)."""
     from stiffcli.report.store import log_keys
 
-    cache: dict[Path, tuple[str, str]] = {}
-
-    def keys(path: Path) -> tuple[str, str]:
-        if path not in cache:
-            cache[path] = log_keys(path, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
-        return cache[path]
-
-    return keys
+    return functools.partial(log_keys, estimators=run.estimators, baseline=run.baseline, user=user, cli=cli)
 
 
 def _each_log(

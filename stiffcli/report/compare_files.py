@@ -239,7 +239,7 @@ class ComparisonWriter:
         self.outdir, self.store, self.run, self.keys = outdir, store, run, keys
         self.force, self.plots, self.pictures = force, plots, pictures or PlotOptions()
         self.taken = 0
-        self.known: dict[str, tuple[str, str]] = {}  # (content, config) of the logs taken with their part
+        self.known: dict[str, tuple[str, str]] = {}  # (content, config) of each log, found once (or sent with its part)
 
     @contextlib.contextmanager
     def keeping(self) -> Iterator[None]:
@@ -262,9 +262,8 @@ class ComparisonWriter:
         if not entries:
             return
         if part is not None:
-            content, config = self.known[str(entries[0].path)] = part.content, part.config
-        else:
-            content, config = self.keys(entries[0].path)
+            self.known[str(entries[0].path)] = part.content, part.config
+        content, config = self._keys_of(entries[0].path)
         if self.plots:
             formats, dpi = self.pictures.formats, self.pictures.dpi
             for lc in entries:
@@ -281,7 +280,14 @@ class ComparisonWriter:
     def done(self, path: Path, label: str) -> bool:
         """Whether the store has this log's results under this run's configuration (and, with
         pictures, its per-log pictures): ``compare --resume`` skips it."""
-        return self.store.has(*self.keys(path), label, pictures=self.pictures.formats if self.plots else ())
+        return self.store.has(*self._keys_of(path), label, pictures=self.pictures.formats if self.plots else ())
+
+    def _keys_of(self, path: Path) -> tuple[str, str]:
+        """A log's (content hash, config hash), found with ``keys`` once per log (a log at a URL
+        is fetched for them once), or as its part brought them."""
+        if str(path) not in self.known:
+            self.known[str(path)] = self.keys(path)
+        return self.known[str(path)]
 
     def finish(self, comp: Comparison) -> list[str]:
         """Write the report of the run's logs (``comp.labels``, in order, but those left out).
@@ -293,7 +299,7 @@ class ComparisonWriter:
         for path, label in comp.labels.items():
             if path in comp.skipped:
                 continue
-            content, config = self.known.get(path) or self.keys(as_path(path))  # a URL stays one
+            content, config = self._keys_of(as_path(path))  # a URL stays one
             entries = stored_logs(self.store.read([(content, config)]))
             for s in entries:  # the part may have been written under other names (by an identical log)
                 _relabel(s, as_path(path), f"{label}-{s.entry.axis}" if len(entries) > 1 else label)
