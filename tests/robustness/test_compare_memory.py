@@ -98,10 +98,7 @@ def test_without_pictures_a_log_comes_back_as_its_rows_and_the_writer_reads_no_l
     from stiffcli.config import CommandLine, UserConfig
     from stiffcli.report import store
 
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    for i in range(3):
-        press_log(logs / f"press{i}.csv", seed=i, duration=30.0)  # 25 000 samples each
+    logs = _logs(tmp_path / "logs", 3)
     user, cli = UserConfig(), CommandLine()
     run = store.RunInfo(("rls",), None)
     hashed: list[Path] = []
@@ -140,10 +137,7 @@ def test_a_log_s_picture_drawn_on_its_worker_is_the_one_drawn_here(tmp_path: Pat
     from stiffcli.report import store
     from stiffcli.report.compare_figures import plot_log
 
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    for i in range(2):
-        press_log(logs / f"press{i}.csv", seed=i, duration=30.0)
+    logs = _logs(tmp_path / "logs", 2)
     pictures = PlotOptions(formats=("png", "svg"), dpi=60)
     run = store.RunInfo(("rls",), None)
     prepare = functools.partial(store.log_part, run=run, user=UserConfig(), cli=CommandLine(), pictures=pictures)
