@@ -84,7 +84,8 @@ def _fetch(client: Any, futures: list[Any], i: int) -> dict[int, Any]:
     stop = i + 1
     while stop < min(len(futures), i + batch) and futures[stop].status == "finished":
         stop += 1
-    return {i: first} | dict(zip(range(i + 1, stop), client.gather(futures[i + 1 : stop]), strict=True))
+    rest = client.gather(futures[i + 1 : stop]) if stop > i + 1 else []  # none: no round trip
+    return {i: first} | dict(zip(range(i + 1, stop), rest, strict=True))
 
 
 def _connect(cluster: ClusterOptions) -> Any:

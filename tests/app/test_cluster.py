@@ -342,6 +342,7 @@ def test_a_batch_of_finished_results_stays_within_its_bytes(nbytes):
     assert len(fetched) <= cluster._BATCH
     assert len(fetched) == 1 or len(fetched) * nbytes <= cluster._BATCH_BYTES
     assert len(fetched) == min(cluster._BATCH, max(1, cluster._BATCH_BYTES // nbytes))  # no fewer than fit
+    assert client.sizes == ([len(fetched) - 1] if len(fetched) > 1 else [])  # the rest in one round trip
 
 
 def test_a_log_comparison_counts_its_traces_once():
